@@ -1,0 +1,1 @@
+//! CLEAR MOT evaluation of tracks against ground truth

@@ -1,0 +1,1 @@
+//! ONNX Runtime (ort, load-dynamic) initialisation and YOLO decoding shared by the detectors

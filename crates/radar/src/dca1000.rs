@@ -1,0 +1,1 @@
+//! DCA1000 raw `.bin` capture format (see DESIGN.md).

@@ -1,0 +1,1 @@
+//! DCA1000 UDP data packets and frame reassembly.

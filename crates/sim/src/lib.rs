@@ -1,0 +1,1 @@
+//! Scenario simulator: physically based FMCW radar ADC, camera detections and ground truth

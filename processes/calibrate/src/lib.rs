@@ -1,0 +1,1 @@
+//! Online targetless radar-camera calibration from common features

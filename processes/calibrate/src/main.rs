@@ -1,0 +1,5 @@
+//! `rcmot-calibrate`: thin process wrapper (config, tracing, iceoryx2 node, loop) around the library.
+
+fn main() -> anyhow::Result<()> {
+    anyhow::bail!("rcmot-calibrate: process wrapper not written yet")
+}

@@ -1,0 +1,1 @@
+//! Camera detection: csv, simulated or images through a YOLO ONNX model

@@ -1,0 +1,1 @@
+//! Radar detection on the RA map (CFAR or RadarYOLO) with RAD-crop features

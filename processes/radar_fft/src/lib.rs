@@ -1,0 +1,1 @@
+//! Range-azimuth-Doppler FFT: AdcFrame to RadCube

@@ -1,0 +1,5 @@
+//! `rcmot-radar-fft`: thin process wrapper (config, tracing, iceoryx2 node, loop) around the library.
+
+fn main() -> anyhow::Result<()> {
+    anyhow::bail!("rcmot-radar-fft: process wrapper not written yet")
+}

@@ -1,0 +1,1 @@
+//! Radar, camera and fusion multi-object trackers

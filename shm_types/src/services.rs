@@ -1,0 +1,176 @@
+//! Service names and sizing.
+//!
+//! Every iceoryx2 service of the pipeline is named here and sized explicitly: iceoryx2's defaults
+//! preallocate ~34 samples per publisher, ≈1.1 GiB of `/dev/shm` for one 32 MiB tensor service.
+//! A full service name is `rcmot/<namespace>/<name>`; the namespace isolates concurrent runs and
+//! tests (default [`service_names::DEFAULT_NAMESPACE`]).
+
+/// Service name constants (the part after `rcmot/<namespace>/`).
+pub mod service_names {
+    /// Namespace used when none is given.
+    pub const DEFAULT_NAMESPACE: &str = "default";
+    /// Raw ADC frames (`[CI16]` + `AdcHeader`), pub/sub and event.
+    pub const ADC: &str = "adc";
+    /// RAD cubes (`[C32]` + `RadCubeHeader`), pub/sub and event.
+    pub const RAD: &str = "rad";
+    /// Radar detections (`RadarDetections`), pub/sub and event.
+    pub const RADAR_DETECTIONS: &str = "radar_detections";
+    /// Camera detections (`CameraDetections`), pub/sub and event.
+    pub const CAMERA_DETECTIONS: &str = "camera_detections";
+    /// Calibration (`Calibration`), pub/sub with history and event.
+    pub const CALIBRATION: &str = "calibration";
+    /// Fusion tracks (`Tracks`), the main output.
+    pub const TRACKS_FUSION: &str = "tracks/fusion";
+    /// Radar-only tracks (`Tracks`).
+    pub const TRACKS_RADAR: &str = "tracks/radar";
+    /// Camera-only tracks (`Tracks`).
+    pub const TRACKS_CAMERA: &str = "tracks/camera";
+    /// Telemetry to the supervisor (`[u8]` + `TelemetryHeader`).
+    pub const TELEMETRY: &str = "telemetry";
+
+    /// Every service name, for cleanup and listing.
+    pub const ALL: [&str; 9] = [
+        ADC,
+        RAD,
+        RADAR_DETECTIONS,
+        CAMERA_DETECTIONS,
+        CALIBRATION,
+        TRACKS_FUSION,
+        TRACKS_RADAR,
+        TRACKS_CAMERA,
+        TELEMETRY,
+    ];
+
+    /// The full iceoryx2 service name `rcmot/<namespace>/<name>`.
+    pub fn full(namespace: &str, name: &str) -> String {
+        format!("rcmot/{namespace}/{name}")
+    }
+}
+
+/// Explicit sizing of a pub/sub service (see the module docs for why it matters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceSizing {
+    /// Publishers allowed on the service.
+    pub max_publishers: usize,
+    /// Subscribers allowed on the service.
+    pub max_subscribers: usize,
+    /// Samples a subscriber's queue holds before safe overflow drops the oldest.
+    pub subscriber_max_buffer_size: usize,
+    /// Samples a subscriber may hold at once.
+    pub subscriber_max_borrowed_samples: usize,
+    /// Samples delivered to a late-joining subscriber.
+    pub history_size: usize,
+    /// Samples a publisher may have loaned at once.
+    pub max_loaned_samples: usize,
+    /// Nodes that may open the service.
+    pub max_nodes: usize,
+}
+
+impl ServiceSizing {
+    /// Raw ADC frames (768 KiB each): FFT plus one spare subscriber (recorder, tests).
+    pub const ADC: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 2,
+        subscriber_max_buffer_size: 2,
+        subscriber_max_borrowed_samples: 1,
+        history_size: 0,
+        max_loaned_samples: 1,
+        max_nodes: 4,
+    };
+    /// RAD cubes (32 MiB each): detector plus one spare subscriber; 5 samples ≈ 160 MiB.
+    pub const RAD: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 2,
+        subscriber_max_buffer_size: 1,
+        subscriber_max_borrowed_samples: 1,
+        history_size: 0,
+        max_loaned_samples: 1,
+        max_nodes: 4,
+    };
+    /// Detection lists (~36 KiB): calibrate, track, and spares.
+    pub const DETECTIONS: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 4,
+        subscriber_max_buffer_size: 8,
+        subscriber_max_borrowed_samples: 2,
+        history_size: 0,
+        max_loaned_samples: 2,
+        max_nodes: 8,
+    };
+    /// Calibration: history 1 so late subscribers get the current estimate at once.
+    pub const CALIBRATION: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 4,
+        subscriber_max_buffer_size: 2,
+        subscriber_max_borrowed_samples: 1,
+        history_size: 1,
+        max_loaned_samples: 1,
+        max_nodes: 8,
+    };
+    /// Track lists (~2.6 KiB): supervisor, recorders, user consumers.
+    pub const TRACKS: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 4,
+        subscriber_max_buffer_size: 8,
+        subscriber_max_borrowed_samples: 2,
+        history_size: 0,
+        max_loaned_samples: 2,
+        max_nodes: 8,
+    };
+    /// Telemetry: every process publishes, the supervisor subscribes.
+    pub const TELEMETRY: Self = Self {
+        max_publishers: 16,
+        max_subscribers: 2,
+        subscriber_max_buffer_size: 32,
+        subscriber_max_borrowed_samples: 2,
+        history_size: 0,
+        max_loaned_samples: 1,
+        max_nodes: 20,
+    };
+
+    /// Samples preallocated per publisher:
+    /// `max_subscribers × (buffer + borrowed) + history + loaned`.
+    pub const fn samples_per_publisher(&self) -> usize {
+        self.max_subscribers * (self.subscriber_max_buffer_size + self.subscriber_max_borrowed_samples)
+            + self.history_size
+            + self.max_loaned_samples
+    }
+
+    /// The sizing a pipeline uses for the named service (see [`service_names`]).
+    pub fn for_service(name: &str) -> Self {
+        use service_names as n;
+        match name {
+            n::ADC => Self::ADC,
+            n::RAD => Self::RAD,
+            n::RADAR_DETECTIONS | n::CAMERA_DETECTIONS => Self::DETECTIONS,
+            n::CALIBRATION => Self::CALIBRATION,
+            n::TELEMETRY => Self::TELEMETRY,
+            _ => Self::TRACKS,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_pipeline_fits_the_shm_budget() {
+        let rad = 256 * 256 * 64 * 8;
+        let adc = 192 * 4 * 256 * 4;
+        let total = ServiceSizing::RAD.samples_per_publisher() * rad
+            + ServiceSizing::ADC.samples_per_publisher() * adc;
+        assert_eq!(ServiceSizing::RAD.samples_per_publisher(), 5);
+        assert!(total < 200 * 1024 * 1024, "{total}");
+    }
+
+    #[test]
+    fn names() {
+        assert_eq!(service_names::full("t1", service_names::RAD), "rcmot/t1/rad");
+        assert_eq!(ServiceSizing::for_service("calibration").history_size, 1);
+        let mut all = service_names::ALL.to_vec();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), service_names::ALL.len());
+    }
+}

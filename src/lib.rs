@@ -1,0 +1,1 @@
+//! Root package of the rcmot workspace: owns `tests/` and `benches/`.
