@@ -1,1 +1,18 @@
-//! CLEAR MOT evaluation of tracks against ground truth
+//! CLEAR MOT evaluation of tracks against ground truth, and the optimal assignment solver
+//! ([`lsap`]) shared with the tracker.
+//!
+//! See [`clear_mot`] for the exact definitions (they match py-motmetrics 1.4).
+//!
+//! ```
+//! use rcmot_eval::{evaluate, EvalConfig, Object};
+//! use shm_types::ObjectClass;
+//! let gt = [Object { frame: 0, id: 1, class: ObjectClass::Car, x: 1.0, y: 8.0 }];
+//! let m = evaluate(&gt, &[], &EvalConfig::default()).unwrap();
+//! assert_eq!(m.total.fn_, 1);
+//! assert_eq!(m.total.mota(), 0.0);
+//! ```
+
+pub mod clear_mot;
+pub mod lsap;
+
+pub use clear_mot::{Counts, EvalConfig, EvalError, Metrics, Object, evaluate};
