@@ -1,1 +1,14 @@
-//! Supervisor: launches the process set from a pipeline TOML, restarts, cleans up, collects latency
+//! Supervisor: launches the process set from a pipeline TOML, restarts, cleans up, collects latency.
+//!
+//! - [`config`]: the pipeline TOML (`[run]`, `[[process]]`, `[services.*]`).
+//! - [`child`]: one child process (own process group, pinning, reaping, restart policy).
+//! - [`locate`]: finding `rcmot-*` executables (next to the running exe, then `PATH`).
+//!
+//! ```
+//! let dirs = rcmot_supervisor::locate::default_search_dirs();
+//! assert!(!dirs.is_empty());
+//! ```
+
+pub mod child;
+pub mod config;
+pub mod locate;

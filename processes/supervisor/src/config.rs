@@ -1,0 +1,555 @@
+//! Pipeline TOML: what the supervisor launches and how.
+//!
+//! ```
+//! let text = r#"
+//! [run]
+//! duration_s = 5
+//! [[process]]
+//! name = "fft"
+//! binary = "rcmot-radar-fft"
+//! args = ["--namespace", "{namespace}"]
+//! restart = "on-failure"
+//! "#;
+//! let cfg = rcmot_supervisor::config::PipelineConfig::parse(text, "inline.toml").unwrap();
+//! assert_eq!(cfg.process[0].name, "fft");
+//! assert_eq!(cfg.run.duration_s, 5.0);
+//! ```
+//!
+//! Strings in `args`, `env` values and `[run] output_dir` may contain placeholders that the
+//! supervisor fills in at launch: see [`PLACEHOLDERS`].
+
+use serde::{Deserialize, Serialize};
+use shm_types::{ServiceSizing, service_names};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Placeholders accepted in `args`, `env` values and `output_dir`, with their meaning.
+pub const PLACEHOLDERS: [(&str, &str); 8] = [
+    ("namespace", "the run's iceoryx2 namespace ([run] namespace or --namespace)"),
+    ("sim_epoch_ns", "shared CLOCK_MONOTONIC start time of the simulated scenario"),
+    ("sim_seed", "[run] sim_seed"),
+    ("scenario", "[run] scenario (preset name or scenario TOML path)"),
+    ("radar_cfg", "[run] radar_cfg, resolved against the pipeline file's directory"),
+    ("recording", "[run] recording, resolved against the pipeline file's directory"),
+    ("output_dir", "the run's output directory"),
+    ("config_dir", "directory of the pipeline file"),
+];
+
+/// A pipeline file: `[run]`, `[[process]]`, optional `[services.<name>]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Run-wide settings.
+    #[serde(default)]
+    pub run: RunConfig,
+    /// The processes, started in this order and stopped in reverse order.
+    #[serde(default)]
+    pub process: Vec<ProcessConfig>,
+    /// Service sizing overrides keyed by service name (see `shm_types::service_names`).
+    #[serde(default)]
+    pub services: BTreeMap<String, SizingOverride>,
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// How long to run, seconds; 0 = until Ctrl-C.
+    pub duration_s: f64,
+    /// Where the run report goes (placeholders allowed; `{timestamp}` too).
+    pub output_dir: String,
+    /// iceoryx2 namespace of the run's services (`rcmot/<namespace>/...`).
+    pub namespace: String,
+    /// SCHED_FIFO for every child plus mlockall; falls back to normal scheduling with a warning.
+    pub realtime: bool,
+    /// SCHED_FIFO priority used when `realtime` is on (1..=99).
+    pub realtime_priority: i32,
+    /// Seed of the simulated sources.
+    pub sim_seed: u64,
+    /// Simulated scenario: preset name or scenario TOML path.
+    pub scenario: String,
+    /// Radar profile (.cfg), relative to the pipeline file.
+    pub radar_cfg: String,
+    /// Recording directory for file sources, relative to the pipeline file ("" = none).
+    pub recording: String,
+    /// Delay between the supervisor start and the scenario epoch, so every source is up at t = 0.
+    pub sim_start_delay_ms: u64,
+    /// Time children get to exit after SIGTERM before SIGKILL.
+    pub shutdown_grace_ms: u64,
+    /// Status line refresh period.
+    pub status_period_ms: u64,
+    /// Interval of the latency interval log (`latency.hlog`).
+    pub hlog_interval_ms: u64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            duration_s: 20.0,
+            output_dir: "runs/{timestamp}".into(),
+            namespace: service_names::DEFAULT_NAMESPACE.into(),
+            realtime: false,
+            realtime_priority: 40,
+            sim_seed: 1,
+            scenario: "crossing".into(),
+            radar_cfg: "radar/awr1843_rad256.cfg".into(),
+            recording: String::new(),
+            sim_start_delay_ms: 1500,
+            shutdown_grace_ms: 3000,
+            status_period_ms: 1000,
+            hlog_interval_ms: 1000,
+        }
+    }
+}
+
+/// Restart policy of a process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Never restart.
+    Never,
+    /// Restart when the process exits with a non-zero status or is killed by a signal.
+    #[default]
+    OnFailure,
+}
+
+/// `[[process]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessConfig {
+    /// Unique name, used in status lines, logs and the report.
+    pub name: String,
+    /// Executable: a bare name is looked up next to the running `rcmot`, then in `PATH`; a path
+    /// (containing `/`) is used as is, relative to the current directory.
+    pub binary: String,
+    /// Command line arguments (placeholders allowed).
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Extra environment variables (placeholders allowed in values).
+    #[serde(default)]
+    pub env: BTreeMap<String, String>,
+    /// CPU core to pin the process to (none = any core).
+    #[serde(default)]
+    pub core: Option<usize>,
+    /// Restart policy.
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// Restarts allowed within `restart_window_s` before the supervisor gives up.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// Delay before a restart.
+    #[serde(default = "default_restart_delay_ms")]
+    pub restart_delay_ms: u64,
+    /// Window over which restarts are counted.
+    #[serde(default = "default_restart_window_s")]
+    pub restart_window_s: f64,
+    /// Start this process (false keeps it in the file but skips it).
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+}
+
+fn default_max_restarts() -> u32 {
+    5
+}
+fn default_restart_delay_ms() -> u64 {
+    200
+}
+fn default_restart_window_s() -> f64 {
+    60.0
+}
+fn default_true() -> bool {
+    true
+}
+
+/// `[services.<name>]`: any subset of the sizing fields of [`ServiceSizing`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizingOverride {
+    /// See [`ServiceSizing::max_publishers`].
+    pub max_publishers: Option<usize>,
+    /// See [`ServiceSizing::max_subscribers`].
+    pub max_subscribers: Option<usize>,
+    /// See [`ServiceSizing::subscriber_max_buffer_size`].
+    pub subscriber_max_buffer_size: Option<usize>,
+    /// See [`ServiceSizing::subscriber_max_borrowed_samples`].
+    pub subscriber_max_borrowed_samples: Option<usize>,
+    /// See [`ServiceSizing::history_size`].
+    pub history_size: Option<usize>,
+    /// See [`ServiceSizing::max_loaned_samples`].
+    pub max_loaned_samples: Option<usize>,
+    /// See [`ServiceSizing::max_nodes`].
+    pub max_nodes: Option<usize>,
+}
+
+impl SizingOverride {
+    /// `base` with the fields set here replaced.
+    pub fn apply(&self, base: ServiceSizing) -> ServiceSizing {
+        ServiceSizing {
+            max_publishers: self.max_publishers.unwrap_or(base.max_publishers),
+            max_subscribers: self.max_subscribers.unwrap_or(base.max_subscribers),
+            subscriber_max_buffer_size: self
+                .subscriber_max_buffer_size
+                .unwrap_or(base.subscriber_max_buffer_size),
+            subscriber_max_borrowed_samples: self
+                .subscriber_max_borrowed_samples
+                .unwrap_or(base.subscriber_max_borrowed_samples),
+            history_size: self.history_size.unwrap_or(base.history_size),
+            max_loaned_samples: self.max_loaned_samples.unwrap_or(base.max_loaned_samples),
+            max_nodes: self.max_nodes.unwrap_or(base.max_nodes),
+        }
+    }
+
+    /// `name=value` pairs of the fields that are set, for the `RCMOT_SERVICE_SIZING` variable.
+    fn pairs(&self) -> Vec<(&'static str, usize)> {
+        [
+            ("max_publishers", self.max_publishers),
+            ("max_subscribers", self.max_subscribers),
+            ("subscriber_max_buffer_size", self.subscriber_max_buffer_size),
+            (
+                "subscriber_max_borrowed_samples",
+                self.subscriber_max_borrowed_samples,
+            ),
+            ("history_size", self.history_size),
+            ("max_loaned_samples", self.max_loaned_samples),
+            ("max_nodes", self.max_nodes),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| v.map(|v| (k, v)))
+        .collect()
+    }
+}
+
+/// Error of [`PipelineConfig::load`] / [`PipelineConfig::parse`].
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read pipeline file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// TOML syntax error, unknown key or wrong type.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// 1-based line of the offending key/value.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong (names the key for unknown or mistyped keys).
+        message: String,
+    },
+    /// Well-formed TOML with a value that makes no sense.
+    #[error("{path}: {field}: {message}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// Dotted key path, e.g. `process[2].restart_window_s`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl PipelineConfig {
+    /// Reads, parses and validates a pipeline file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates pipeline TOML; `origin` names the file in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map(|s| line_col(text, s.start))
+                .unwrap_or((0, 0));
+            ConfigError::Parse {
+                path: origin.to_string(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// Semantic checks (names, ranges, placeholders, service names).
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |field: String, message: String| ConfigError::Invalid {
+            path: origin.to_string(),
+            field,
+            message,
+        };
+        let r = &self.run;
+        if !(r.duration_s.is_finite() && r.duration_s >= 0.0) {
+            return Err(bad(
+                "run.duration_s".into(),
+                format!("must be ≥ 0 (0 = until Ctrl-C), got {}", r.duration_s),
+            ));
+        }
+        if r.namespace.is_empty()
+            || !r
+                .namespace
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(bad(
+                "run.namespace".into(),
+                format!("must be non-empty [A-Za-z0-9_-], got {:?}", r.namespace),
+            ));
+        }
+        if r.realtime && !(1..=99).contains(&r.realtime_priority) {
+            return Err(bad(
+                "run.realtime_priority".into(),
+                format!("must be 1..=99, got {}", r.realtime_priority),
+            ));
+        }
+        for (key, v) in [
+            ("run.shutdown_grace_ms", r.shutdown_grace_ms),
+            ("run.status_period_ms", r.status_period_ms),
+            ("run.hlog_interval_ms", r.hlog_interval_ms),
+        ] {
+            if v == 0 {
+                return Err(bad(key.into(), "must be > 0".into()));
+            }
+        }
+        check_placeholders(&r.output_dir, true).map_err(|m| bad("run.output_dir".into(), m))?;
+        if self.process.is_empty() {
+            return Err(bad(
+                "process".into(),
+                "no [[process]] entries: nothing to run".into(),
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, p) in self.process.iter().enumerate() {
+            let at = |k: &str| format!("process[{i}].{k}");
+            if p.name.is_empty()
+                || !p
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(bad(
+                    at("name"),
+                    format!("must be non-empty [A-Za-z0-9_-], got {:?}", p.name),
+                ));
+            }
+            if !seen.insert(p.name.as_str()) {
+                return Err(bad(
+                    at("name"),
+                    format!("duplicate process name {:?}", p.name),
+                ));
+            }
+            if p.binary.trim().is_empty() {
+                return Err(bad(at("binary"), "must not be empty".into()));
+            }
+            for (j, a) in p.args.iter().enumerate() {
+                check_placeholders(a, false).map_err(|m| bad(format!("process[{i}].args[{j}]"), m))?;
+            }
+            for (k, v) in &p.env {
+                if k.is_empty() || k.contains('=') {
+                    return Err(bad(at("env"), format!("invalid variable name {k:?}")));
+                }
+                check_placeholders(v, false).map_err(|m| bad(format!("process[{i}].env.{k}"), m))?;
+            }
+            if p.restart == RestartPolicy::OnFailure
+                && !(p.restart_window_s.is_finite() && p.restart_window_s > 0.0)
+            {
+                return Err(bad(
+                    at("restart_window_s"),
+                    format!("must be > 0, got {}", p.restart_window_s),
+                ));
+            }
+        }
+        for (name, o) in &self.services {
+            if !service_names::ALL.contains(&name.as_str()) {
+                return Err(bad(
+                    format!("services.{name}"),
+                    format!(
+                        "unknown service {name:?}; known: {}",
+                        service_names::ALL.join(", ")
+                    ),
+                ));
+            }
+            let s = o.apply(ServiceSizing::for_service(name));
+            for (k, v) in [
+                ("max_publishers", s.max_publishers),
+                ("max_subscribers", s.max_subscribers),
+                ("subscriber_max_buffer_size", s.subscriber_max_buffer_size),
+                ("max_nodes", s.max_nodes),
+            ] {
+                if v == 0 {
+                    return Err(bad(format!("services.{name}.{k}"), "must be ≥ 1".into()));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The sizing of service `name` with this pipeline's overrides.
+    pub fn sizing(&self, name: &str) -> ServiceSizing {
+        let base = ServiceSizing::for_service(name);
+        self.services.get(name).map_or(base, |o| o.apply(base))
+    }
+
+    /// Value of the `RCMOT_SERVICE_SIZING` variable given to every child
+    /// (`rad:subscriber_max_buffer_size=1,max_loaned_samples=1;adc:...`), empty when no overrides.
+    pub fn sizing_env(&self) -> String {
+        self.services
+            .iter()
+            .filter_map(|(name, o)| {
+                let pairs = o.pairs();
+                (!pairs.is_empty()).then(|| {
+                    let kv: Vec<String> = pairs.iter().map(|(k, v)| format!("{k}={v}")).collect();
+                    format!("{name}:{}", kv.join(","))
+                })
+            })
+            .collect::<Vec<_>>()
+            .join(";")
+    }
+
+    /// The enabled processes.
+    pub fn enabled(&self) -> impl Iterator<Item = &ProcessConfig> {
+        self.process.iter().filter(|p| p.enabled)
+    }
+}
+
+/// 1-based (line, column) of byte offset `pos` in `text`.
+pub fn line_col(text: &str, pos: usize) -> (usize, usize) {
+    let pos = pos.min(text.len());
+    let before = text.get(..pos).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rfind('\n').map_or(before.len(), |n| before.len() - n - 1) + 1;
+    (line, column)
+}
+
+/// Checks that every `{name}` in `s` is a known placeholder (`{timestamp}` only if `allow_ts`).
+fn check_placeholders(s: &str, allow_ts: bool) -> Result<(), String> {
+    let mut rest = s;
+    while let Some(open) = rest.find('{') {
+        let after = rest.get(open + 1..).unwrap_or("");
+        let Some(close) = after.find('}') else {
+            return Err(format!("unclosed '{{' in {s:?}"));
+        };
+        let name = after.get(..close).unwrap_or("");
+        let known = PLACEHOLDERS.iter().any(|(n, _)| *n == name) || (allow_ts && name == "timestamp");
+        if !known {
+            let list: Vec<&str> = PLACEHOLDERS.iter().map(|(n, _)| *n).collect();
+            return Err(format!(
+                "unknown placeholder {{{name}}} in {s:?}; known: {}{}",
+                list.join(", "),
+                if allow_ts { ", timestamp" } else { "" }
+            ));
+        }
+        rest = after.get(close + 1..).unwrap_or("");
+    }
+    Ok(())
+}
+
+/// Replaces every `{name}` in `s` whose name is a key of `values`.
+pub fn substitute(s: &str, values: &BTreeMap<&str, String>) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut rest = s;
+    while let Some(open) = rest.find('{') {
+        out.push_str(rest.get(..open).unwrap_or(""));
+        let after = rest.get(open + 1..).unwrap_or("");
+        match after.find('}') {
+            Some(close) => {
+                let name = after.get(..close).unwrap_or("");
+                match values.get(name) {
+                    Some(v) => out.push_str(v),
+                    None => {
+                        out.push('{');
+                        out.push_str(name);
+                        out.push('}');
+                    }
+                }
+                rest = after.get(close + 1..).unwrap_or("");
+            }
+            None => {
+                out.push_str(rest.get(open..).unwrap_or(""));
+                rest = "";
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "[[process]]\nname = \"a\"\nbinary = \"true\"\n";
+
+    #[test]
+    fn minimal_file_gets_defaults() {
+        let c = PipelineConfig::parse(MIN, "t.toml").unwrap();
+        assert_eq!(c.run, RunConfig::default());
+        assert_eq!(c.process[0].restart, RestartPolicy::OnFailure);
+        assert_eq!(c.process[0].max_restarts, 5);
+        assert!(c.process[0].enabled);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_line() {
+        let text = format!("[run]\nduration_s = 3\ndurations = 4\n{MIN}");
+        let e = PipelineConfig::parse(&text, "bad.toml").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("durations"), "{msg}");
+        assert!(msg.starts_with("bad.toml:3:"), "{msg}");
+        let text = format!("{MIN}restart = \"sometimes\"\n");
+        let msg = PipelineConfig::parse(&text, "bad.toml").unwrap_err().to_string();
+        assert!(msg.contains("sometimes") && msg.starts_with("bad.toml:4:"), "{msg}");
+        let text = format!("{MIN}cores = 1\n");
+        let msg = PipelineConfig::parse(&text, "bad.toml").unwrap_err().to_string();
+        assert!(msg.contains("cores"), "{msg}");
+    }
+
+    #[test]
+    fn semantic_errors_name_the_field() {
+        let dup = format!("{MIN}{MIN}");
+        let msg = PipelineConfig::parse(&dup, "d.toml").unwrap_err().to_string();
+        assert!(msg.contains("process[1].name") && msg.contains("duplicate"), "{msg}");
+        let neg = format!("[run]\nduration_s = -1\n{MIN}");
+        let msg = PipelineConfig::parse(&neg, "n.toml").unwrap_err().to_string();
+        assert!(msg.contains("run.duration_s"), "{msg}");
+        let ph = format!("{MIN}args = [\"--x\", \"{{nope}}\"]\n");
+        let msg = PipelineConfig::parse(&ph, "p.toml").unwrap_err().to_string();
+        assert!(msg.contains("process[0].args[1]") && msg.contains("nope"), "{msg}");
+        let svc = format!("{MIN}[services.radd]\nhistory_size = 1\n");
+        let msg = PipelineConfig::parse(&svc, "s.toml").unwrap_err().to_string();
+        assert!(msg.contains("services.radd"), "{msg}");
+        let msg = PipelineConfig::parse("[run]\n", "e.toml").unwrap_err().to_string();
+        assert!(msg.contains("no [[process]]"), "{msg}");
+    }
+
+    #[test]
+    fn sizing_overrides_apply_and_export() {
+        let text = format!("{MIN}[services.rad]\nsubscriber_max_buffer_size = 2\n");
+        let c = PipelineConfig::parse(&text, "s.toml").unwrap();
+        assert_eq!(c.sizing("rad").subscriber_max_buffer_size, 2);
+        assert_eq!(c.sizing("rad").max_loaned_samples, ServiceSizing::RAD.max_loaned_samples);
+        assert_eq!(c.sizing("adc"), ServiceSizing::ADC);
+        assert_eq!(c.sizing_env(), "rad:subscriber_max_buffer_size=2");
+    }
+
+    #[test]
+    fn placeholders_substitute() {
+        let mut v = BTreeMap::new();
+        v.insert("namespace", "t1".to_string());
+        assert_eq!(substitute("a/{namespace}/b{x}", &v), "a/t1/b{x}");
+        assert_eq!(substitute("{namespace", &v), "{namespace");
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+        assert_eq!(line_col("ab", 0), (1, 1));
+    }
+}
