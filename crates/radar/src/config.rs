@@ -29,7 +29,9 @@ pub enum RadarConfigError {
         source: std::io::Error,
     },
     /// A field of a command is not a number of the expected kind.
-    #[error("{origin}:{line}: `{command}` field {index} ({field}): cannot parse {value:?} as {expected}")]
+    #[error(
+        "{origin}:{line}: `{command}` field {index} ({field}): cannot parse {value:?} as {expected}"
+    )]
     BadField {
         /// File name or other origin label.
         origin: String,
@@ -471,18 +473,24 @@ impl RadarConfig {
         }
         let mut tx_order = Vec::new();
         for idx in f_start..=f_end {
-            let entry = chirps.iter().find(|c| c.1 <= idx && idx <= c.2).ok_or_else(|| {
-                ctx.invalid(
-                    f_line,
-                    "frameCfg.chirpStartIdx/chirpEndIdx",
-                    format!("chirp index {idx} has no chirpCfg"),
-                )
-            })?;
+            let entry = chirps
+                .iter()
+                .find(|c| c.1 <= idx && idx <= c.2)
+                .ok_or_else(|| {
+                    ctx.invalid(
+                        f_line,
+                        "frameCfg.chirpStartIdx/chirpEndIdx",
+                        format!("chirp index {idx} has no chirpCfg"),
+                    )
+                })?;
             if entry.3 != profile.id {
                 return Err(ctx.invalid(
                     entry.0,
                     "chirpCfg.profileId",
-                    format!("refers to profile {} but only {} is defined", entry.3, profile.id),
+                    format!(
+                        "refers to profile {} but only {} is defined",
+                        entry.3, profile.id
+                    ),
                 ));
             }
             let txs = bits(entry.4);
@@ -670,11 +678,19 @@ mod tests {
         assert_eq!(c.frame_period_ns(), 33_333_000);
         // Azimuth array: TX0·RX0..3 (slot 0) then TX2·RX0..3 (slot 1), λ/2 spacing.
         assert_eq!(c.num_azimuth_antennas(), 8);
-        let order: Vec<(usize, usize)> =
-            c.virtual_azimuth.iter().map(|v| (v.tx, v.rx)).collect();
+        let order: Vec<(usize, usize)> = c.virtual_azimuth.iter().map(|v| (v.tx, v.rx)).collect();
         assert_eq!(
             order,
-            vec![(0, 0), (0, 1), (0, 2), (0, 3), (2, 0), (2, 1), (2, 2), (2, 3)]
+            vec![
+                (0, 0),
+                (0, 1),
+                (0, 2),
+                (0, 3),
+                (2, 0),
+                (2, 1),
+                (2, 2),
+                (2, 3)
+            ]
         );
         assert_eq!(c.virtual_azimuth[4].tx_slot, 1);
         assert_eq!(c.adc_index(1, 2, 3), (4 + 2) * 256 + 3);
@@ -690,7 +706,10 @@ mod tests {
 
     #[test]
     fn bad_number_names_line_and_field() {
-        let text = replace_line("profileCfg", "profileCfg 0 77 7 6 35 0 0 abc 1 256 10000 0 0 30");
+        let text = replace_line(
+            "profileCfg",
+            "profileCfg 0 77 7 6 35 0 0 abc 1 256 10000 0 0 30",
+        );
         let e = RadarConfig::parse(&text, "x.cfg").unwrap_err().to_string();
         assert!(e.contains("x.cfg:11"), "{e}");
         assert!(e.contains("freqSlopeConst"), "{e}");
@@ -701,7 +720,10 @@ mod tests {
     fn too_few_fields() {
         let text = replace_line("frameCfg", "frameCfg 0 2");
         let e = RadarConfig::parse(&text, "x.cfg").unwrap_err();
-        assert!(matches!(e, RadarConfigError::TooFewFields { line: 15, .. }), "{e}");
+        assert!(
+            matches!(e, RadarConfigError::TooFewFields { line: 15, .. }),
+            "{e}"
+        );
     }
 
     #[test]
@@ -723,7 +745,11 @@ mod tests {
     #[test]
     fn inconsistent_values_rejected() {
         let cases = [
-            ("profileCfg", "profileCfg 0 77 7 6 20 0 0 30 1 256 10000 0 0 30", "rampEndTime"),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 20 0 0 30 1 256 10000 0 0 30",
+                "rampEndTime",
+            ),
             ("frameCfg", "frameCfg 0 2 64 0 5 1 0", "framePeriodicity"),
             ("frameCfg", "frameCfg 0 3 64 0 33.333 1 0", "chirp index 3"),
             ("chirpCfg 1 1", "chirpCfg 1 1 0 0 0 0 0 5", "exactly one TX"),
@@ -746,7 +772,9 @@ mod tests {
 
     #[test]
     fn missing_file_names_path() {
-        let e = RadarConfig::from_file("/nonexistent/r.cfg").unwrap_err().to_string();
+        let e = RadarConfig::from_file("/nonexistent/r.cfg")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("/nonexistent/r.cfg"), "{e}");
     }
 
