@@ -1,0 +1,891 @@
+//! The online calibrator: time alignment → CFD matching → sliding window of pairs → block sampling
+//! → Up/Down RANSAC fits → [`Calibration`], with decalibration detection.
+
+use crate::cfd::{
+    BuiltinCfd, BuiltinCfdConfig, CommonFeatureDiscriminator, FrameView, Match, ScoreMatrix,
+    match_unique,
+};
+use crate::homography::{HomographyError, Ransac, RansacConfig, median_in_place};
+use crate::sampling::{BlockSampler, Part, SamplingConfig, part_of};
+use shm_types::{CalibMode, Calibration, CameraDetections, RadarDetections};
+use tracing::{debug, info, trace};
+
+/// Target plane of the fit (config form of [`CalibMode`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetPlane {
+    /// Image → radar ground (x, y) m.
+    #[default]
+    Cartesian,
+    /// Image → (range m, azimuth rad).
+    Polar,
+}
+
+impl TargetPlane {
+    /// The shared-memory mode.
+    pub fn mode(self) -> CalibMode {
+        match self {
+            Self::Cartesian => CalibMode::Cartesian,
+            Self::Polar => CalibMode::Polar,
+        }
+    }
+}
+
+/// Settings of the online calibration (TOML/JSON; every field optional).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibConfig {
+    /// Target plane.
+    pub mode: TargetPlane,
+    /// CFD score threshold for a pair to be used (paper: 0.8).
+    pub cfd_threshold: f32,
+    /// Built-in CFD settings.
+    pub builtin_cfd: BuiltinCfdConfig,
+    /// A camera frame is paired with the nearest radar frame within this tolerance (ms).
+    pub align_tolerance_ms: f64,
+    /// Sliding window of pairs (s; paper: 5 minutes).
+    pub window_s: f64,
+    /// Capacity of the pair window (oldest pairs are overwritten beyond it).
+    pub max_window_pairs: usize,
+    /// Minimum number of block-sampled pairs for a homography (per part with Up/Down).
+    pub min_pairs: usize,
+    /// Minimum spread of the sampled image points: standard deviation of u and of v as a fraction
+    /// of the image width / height.
+    pub min_spread_fraction: f32,
+    /// Re-estimate at most this often (s of sensor time) while new pairs arrive.
+    pub estimate_period_s: f64,
+    /// Block sampling and Up/Down split.
+    pub sampling: SamplingConfig,
+    /// RANSAC (threshold in image pixels: the fit is radar plane → image).
+    pub ransac: RansacConfig,
+    /// Decalibration: median RadToCam error (px) of the most recent fresh pairs above which the
+    /// calibration is suspect.
+    pub decal_error_px: f32,
+    /// Decalibration: number of most recent fresh pairs in that median.
+    pub decal_pairs: usize,
+    /// Decalibration: the error must stay above the threshold this long (s) to trigger a
+    /// re-estimate from fresh pairs only.
+    pub decal_hold_s: f64,
+    /// Image width override (px); 0 = from the camera detections.
+    pub image_width_px: u32,
+    /// Image height override (px); 0 = from the camera detections.
+    pub image_height_px: u32,
+}
+
+impl Default for CalibConfig {
+    fn default() -> Self {
+        Self {
+            mode: TargetPlane::Cartesian,
+            cfd_threshold: 0.8,
+            builtin_cfd: BuiltinCfdConfig::default(),
+            align_tolerance_ms: 20.0,
+            window_s: 300.0,
+            max_window_pairs: 40_000,
+            min_pairs: 16,
+            min_spread_fraction: 0.05,
+            estimate_period_s: 2.0,
+            sampling: SamplingConfig::default(),
+            ransac: RansacConfig::default(),
+            decal_error_px: 20.0,
+            decal_pairs: 30,
+            decal_hold_s: 2.0,
+            image_width_px: 0,
+            image_height_px: 0,
+        }
+    }
+}
+
+/// Why a configuration is invalid.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// TOML syntax or shape error (the message names line and column).
+    #[error("calibration config: {0}")]
+    Parse(String),
+    /// A field is out of range.
+    #[error("calibration config: field `{field}`: {reason}")]
+    Field {
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl CalibConfig {
+    /// Parses TOML text and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let f = |field, reason: &str| {
+            Err(ConfigError::Field {
+                field,
+                reason: reason.to_string(),
+            })
+        };
+        if !(0.0..=1.0).contains(&self.cfd_threshold) {
+            return f("cfd_threshold", "must be in [0, 1]");
+        }
+        if !(self.align_tolerance_ms > 0.0) {
+            return f("align_tolerance_ms", "must be > 0");
+        }
+        if !(self.window_s > 0.0) {
+            return f("window_s", "must be > 0");
+        }
+        if self.max_window_pairs < 16 {
+            return f("max_window_pairs", "must be ≥ 16");
+        }
+        if self.min_pairs < 4 {
+            return f("min_pairs", "must be ≥ 4 (a homography needs 4 pairs)");
+        }
+        if self.sampling.block_px == 0 || self.sampling.stride == 0 {
+            return f("sampling", "block_px and stride must be ≥ 1");
+        }
+        if !(self.sampling.split_ratio > 0.0 && self.sampling.split_ratio < 1.0) {
+            return f("sampling.split_ratio", "must be in (0, 1)");
+        }
+        if !(self.ransac.threshold > 0.0) {
+            return f("ransac.threshold", "must be > 0");
+        }
+        if !(self.ransac.confidence > 0.0 && self.ransac.confidence < 1.0) {
+            return f("ransac.confidence", "must be in (0, 1)");
+        }
+        if self.decal_pairs == 0 || self.decal_pairs > 512 {
+            return f("decal_pairs", "must be in 1..=512");
+        }
+        Ok(())
+    }
+}
+
+/// One radar–camera point pair in the window.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairSample {
+    /// Camera capture time (monotonic ns).
+    pub t_ns: u64,
+    /// Image ground point u (px).
+    pub u: f32,
+    /// Image ground point v (px).
+    pub v: f32,
+    /// Radar x (m).
+    pub x_m: f32,
+    /// Radar y (m).
+    pub y_m: f32,
+    /// Radar range (m).
+    pub range_m: f32,
+    /// Radar azimuth (rad).
+    pub azimuth_rad: f32,
+    /// CFD score.
+    pub score: f32,
+}
+
+impl PairSample {
+    /// The target-plane point for `mode`.
+    pub fn target(&self, mode: CalibMode) -> [f64; 2] {
+        match mode {
+            CalibMode::Cartesian => [self.x_m as f64, self.y_m as f64],
+            CalibMode::Polar => [self.range_m as f64, self.azimuth_rad as f64],
+        }
+    }
+}
+
+/// Counters of the online calibrator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OnlineStats {
+    /// Radar frames received.
+    pub radar_frames: u64,
+    /// Camera frames received.
+    pub camera_frames: u64,
+    /// Camera frames paired with a radar frame and scored.
+    pub aligned_frames: u64,
+    /// Camera frames dropped for lack of a radar frame within the tolerance.
+    pub unaligned_frames: u64,
+    /// Camera frames skipped because the image size is unknown.
+    pub no_image_size: u64,
+    /// Pairs accepted by the CFD.
+    pub pairs: u64,
+    /// Estimates published.
+    pub estimates: u64,
+    /// Estimation attempts that failed (too few inliers, degenerate).
+    pub failed_estimates: u64,
+    /// Decalibrations detected.
+    pub decalibrations: u64,
+}
+
+const RADAR_RING: usize = 8;
+const CAMERA_RING: usize = 8;
+
+/// Fixed-capacity ring of pairs.
+#[derive(Debug)]
+struct PairRing {
+    buf: Vec<PairSample>,
+    head: usize,
+    len: usize,
+}
+
+impl PairRing {
+    fn new(cap: usize) -> Self {
+        Self {
+            buf: vec![PairSample::default(); cap.max(1)],
+            head: 0,
+            len: 0,
+        }
+    }
+    fn push(&mut self, p: PairSample) {
+        let cap = self.buf.len();
+        if let Some(slot) = self.buf.get_mut(self.head) {
+            *slot = p;
+        }
+        self.head = (self.head + 1) % cap;
+        self.len = (self.len + 1).min(cap);
+    }
+    fn iter(&self) -> impl Iterator<Item = &PairSample> {
+        let cap = self.buf.len();
+        let start = (self.head + cap - self.len) % cap;
+        (0..self.len).filter_map(move |k| self.buf.get((start + k) % cap))
+    }
+}
+
+/// The online calibrator: feed radar and camera detection lists, get new [`Calibration`]s.
+///
+/// ```
+/// use rcmot_calibrate::{CalibConfig, OnlineCalibrator};
+/// use shm_types::{CameraDetections, RadarDetections};
+/// let mut cal = OnlineCalibrator::new(CalibConfig::default()).unwrap();
+/// let radar = Box::new(RadarDetections::EMPTY);
+/// let camera = Box::new(CameraDetections::EMPTY);
+/// assert!(cal.on_radar(&radar).is_none());
+/// assert!(cal.on_camera(&camera).is_none());
+/// assert!(cal.current().is_none());
+/// ```
+pub struct OnlineCalibrator {
+    cfg: CalibConfig,
+    cfd: Box<dyn CommonFeatureDiscriminator + Send>,
+    radar: Box<[RadarDetections]>,
+    radar_head: usize,
+    radar_len: usize,
+    camera: Box<[CameraDetections]>,
+    camera_head: usize,
+    camera_len: usize,
+    scores: ScoreMatrix,
+    matches: Vec<Match>,
+    window: PairRing,
+    /// Pairs before this time are not used (set by a decalibration).
+    window_start_ns: u64,
+    reestimated: bool,
+    new_pairs: usize,
+    last_estimate_t_ns: Option<u64>,
+    last_attempt_t_ns: Option<u64>,
+    current: Option<Calibration>,
+    /// Inverses (target → image) of the current matrices.
+    current_inv: Option<([f64; 9], [f64; 9])>,
+    fresh_err: Vec<(u64, f32)>,
+    fresh_head: usize,
+    fresh_len: usize,
+    suspect_since_ns: Option<u64>,
+    suspect_cut_ns: u64,
+    latest_t_ns: u64,
+    last_camera_frame: shm_types::FrameHeader,
+    // Estimation buffers.
+    ransac: Ransac,
+    sampler: BlockSampler,
+    sel: Vec<PairSample>,
+    idx: Vec<usize>,
+    src: Vec<[f64; 2]>,
+    dst: Vec<[f64; 2]>,
+    errs: Vec<f64>,
+    stats: OnlineStats,
+}
+
+impl std::fmt::Debug for OnlineCalibrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnlineCalibrator")
+            .field("cfd", &self.cfd.name())
+            .field("stats", &self.stats)
+            .field("current", &self.current.map(|c| c.epoch))
+            .finish_non_exhaustive()
+    }
+}
+
+/// Result of one fit of the window (for reports).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitReport {
+    /// The calibration.
+    pub calibration: Calibration,
+    /// Block-sampled pairs used (upper, lower; lower = 0 without split).
+    pub sampled: (usize, usize),
+}
+
+/// Why a fit of the window failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    /// Not enough block-sampled pairs.
+    #[error("only {have} block-sampled pairs, need {need}")]
+    TooFewPairs {
+        /// Sampled pairs available.
+        have: usize,
+        /// Required.
+        need: usize,
+    },
+    /// The sampled image points are too concentrated.
+    #[error("pairs are not spread over the image (std u {std_u:.1} px, std v {std_v:.1} px)")]
+    NotSpread {
+        /// Standard deviation of u.
+        std_u: f32,
+        /// Standard deviation of v.
+        std_v: f32,
+    },
+    /// The image size is unknown.
+    #[error("image size unknown")]
+    NoImageSize,
+    /// The homography estimation failed.
+    #[error("{part} homography: {source}")]
+    Homography {
+        /// `upper`, `lower` or `single`.
+        part: &'static str,
+        /// The cause.
+        source: HomographyError,
+    },
+}
+
+impl OnlineCalibrator {
+    /// A calibrator with the built-in CFD.
+    pub fn new(cfg: CalibConfig) -> Result<Self, ConfigError> {
+        let cfd = Box::new(BuiltinCfd::new(cfg.builtin_cfd));
+        Self::with_cfd(cfg, cfd)
+    }
+
+    /// A calibrator with a custom discriminator (e.g. the ONNX head).
+    pub fn with_cfd(
+        cfg: CalibConfig,
+        cfd: Box<dyn CommonFeatureDiscriminator + Send>,
+    ) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let n_window = cfg.max_window_pairs;
+        Ok(Self {
+            ransac: Ransac::new(cfg.ransac),
+            sampler: BlockSampler::new(cfg.sampling, 0, 0),
+            cfd,
+            radar: vec![RadarDetections::EMPTY; RADAR_RING].into_boxed_slice(),
+            radar_head: 0,
+            radar_len: 0,
+            camera: vec![CameraDetections::EMPTY; CAMERA_RING].into_boxed_slice(),
+            camera_head: 0,
+            camera_len: 0,
+            scores: ScoreMatrix::new(),
+            matches: Vec::with_capacity(shm_types::MAX_CAMERA_DETECTIONS),
+            window: PairRing::new(n_window),
+            window_start_ns: 0,
+            reestimated: false,
+            new_pairs: 0,
+            last_estimate_t_ns: None,
+            last_attempt_t_ns: None,
+            current: None,
+            current_inv: None,
+            fresh_err: vec![(0, 0.0); cfg.decal_pairs],
+            fresh_head: 0,
+            fresh_len: 0,
+            suspect_since_ns: None,
+            suspect_cut_ns: 0,
+            latest_t_ns: 0,
+            last_camera_frame: shm_types::FrameHeader::default(),
+            sel: Vec::with_capacity(n_window),
+            idx: Vec::with_capacity(n_window),
+            src: Vec::with_capacity(n_window),
+            dst: Vec::with_capacity(n_window),
+            errs: Vec::with_capacity(n_window),
+            stats: OnlineStats::default(),
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CalibConfig {
+        &self.cfg
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> OnlineStats {
+        self.stats
+    }
+
+    /// The current calibration (latest estimate, or the one given to [`Self::set_initial`]).
+    pub fn current(&self) -> Option<&Calibration> {
+        self.current.as_ref()
+    }
+
+    /// The pairs currently in the window (oldest first), e.g. for `rcmot calibrate` reports.
+    pub fn window_pairs(&self) -> impl Iterator<Item = &PairSample> {
+        self.window.iter()
+    }
+
+    /// Starts from a persisted calibration (e.g. [`crate::persist::load`]): it becomes
+    /// [`Self::current`] at once, later epochs continue from its epoch, and decalibration is
+    /// checked against it.
+    pub fn set_initial(&mut self, c: Calibration) {
+        self.set_current(c);
+    }
+
+    fn set_current(&mut self, c: Calibration) {
+        let inv = |m: &[f64; 9]| {
+            crate::homography::Homography::from_array(*m)
+                .inverse()
+                .map(|h| h.to_array())
+        };
+        self.current_inv = match (inv(&c.upper), inv(&c.lower)) {
+            (Some(u), Some(l)) => Some((u, l)),
+            (Some(u), None) => Some((u, u)),
+            _ => None,
+        };
+        self.current = Some(c);
+    }
+
+    /// Feeds one radar detection list. May return a new estimate when a camera frame that waited
+    /// for this radar frame completes one.
+    pub fn on_radar(&mut self, d: &RadarDetections) -> Option<Calibration> {
+        self.stats.radar_frames += 1;
+        if let Some(slot) = self.radar.get_mut(self.radar_head) {
+            *slot = *d;
+        }
+        self.radar_head = (self.radar_head + 1) % RADAR_RING;
+        self.radar_len = (self.radar_len + 1).min(RADAR_RING);
+        self.drain(false)
+    }
+
+    /// Feeds one camera detection list. Returns a new estimate when one was made.
+    pub fn on_camera(&mut self, d: &CameraDetections) -> Option<Calibration> {
+        self.stats.camera_frames += 1;
+        if self.camera_len == CAMERA_RING {
+            // Oldest pending frame never found a radar frame.
+            self.stats.unaligned_frames += 1;
+            self.camera_len -= 1;
+        }
+        let slot = (self.camera_head + self.camera_len) % CAMERA_RING;
+        if let Some(s) = self.camera.get_mut(slot) {
+            *s = *d;
+        }
+        self.camera_len += 1;
+        self.drain(false)
+    }
+
+    /// Processes every pending camera frame whose radar partner can no longer improve, or all of
+    /// them when `flush` (end of a recording).
+    pub fn flush(&mut self) -> Option<Calibration> {
+        self.drain(true)
+    }
+
+    fn latest_radar_t(&self) -> Option<u64> {
+        (0..self.radar_len)
+            .filter_map(|k| {
+                self.radar
+                    .get((self.radar_head + RADAR_RING - 1 - k) % RADAR_RING)
+            })
+            .map(|r| r.frame.t_capture_ns)
+            .max()
+    }
+
+    fn nearest_radar(&self, t: u64) -> Option<(usize, u64)> {
+        let mut best: Option<(usize, u64)> = None;
+        for k in 0..self.radar_len {
+            let i = (self.radar_head + RADAR_RING - 1 - k) % RADAR_RING;
+            if let Some(r) = self.radar.get(i) {
+                let dt = r.frame.t_capture_ns.abs_diff(t);
+                if best.is_none_or(|b| dt < b.1) {
+                    best = Some((i, dt));
+                }
+            }
+        }
+        best
+    }
+
+    fn drain(&mut self, flush: bool) -> Option<Calibration> {
+        let tol = (self.cfg.align_tolerance_ms * 1e6) as u64;
+        let mut result = None;
+        while self.camera_len > 0 {
+            let ci = self.camera_head;
+            let t_cam = self.camera.get(ci).map_or(0, |c| c.frame.t_capture_ns);
+            let latest = self.latest_radar_t();
+            // Wait while a later radar frame could still be nearer.
+            let settled = flush || latest.is_some_and(|l| l >= t_cam);
+            if !settled {
+                break;
+            }
+            self.camera_head = (self.camera_head + 1) % CAMERA_RING;
+            self.camera_len -= 1;
+            match self.nearest_radar(t_cam) {
+                Some((ri, dt)) if dt <= tol => {
+                    if let Some(c) = self.process_frame(ci, ri) {
+                        result = Some(c);
+                    }
+                }
+                _ => {
+                    self.stats.unaligned_frames += 1;
+                    trace!(t_cam, "camera frame without a radar frame within tolerance");
+                }
+            }
+        }
+        result
+    }
+
+    fn image_size(&self, cam: &CameraDetections) -> (u32, u32) {
+        let w = if self.cfg.image_width_px > 0 {
+            self.cfg.image_width_px
+        } else {
+            cam.image_width
+        };
+        let h = if self.cfg.image_height_px > 0 {
+            self.cfg.image_height_px
+        } else {
+            cam.image_height
+        };
+        (w, h)
+    }
+
+    fn process_frame(&mut self, ci: usize, ri: usize) -> Option<Calibration> {
+        let (Some(cam), Some(rad)) = (self.camera.get(ci), self.radar.get(ri)) else {
+            return None;
+        };
+        let (w, h) = self.image_size(cam);
+        if w == 0 || h == 0 {
+            self.stats.no_image_size += 1;
+            return None;
+        }
+        self.stats.aligned_frames += 1;
+        let view = FrameView {
+            t_radar_ns: rad.frame.t_capture_ns,
+            t_camera_ns: cam.frame.t_capture_ns,
+            radar: rad.as_slice(),
+            camera: cam.as_slice(),
+            image_width: w,
+            image_height: h,
+        };
+        self.cfd.score_frame(&view, &mut self.scores);
+        match_unique(&self.scores, self.cfg.cfd_threshold, &mut self.matches);
+        let t = cam.frame.t_capture_ns;
+        self.latest_t_ns = self.latest_t_ns.max(t);
+        self.last_camera_frame = cam.frame;
+        let mut new = [PairSample::default(); shm_types::MAX_CAMERA_DETECTIONS];
+        let mut n_new = 0;
+        for m in &self.matches {
+            let (Some(c), Some(r)) = (cam.as_slice().get(m.camera), rad.as_slice().get(m.radar))
+            else {
+                continue;
+            };
+            if let Some(slot) = new.get_mut(n_new) {
+                *slot = PairSample {
+                    t_ns: t,
+                    u: c.ground_u,
+                    v: c.ground_v,
+                    x_m: r.x_m,
+                    y_m: r.y_m,
+                    range_m: r.range_m,
+                    azimuth_rad: r.azimuth_rad,
+                    score: m.score,
+                };
+                n_new += 1;
+            }
+        }
+        for p in new.iter().take(n_new) {
+            self.window.push(*p);
+            self.check_fresh(p);
+        }
+        self.stats.pairs += n_new as u64;
+        self.new_pairs += n_new;
+        if n_new > 0 {
+            trace!(t, pairs = n_new, "CFD pairs");
+        }
+        self.maybe_estimate(t, (w, h))
+    }
+
+    /// Decalibration check of one fresh pair against the current calibration.
+    fn check_fresh(&mut self, p: &PairSample) {
+        let (Some(cur), Some((inv_u, inv_l))) = (self.current.as_ref(), self.current_inv.as_ref())
+        else {
+            return;
+        };
+        let inv = if cur.split != 0 && part_of(p.v, cur.split_v_px) == Part::Lower {
+            inv_l
+        } else {
+            inv_u
+        };
+        let e = match crate::homography::apply_array(inv, p.target(cur.calib_mode())) {
+            Some(q) => (((q[0] - p.u as f64).powi(2) + (q[1] - p.v as f64).powi(2)).sqrt()) as f32,
+            None => f32::INFINITY,
+        };
+        let n = self.fresh_err.len();
+        if let Some(slot) = self.fresh_err.get_mut(self.fresh_head) {
+            *slot = (p.t_ns, e);
+        }
+        self.fresh_head = (self.fresh_head + 1) % n;
+        self.fresh_len = (self.fresh_len + 1).min(n);
+        if self.fresh_len < n {
+            return;
+        }
+        let mut tmp = [0.0f64; 512];
+        for (k, (_, e)) in self.fresh_err.iter().enumerate() {
+            if let Some(s) = tmp.get_mut(k) {
+                *s = *e as f64;
+            }
+        }
+        let med = median_in_place(&mut tmp[..n.min(512)]).unwrap_or(0.0) as f32;
+        if med > self.cfg.decal_error_px {
+            match self.suspect_since_ns {
+                None => {
+                    // The error median crossed: roughly half of the recent pairs are bad, so the
+                    // event happened around the middle of the ring.
+                    let mid = (self.fresh_head + n / 2) % n;
+                    self.suspect_cut_ns = self.fresh_err.get(mid).map_or(p.t_ns, |x| x.0);
+                    self.suspect_since_ns = Some(p.t_ns);
+                    debug!(median_px = med, "calibration suspect");
+                }
+                Some(since)
+                    if p.t_ns.saturating_sub(since) as f64 >= self.cfg.decal_hold_s * 1e9 =>
+                {
+                    info!(
+                        median_px = med,
+                        cut_ns = self.suspect_cut_ns,
+                        "decalibration detected: re-estimating from fresh pairs only"
+                    );
+                    self.stats.decalibrations += 1;
+                    self.window_start_ns = self.suspect_cut_ns;
+                    self.reestimated = true;
+                    self.suspect_since_ns = None;
+                    self.fresh_len = 0;
+                    // Estimate again as soon as the fresh pairs allow.
+                    self.last_attempt_t_ns = None;
+                    self.current_inv = None;
+                }
+                Some(_) => {}
+            }
+        } else {
+            self.suspect_since_ns = None;
+        }
+    }
+
+    fn maybe_estimate(&mut self, t: u64, size: (u32, u32)) -> Option<Calibration> {
+        if self.new_pairs == 0 || self.suspect_since_ns.is_some() {
+            return None;
+        }
+        let period_ns = (self.cfg.estimate_period_s * 1e9) as u64;
+        let have_estimate = self.current_inv.is_some() && self.last_estimate_t_ns.is_some();
+        if let Some(last) = self.last_attempt_t_ns {
+            // Before the first estimate try every 0.5 s; afterwards every period.
+            let wait = if have_estimate {
+                period_ns
+            } else {
+                period_ns.min(500_000_000)
+            };
+            if t.saturating_sub(last) < wait {
+                return None;
+            }
+        }
+        self.last_attempt_t_ns = Some(t);
+        let t_min = self
+            .window_start_ns
+            .max(t.saturating_sub((self.cfg.window_s * 1e9) as u64));
+        self.sel.clear();
+        let sel = &mut self.sel;
+        sel.extend(self.window.iter().filter(|p| p.t_ns >= t_min).copied());
+        match self.fit_selected(size) {
+            Ok(rep) => {
+                let mut c = rep.calibration;
+                c.epoch = self.current.map_or(0, |c| c.epoch) + 1;
+                c.frame = self.last_camera_frame;
+                if self.reestimated {
+                    c.flags |= Calibration::FLAG_REESTIMATED;
+                }
+                self.stats.estimates += 1;
+                self.new_pairs = 0;
+                self.last_estimate_t_ns = Some(t);
+                debug!(
+                    epoch = c.epoch,
+                    pairs = c.window_pairs,
+                    inliers_upper = c.inliers_upper,
+                    inliers_lower = c.inliers_lower,
+                    err_px = c.reproj_error_px,
+                    err_m = c.reproj_error_m,
+                    "new calibration"
+                );
+                self.set_current(c);
+                self.fresh_len = 0;
+                Some(c)
+            }
+            Err(e) => {
+                self.stats.failed_estimates += 1;
+                trace!(error = %e, "no estimate yet");
+                None
+            }
+        }
+    }
+
+    /// Fits a calibration to `pairs` (block sampling, Up/Down split, RANSAC) with this
+    /// calibrator's configuration; used offline by `rcmot calibrate`. Epoch is 0 in the result.
+    pub fn fit_pairs(
+        &mut self,
+        pairs: &[PairSample],
+        image_width: u32,
+        image_height: u32,
+    ) -> Result<FitReport, FitError> {
+        self.sel.clear();
+        self.sel.extend_from_slice(pairs);
+        self.fit_selected((image_width, image_height))
+    }
+
+    fn fit_selected(&mut self, (w, h): (u32, u32)) -> Result<FitReport, FitError> {
+        if w == 0 || h == 0 {
+            return Err(FitError::NoImageSize);
+        }
+        self.sampler.resize(w, h);
+        self.sampler.sample(
+            self.sel.iter().enumerate().map(|(i, p)| (i, p.u, p.v)),
+            &mut self.idx,
+        );
+        let n = self.idx.len();
+        let need = self.cfg.min_pairs;
+        if n < need {
+            return Err(FitError::TooFewPairs { have: n, need });
+        }
+        let (mut su, mut sv, mut suu, mut svv) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for &i in &self.idx {
+            if let Some(p) = self.sel.get(i) {
+                su += p.u as f64;
+                sv += p.v as f64;
+                suu += (p.u as f64).powi(2);
+                svv += (p.v as f64).powi(2);
+            }
+        }
+        let nn = n as f64;
+        let std_u = (suu / nn - (su / nn).powi(2)).max(0.0).sqrt() as f32;
+        let std_v = (svv / nn - (sv / nn).powi(2)).max(0.0).sqrt() as f32;
+        let fr = self.cfg.min_spread_fraction;
+        if std_u < fr * w as f32 || std_v < fr * h as f32 {
+            return Err(FitError::NotSpread { std_u, std_v });
+        }
+        let mode = self.cfg.mode.mode();
+        let split_v = self.cfg.sampling.split_ratio * h as f32;
+        let single = self.fit_part(None, split_v, mode, "single")?;
+        let (upper, lower, split, sampled) = if self.cfg.sampling.updown {
+            let n_up = self.count_part(Part::Upper, split_v);
+            let n_lo = n - n_up;
+            let up = if n_up >= need {
+                self.fit_part(Some(Part::Upper), split_v, mode, "upper")
+                    .ok()
+            } else {
+                None
+            };
+            let lo = if n_lo >= need {
+                self.fit_part(Some(Part::Lower), split_v, mode, "lower")
+                    .ok()
+            } else {
+                None
+            };
+            (
+                up.unwrap_or(single),
+                lo.unwrap_or(single),
+                true,
+                (n_up, n_lo),
+            )
+        } else {
+            (single, single, false, (n, 0))
+        };
+        let mut c = Calibration {
+            mode: mode as u32,
+            split: split as u32,
+            split_v_px: if split { split_v } else { h as f32 },
+            image_height_px: h as f32,
+            upper: upper.0,
+            lower: lower.0,
+            inliers_upper: upper.1 as u32,
+            inliers_lower: if split { lower.1 as u32 } else { 0 },
+            window_pairs: self.sel.len() as u32,
+            epoch: 1,
+            ..Default::default()
+        };
+        // Errors on the sampled inliers of the final model (RadToCam px, CamToRad m).
+        let (epx, em) = self.errors_of(&c);
+        c.reproj_error_px = epx;
+        c.reproj_error_m = em;
+        c.epoch = 0;
+        Ok(FitReport {
+            calibration: c,
+            sampled,
+        })
+    }
+
+    fn count_part(&self, part: Part, split_v: f32) -> usize {
+        self.idx
+            .iter()
+            .filter_map(|&i| self.sel.get(i))
+            .filter(|p| part_of(p.v, split_v) == part)
+            .count()
+    }
+
+    /// RANSAC target → image on the sampled pairs of `part`; returns (image→target matrix, inliers).
+    fn fit_part(
+        &mut self,
+        part: Option<Part>,
+        split_v: f32,
+        mode: CalibMode,
+        name: &'static str,
+    ) -> Result<([f64; 9], usize), FitError> {
+        self.src.clear();
+        self.dst.clear();
+        for &i in &self.idx {
+            if let Some(p) = self.sel.get(i) {
+                if part.is_none_or(|pt| part_of(p.v, split_v) == pt) {
+                    self.src.push(p.target(mode));
+                    self.dst.push([p.u as f64, p.v as f64]);
+                }
+            }
+        }
+        let err = |source| FitError::Homography { part: name, source };
+        let fit = self.ransac.estimate(&self.src, &self.dst).map_err(err)?;
+        let h = fit.h.inverse().ok_or(FitError::Homography {
+            part: name,
+            source: HomographyError::Degenerate("singular homography"),
+        })?;
+        Ok((h.to_array(), fit.inliers))
+    }
+
+    /// Median RadToCam (px) and CamToRad (m) errors of `c` over the sampled pairs that are within
+    /// the RANSAC threshold.
+    fn errors_of(&mut self, c: &Calibration) -> (f32, f32) {
+        let inv = |m: &[f64; 9]| {
+            crate::homography::Homography::from_array(*m)
+                .inverse()
+                .map(|h| h.to_array())
+        };
+        let (Some(iu), Some(il)) = (inv(&c.upper), inv(&c.lower)) else {
+            return (f32::INFINITY, f32::INFINITY);
+        };
+        let mode = c.calib_mode();
+        let thr = self.cfg.ransac.threshold;
+        self.errs.clear();
+        let mut metres: Vec<f64> = Vec::with_capacity(self.idx.len());
+        for &i in &self.idx {
+            let Some(p) = self.sel.get(i) else { continue };
+            let m = if c.split != 0 && part_of(p.v, c.split_v_px) == Part::Lower {
+                &il
+            } else {
+                &iu
+            };
+            let Some(q) = crate::homography::apply_array(m, p.target(mode)) else {
+                continue;
+            };
+            let e = ((q[0] - p.u as f64).powi(2) + (q[1] - p.v as f64).powi(2)).sqrt();
+            if e < thr {
+                self.errs.push(e);
+                if let Some((x, y)) = c.radar_from_image(p.u, p.v) {
+                    metres
+                        .push((((x - p.x_m) as f64).powi(2) + ((y - p.y_m) as f64).powi(2)).sqrt());
+                }
+            }
+        }
+        let px = median_in_place(&mut self.errs).unwrap_or(f64::INFINITY) as f32;
+        let m = median_in_place(&mut metres).unwrap_or(f64::INFINITY) as f32;
+        (px, m)
+    }
+}
