@@ -306,14 +306,15 @@ mod tests {
             gt.push(o(t, 1, Person, 0.0, 10.0 + t as f64));
             gt.push(o(t, 2, Car, 5.0, 10.0));
         }
-        let mut hyp = Vec::new();
         // Track 10 follows GT 1 in frames 0, 1; missing in frame 2 (miss);
         // track 11 takes GT 1 in frame 3 (switch); track 10 returns in frame 4 (switch back =
         // re-identification with the old id still counts as a switch).
-        hyp.push(o(0, 10, Person, 0.1, 10.0));
-        hyp.push(o(1, 10, Person, 0.1, 11.0));
-        hyp.push(o(3, 11, Person, 0.2, 13.0));
-        hyp.push(o(4, 10, Person, 0.0, 14.5));
+        let mut hyp = vec![
+            o(0, 10, Person, 0.1, 10.0),
+            o(1, 10, Person, 0.1, 11.0),
+            o(3, 11, Person, 0.2, 13.0),
+            o(4, 10, Person, 0.0, 14.5),
+        ];
         // Track 20 follows the car in every frame, but with the wrong class in frame 0.
         hyp.push(o(0, 20, Unknown, 5.0, 10.3));
         for t in 1..5 {

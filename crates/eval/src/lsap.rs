@@ -250,6 +250,7 @@ mod tests {
 
     /// Minimum total over all assignments of min(rows, cols) pairs, by enumeration.
     fn brute_force(rows: usize, cols: usize, cost: &[f32]) -> f64 {
+        #[allow(clippy::too_many_arguments)]
         fn rec(
             r: usize,
             rows: usize,

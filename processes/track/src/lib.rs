@@ -1,1 +1,44 @@
-//! Radar, camera and fusion multi-object trackers
+//! Radar, camera and fusion multi-object trackers (the logic of process `rcmot-track`, no IPC).
+//!
+//! - [`kalman`]: constant-velocity Kalman filter in the radar ground plane, `dt` from timestamps.
+//! - [`tracker`]: one tracker — gated optimal assignment (LSAP from [`rcmot_eval::lsap`]) with
+//!   the category-consistency check, M-of-N confirmation, deletion, class vote.
+//! - [`fusion`]: measurements from detections and the paper's two-stage radar–camera fusion
+//!   (CFD score > 0.8 first, then distance).
+//! - [`node`]: [`TrackNode`] — the three trackers driven by radar frames paired with the nearest
+//!   camera frame, falling back to one sensor when the other stops.
+//!
+//! Nothing allocates per update after construction (`tests/track_alloc.rs` proves it).
+//!
+//! ```
+//! use rcmot_track::{TrackConfig, TrackNode};
+//! use shm_types::{Calibration, CameraDetection, CameraDetections, ObjectClass, Tracks};
+//! let mut node = TrackNode::new(TrackConfig::default()).unwrap();
+//! // Camera only (the radar never sends): identity homography image (u, v) → radar (x, y).
+//! node.on_calibration(&Calibration { epoch: 1, upper: [1., 0., 0., 0., 1., 0., 0., 0., 1.], ..Default::default() });
+//! let mut cam = Box::new(CameraDetections::EMPTY);
+//! let mut out = Box::new([Tracks::EMPTY; 3]);
+//! for i in 0..6u64 {
+//!     let t = 1 + i * 33_333_333;
+//!     cam.clear();
+//!     cam.frame.t_capture_ns = t;
+//!     cam.push(CameraDetection::from_box(ObjectClass::Car, 0.9, [1.0, 5.0, 3.0, 12.0]));
+//!     node.on_camera(&cam, t);
+//!     while node.poll(t + 150_000_000, &mut out) {}
+//! }
+//! let fused = out[2].as_slice();
+//! assert_eq!(fused.len(), 1);
+//! assert_eq!((fused[0].x_m, fused[0].y_m, fused[0].class), (2.0, 12.0, ObjectClass::Car as u8));
+//! assert_ne!(out[2].flags & Tracks::FLAG_RADAR_MISSING, 0);
+//! ```
+
+pub mod config;
+pub mod fusion;
+pub mod kalman;
+pub mod node;
+pub mod tracker;
+
+pub use config::{CameraNoise, RadarNoise, TrackConfig, TrackConfigError};
+pub use fusion::{Fuser, NoCfd, PairScorer};
+pub use node::{TrackNode, TrackNodeStats};
+pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};

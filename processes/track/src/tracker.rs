@@ -1,0 +1,473 @@
+//! One multi-object tracker: Kalman prediction, gated optimal assignment with the
+//! category-consistency check, M-of-N track management and class voting.
+//!
+//! The three trackers of [`crate::TrackNode`] (radar, camera, fusion) are instances of
+//! [`Tracker`] fed with different [`Measurement`]s.
+//!
+//! Track management, per update:
+//! - a matched track gets a hit, an unmatched one a miss (its state coasts on the prediction);
+//! - a tentative track is confirmed once it has `confirm_hits` hits in its first
+//!   `confirm_window` updates, and deleted as soon as that has become impossible;
+//! - a confirmed track is deleted after more than `max_misses` consecutive misses, or earlier
+//!   ("mostly misses") with `early_delete_misses` consecutive misses and a lifetime hit ratio
+//!   (hits / updates since birth) below `early_delete_hit_ratio`;
+//! - ids are given at confirmation, from a counter starting at 1 that never goes back;
+//! - a track's class is the majority vote over the classes of its camera-labelled hits
+//!   (`Unknown` until one exists).
+//!
+//! ```
+//! use rcmot_track::{Measurement, Tracker, TrackConfig};
+//! use shm_types::{ObjectClass, TrackerKind, Tracks};
+//! let cfg = TrackConfig::default();
+//! let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+//! for i in 0..5u64 {
+//!     let m = Measurement::isotropic(0.0, 10.0 + 0.03 * i as f64, 0.2, ObjectClass::Unknown, 1);
+//!     t.update(i * 33_000_000, &[m], &cfg);
+//! }
+//! let mut out = Tracks::EMPTY;
+//! t.write(&mut out, &cfg);
+//! assert_eq!(out.as_slice().len(), 1);
+//! assert_eq!(out.as_slice()[0].id, 1);
+//! ```
+
+use crate::TrackConfig;
+use crate::kalman::Kalman;
+use nalgebra::{Matrix2, Vector2};
+use rcmot_eval::lsap::{Lsap, UNASSIGNED};
+use shm_types::{ObjectClass, Track, TrackState, TrackerKind, Tracks};
+
+/// Cost given to a forbidden pair (outside the gate or of incompatible class).
+const FORBIDDEN: f32 = 1.0e9;
+
+/// Maximum number of measurements per update (radar + camera lists).
+pub const MAX_MEASUREMENTS: usize =
+    shm_types::MAX_RADAR_DETECTIONS + shm_types::MAX_CAMERA_DETECTIONS;
+
+/// A position measurement in the radar ground plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+    /// Position covariance, m².
+    pub r: Matrix2<f64>,
+    /// Class (`Unknown` for radar-only).
+    pub class: ObjectClass,
+    /// `Track::SRC_*` bits of the sensors behind the measurement.
+    pub sources: u8,
+}
+
+impl Measurement {
+    /// A measurement with isotropic standard deviation `std_m`.
+    pub fn isotropic(x: f64, y: f64, std_m: f64, class: ObjectClass, sources: u8) -> Self {
+        Self {
+            x,
+            y,
+            r: Matrix2::identity() * (std_m * std_m),
+            class,
+            sources,
+        }
+    }
+
+    fn z(&self) -> Vector2<f64> {
+        Vector2::new(self.x, self.y)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    /// 0 while tentative.
+    id: u64,
+    kf: Kalman,
+    /// Updates since birth (birth included).
+    age: u32,
+    hits: u32,
+    misses: u32,
+    /// Bit i = hit i updates ago.
+    history: u32,
+    confirmed: bool,
+    votes: [u32; 7],
+    class: ObjectClass,
+    sources: u8,
+}
+
+impl Slot {
+    fn vote(&mut self, c: ObjectClass) {
+        if c == ObjectClass::Unknown {
+            return;
+        }
+        let i = (c as usize).min(6);
+        self.votes[i] = self.votes[i].saturating_add(1);
+        // Majority; on a tie the class just voted for wins (it is the freshest evidence).
+        let mut best = i;
+        for k in 1..7 {
+            if self.votes[k] > self.votes[best] {
+                best = k;
+            }
+        }
+        self.class = ObjectClass::from_u8(best as u8);
+    }
+}
+
+/// One tracker. All buffers are allocated in [`Tracker::new`]; [`Tracker::update`] allocates
+/// nothing.
+#[derive(Debug)]
+pub struct Tracker {
+    kind: TrackerKind,
+    slots: Vec<Slot>,
+    capacity: usize,
+    next_id: u64,
+    t_ns: Option<u64>,
+    lsap: Lsap,
+    cost: Vec<f32>,
+    meas_taken: Vec<bool>,
+    births_dropped: u64,
+}
+
+impl Tracker {
+    /// A tracker of `kind` with the capacity of `cfg.max_tracks`.
+    pub fn new(kind: TrackerKind, cfg: &TrackConfig) -> Self {
+        let capacity = cfg.max_tracks.max(1) as usize;
+        Self {
+            kind,
+            slots: Vec::with_capacity(capacity),
+            capacity,
+            next_id: 1,
+            t_ns: None,
+            lsap: Lsap::with_capacity(capacity, MAX_MEASUREMENTS),
+            cost: vec![0.0; capacity * MAX_MEASUREMENTS],
+            meas_taken: vec![false; MAX_MEASUREMENTS],
+            births_dropped: 0,
+        }
+    }
+
+    /// Which tracker this is.
+    pub fn kind(&self) -> TrackerKind {
+        self.kind
+    }
+
+    /// Time of the last update, ns.
+    pub fn time_ns(&self) -> Option<u64> {
+        self.t_ns
+    }
+
+    /// Number of tracks held (tentative included).
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// True when no track is held.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// New tracks not started because the tracker was full.
+    pub fn births_dropped(&self) -> u64 {
+        self.births_dropped
+    }
+
+    /// Predicts every track to `t_ns`, associates `meas` (at most [`MAX_MEASUREMENTS`]; extra
+    /// ones are ignored), updates, and manages the track life cycle. A `t_ns` earlier than the
+    /// last update is treated as the same time.
+    pub fn update(&mut self, t_ns: u64, meas: &[Measurement], cfg: &TrackConfig) {
+        let meas = &meas[..meas.len().min(MAX_MEASUREMENTS)];
+        let dt_s = match self.t_ns {
+            Some(prev) if t_ns > prev => (t_ns - prev) as f64 * 1e-9,
+            _ => 0.0,
+        };
+        self.t_ns = Some(self.t_ns.map_or(t_ns, |p| p.max(t_ns)));
+        let accel = cfg.accel_std_mps2 as f64;
+        for s in &mut self.slots {
+            s.kf.predict(dt_s, accel);
+        }
+
+        // Association.
+        let (nt, nm) = (self.slots.len(), meas.len());
+        let gate = cfg.gate_m as f64;
+        self.meas_taken[..nm].fill(false);
+        let mut matched_any = false;
+        for (i, s) in self.slots.iter().enumerate() {
+            let p = s.kf.position();
+            for (j, m) in meas.iter().enumerate() {
+                let d = ((p.x - m.x).powi(2) + (p.y - m.y).powi(2)).sqrt();
+                let ok = d <= gate
+                    && (!cfg.category_check || s.class.compatible(m.class))
+                    && d.is_finite();
+                self.cost[i * nm + j] = if ok {
+                    matched_any = true;
+                    d as f32
+                } else {
+                    FORBIDDEN
+                };
+            }
+        }
+        // Bit 0 of `history` becomes this update's hit flag.
+        for s in &mut self.slots {
+            s.history <<= 1;
+            s.sources = 0;
+        }
+        if matched_any && nt > 0 && nm > 0 {
+            let cost = &self.cost[..nt * nm];
+            if let Ok(assign) = self.lsap.solve(nt, nm, cost) {
+                for (i, &j) in assign.iter().enumerate() {
+                    if j == UNASSIGNED || cost[i * nm + j] >= FORBIDDEN {
+                        continue;
+                    }
+                    let (m, s) = (&meas[j], &mut self.slots[i]);
+                    if s.kf.update(m.z(), m.r) {
+                        s.history |= 1;
+                        s.hits = s.hits.saturating_add(1);
+                        s.misses = 0;
+                        s.sources = m.sources;
+                        s.vote(m.class);
+                        self.meas_taken[j] = true;
+                    }
+                }
+            }
+        }
+
+        // Misses, confirmation, deletion.
+        let next_id = &mut self.next_id;
+        self.slots.retain_mut(|s| {
+            s.age = s.age.saturating_add(1);
+            if s.history & 1 == 0 {
+                s.misses = s.misses.saturating_add(1);
+            }
+            if !s.confirmed {
+                // A tentative track is never older than N updates, so all its hits lie in its
+                // first N updates.
+                if s.hits >= cfg.confirm_hits {
+                    s.confirmed = true;
+                    s.id = *next_id;
+                    *next_id += 1;
+                    return true;
+                }
+                // Can it still reach M hits within its first N updates?
+                let left = cfg.confirm_window.saturating_sub(s.age);
+                return s.hits + left >= cfg.confirm_hits;
+            }
+            if s.misses > cfg.max_misses {
+                return false;
+            }
+            if s.misses >= cfg.early_delete_misses.max(1) {
+                let ratio = s.hits as f32 / s.age.max(1) as f32;
+                if ratio < cfg.early_delete_hit_ratio {
+                    return false;
+                }
+            }
+            true
+        });
+
+        // Births from unmatched measurements.
+        let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
+        for (j, m) in meas.iter().enumerate() {
+            if self.meas_taken[j] || !(m.x.is_finite() && m.y.is_finite()) {
+                continue;
+            }
+            let crowded = self.slots.iter().any(|s| {
+                let p = s.kf.position();
+                s.confirmed && (p.x - m.x).powi(2) + (p.y - m.y).powi(2) < sep2
+            });
+            if crowded {
+                continue;
+            }
+            if self.slots.len() >= self.capacity {
+                self.births_dropped += 1;
+                continue;
+            }
+            let mut s = Slot {
+                id: 0,
+                kf: Kalman::new(m.z(), m.r, cfg.init_velocity_std_mps as f64),
+                age: 1,
+                hits: 1,
+                misses: 0,
+                history: 1,
+                confirmed: false,
+                votes: [0; 7],
+                class: ObjectClass::Unknown,
+                sources: m.sources,
+            };
+            s.vote(m.class);
+            if cfg.confirm_hits <= 1 {
+                s.confirmed = true;
+                s.id = self.next_id;
+                self.next_id += 1;
+            }
+            self.slots.push(s);
+        }
+    }
+
+    /// Writes the confirmed tracks (missed at most `output_max_misses` times in a row), sorted by
+    /// id, into `out.tracks` and sets `out.tracker`, `out.count`, `out.overflow`,
+    /// `out.t_update_ns`. Leaves `out.frame` and `out.flags` alone.
+    pub fn write(&self, out: &mut Tracks, cfg: &TrackConfig) {
+        out.clear();
+        out.tracker = self.kind as u32;
+        out.t_update_ns = self.t_ns.unwrap_or(0);
+        for s in &self.slots {
+            if !s.confirmed || s.misses > cfg.output_max_misses {
+                continue;
+            }
+            let (p, v) = (s.kf.position(), s.kf.velocity());
+            let pc = s.kf.position_cov();
+            out.push(Track {
+                id: s.id,
+                x_m: p.x as f32,
+                y_m: p.y as f32,
+                vx_mps: v.x as f32,
+                vy_mps: v.y as f32,
+                pos_std_m: (0.5 * (pc[(0, 0)] + pc[(1, 1)])).max(0.0).sqrt() as f32,
+                hits: s.hits,
+                misses: s.misses,
+                class: s.class as u8,
+                state: if s.misses == 0 {
+                    TrackState::Confirmed as u8
+                } else {
+                    TrackState::Coasting as u8
+                },
+                sources: s.sources,
+                reserved: 0,
+            });
+        }
+        let n = (out.count as usize).min(out.tracks.len());
+        out.tracks[..n].sort_unstable_by_key(|t| t.id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn radar(x: f64, y: f64) -> Measurement {
+        Measurement::isotropic(x, y, 0.2, ObjectClass::Unknown, Track::SRC_RADAR)
+    }
+
+    const DT: u64 = 33_333_333;
+
+    #[test]
+    fn confirms_after_m_of_n_and_deletes_after_k_misses() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        for i in 0..2u64 {
+            t.update(i * DT, &[radar(0.0, 10.0)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        assert_eq!(out.count, 0, "tentative after 2 hits");
+        t.update(2 * DT, &[radar(0.0, 10.0)], &cfg);
+        t.write(&mut out, &cfg);
+        assert_eq!(out.count, 1);
+        assert_eq!(out.as_slice()[0].id, 1);
+        // Misses: coasting, then hidden, then deleted after K.
+        let mut k = 3u64;
+        t.update(k * DT, &[], &cfg);
+        t.write(&mut out, &cfg);
+        assert_eq!(out.as_slice()[0].state, TrackState::Coasting as u8);
+        while !t.is_empty() {
+            k += 1;
+            t.update(k * DT, &[], &cfg);
+            assert!(k < 100);
+        }
+        // 3 hits then misses; the early rule (5 misses, ratio 3/8 < 0.5) deletes it after 5.
+        assert_eq!(k - 2, cfg.early_delete_misses as u64);
+    }
+
+    #[test]
+    fn long_lived_track_survives_k_misses_then_dies() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut k = 0u64;
+        for _ in 0..40 {
+            t.update(k * DT, &[radar(0.0, 10.0)], &cfg);
+            k += 1;
+        }
+        let mut misses = 0;
+        while !t.is_empty() {
+            t.update(k * DT, &[], &cfg);
+            k += 1;
+            misses += 1;
+        }
+        assert_eq!(misses, cfg.max_misses + 1);
+    }
+
+    #[test]
+    fn clutter_never_confirms_and_ids_are_not_reused() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        // A blip every third frame at a new place never gets 3 hits in 5.
+        for i in 0..30u64 {
+            let m = if i % 3 == 0 {
+                vec![radar(-20.0 + 4.0 * i as f64, 5.0)]
+            } else {
+                vec![]
+            };
+            t.update(i * DT, &m, &cfg);
+            t.write(&mut out, &cfg);
+            assert_eq!(out.count, 0);
+        }
+        // Object A lives and dies, object B appears: B gets id 2.
+        let mut k = 30u64;
+        for _ in 0..5 {
+            t.update(k * DT, &[radar(0.0, 10.0)], &cfg);
+            k += 1;
+        }
+        for _ in 0..40 {
+            t.update(k * DT, &[], &cfg);
+            k += 1;
+        }
+        for _ in 0..5 {
+            t.update(k * DT, &[radar(0.0, 10.0)], &cfg);
+            k += 1;
+        }
+        t.write(&mut out, &cfg);
+        assert_eq!(out.as_slice().len(), 1);
+        assert_eq!(out.as_slice()[0].id, 2);
+    }
+
+    #[test]
+    fn class_is_the_majority_of_camera_labelled_hits() {
+        let cfg = TrackConfig {
+            category_check: false,
+            ..TrackConfig::default()
+        };
+        let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+        let classes = [
+            ObjectClass::Unknown,
+            ObjectClass::Car,
+            ObjectClass::Truck,
+            ObjectClass::Car,
+            ObjectClass::Unknown,
+            ObjectClass::Truck,
+            ObjectClass::Car,
+        ];
+        for (i, c) in classes.iter().enumerate() {
+            let m = Measurement::isotropic(0.0, 10.0, 0.3, *c, Track::SRC_CAMERA);
+            t.update(i as u64 * DT, &[m], &cfg);
+        }
+        let mut out = Tracks::EMPTY;
+        t.write(&mut out, &cfg);
+        assert_eq!(out.as_slice()[0].class, ObjectClass::Car as u8);
+    }
+
+    #[test]
+    fn follows_two_targets_and_reports_velocity() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        for i in 0..60u64 {
+            let s = i as f64 / 30.0;
+            t.update(
+                i * DT,
+                &[radar(-5.0 + 1.0 * s, 10.0), radar(5.0, 15.0 - 2.0 * s)],
+                &cfg,
+            );
+        }
+        let mut out = Tracks::EMPTY;
+        t.write(&mut out, &cfg);
+        let tr = out.as_slice();
+        assert_eq!(tr.len(), 2);
+        assert!((tr[0].vx_mps - 1.0).abs() < 0.2, "{:?}", tr[0]);
+        assert!((tr[1].vy_mps + 2.0).abs() < 0.2, "{:?}", tr[1]);
+    }
+}
