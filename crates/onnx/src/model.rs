@@ -1,0 +1,361 @@
+//! One ONNX Runtime session per model, created once, with f32 inputs in reused buffers.
+
+use crate::{ExecutionProvider, Runtime};
+use ort::session::Session;
+use ort::value::{Tensor, ValueType};
+use shm_types::FEATURE_DIM;
+use std::path::{Path, PathBuf};
+
+/// Session options.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelOptions {
+    /// Execution provider: `cpu`, `cuda` or `tensorrt`. A GPU provider that the loaded library
+    /// lacks is an error (never a silent CPU fallback).
+    pub provider: ExecutionProvider,
+    /// Intra-op threads (0 = ONNX Runtime's default).
+    pub intra_threads: usize,
+}
+
+impl Default for ModelOptions {
+    fn default() -> Self {
+        Self {
+            provider: ExecutionProvider::Cpu,
+            intra_threads: 1,
+        }
+    }
+}
+
+/// Errors of loading or running a model.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The model file does not exist.
+    #[error("ONNX model {0} does not exist")]
+    MissingFile(PathBuf),
+    /// The execution provider is not in the loaded ONNX Runtime.
+    #[error(
+        "execution provider `{provider}` is not available in the loaded ONNX Runtime ({library}); \
+         available: {available}"
+    )]
+    ProviderUnavailable {
+        /// Requested provider (ONNX Runtime name).
+        provider: &'static str,
+        /// The library.
+        library: PathBuf,
+        /// Available providers, comma-separated.
+        available: String,
+    },
+    /// ONNX Runtime failed (session creation, provider registration or a run).
+    #[error("ONNX Runtime, model {model}: {what}: {reason}")]
+    Ort {
+        /// The model.
+        model: PathBuf,
+        /// The operation.
+        what: &'static str,
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+    /// The model's inputs/outputs are not what the caller needs.
+    #[error("ONNX model {model}: {reason}")]
+    Signature {
+        /// The model.
+        model: PathBuf,
+        /// What does not match.
+        reason: String,
+    },
+}
+
+/// Name, element type and shape (−1 = dynamic) of a model input or output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TensorInfo {
+    /// Name.
+    pub name: String,
+    /// Shape; −1 for dynamic dimensions; empty for non-tensors.
+    pub shape: Vec<i64>,
+    /// True for f32 tensors.
+    pub is_f32: bool,
+}
+
+fn info(name: &str, t: &ValueType) -> TensorInfo {
+    TensorInfo {
+        name: name.to_string(),
+        shape: t.tensor_shape().map(|s| s.to_vec()).unwrap_or_default(),
+        is_f32: t.tensor_type() == Some(ort::value::TensorElementType::Float32),
+    }
+}
+
+/// A loaded model: one session, created once.
+#[derive(Debug)]
+pub struct Model {
+    pub(crate) session: Session,
+    path: PathBuf,
+    inputs: Vec<TensorInfo>,
+    outputs: Vec<TensorInfo>,
+    provider: ExecutionProvider,
+}
+
+impl Model {
+    /// Creates the session for `path` with the requested provider.
+    pub fn load(rt: &Runtime, path: &Path, opts: &ModelOptions) -> Result<Self, ModelError> {
+        if !path.is_file() {
+            return Err(ModelError::MissingFile(path.to_path_buf()));
+        }
+        let ort_err = |what: &'static str| {
+            let model = path.to_path_buf();
+            move |e: ort::Error| ModelError::Ort {
+                model,
+                what,
+                reason: e.to_string(),
+            }
+        };
+        if opts.provider != ExecutionProvider::Cpu && !rt.provider_available(opts.provider) {
+            return Err(ModelError::ProviderUnavailable {
+                provider: opts.provider.ort_name(),
+                library: rt.library_path().to_path_buf(),
+                available: rt.available_providers().join(", "),
+            });
+        }
+        let mut b = Session::builder(rt.environment()).map_err(ort_err("session builder"))?;
+        if opts.intra_threads > 0 {
+            b = b
+                .with_intra_threads(opts.intra_threads)
+                .map_err(|e| ort_err("intra threads")(e.into()))?;
+        }
+        let eps = match opts.provider {
+            ExecutionProvider::Cpu => Vec::new(),
+            ExecutionProvider::Cuda => vec![ort::ep::CUDA::default().build().error_on_failure()],
+            ExecutionProvider::Tensorrt => {
+                vec![ort::ep::TensorRT::default().build().error_on_failure()]
+            }
+        };
+        if !eps.is_empty() {
+            b = b
+                .with_execution_providers(eps)
+                .map_err(|e| ort_err("registering the execution provider")(e.into()))?;
+        }
+        let session = b
+            .commit_from_file(path)
+            .map_err(ort_err("creating the session"))?;
+        let inputs = session
+            .inputs()
+            .iter()
+            .map(|o| info(o.name(), o.dtype()))
+            .collect();
+        let outputs = session
+            .outputs()
+            .iter()
+            .map(|o| info(o.name(), o.dtype()))
+            .collect();
+        tracing::info!(model = %path.display(), provider = opts.provider.ort_name(), ?inputs, ?outputs, "ONNX model loaded");
+        Ok(Self {
+            session,
+            path: path.to_path_buf(),
+            inputs,
+            outputs,
+            provider: opts.provider,
+        })
+    }
+
+    /// The model file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Inputs.
+    pub fn inputs(&self) -> &[TensorInfo] {
+        &self.inputs
+    }
+
+    /// Outputs.
+    pub fn outputs(&self) -> &[TensorInfo] {
+        &self.outputs
+    }
+
+    /// The provider the session was created with.
+    pub fn provider(&self) -> ExecutionProvider {
+        self.provider
+    }
+
+    pub(crate) fn err(&self, what: &'static str, e: ort::Error) -> ModelError {
+        ModelError::Ort {
+            model: self.path.clone(),
+            what,
+            reason: e.to_string(),
+        }
+    }
+
+    pub(crate) fn sig(&self, reason: String) -> ModelError {
+        ModelError::Signature {
+            model: self.path.clone(),
+            reason,
+        }
+    }
+
+    /// Runs the model on named f32 inputs `(name, shape, data)` and copies output `output` into
+    /// `out` (reused; resized to the output's length). Returns the output shape. Creates the
+    /// input tensors per call (a copy of the inputs): meant for small inputs such as feature pairs.
+    pub fn run_f32(
+        &mut self,
+        inputs: &[(&str, &[usize], &[f32])],
+        output: &str,
+        out: &mut Vec<f32>,
+    ) -> Result<Vec<usize>, ModelError> {
+        let mut values = Vec::with_capacity(inputs.len());
+        for (name, shape, data) in inputs {
+            let n: usize = shape.iter().product();
+            if n != data.len() {
+                return Err(self.sig(format!(
+                    "input `{name}`: shape {shape:?} needs {n} values, got {}",
+                    data.len()
+                )));
+            }
+            let t = Tensor::from_array((shape.to_vec(), data.to_vec().into_boxed_slice()))
+                .map_err(|e| self.err("creating an input tensor", e))?;
+            values.push((
+                std::borrow::Cow::Borrowed(*name),
+                ort::session::SessionInputValue::from(t),
+            ));
+        }
+        if !self.outputs.iter().any(|o| o.name == output) {
+            return Err(self.sig(format!(
+                "no output named `{output}` (outputs: {})",
+                self.outputs
+                    .iter()
+                    .map(|o| o.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        let path = self.path.clone();
+        let res = self.session.run(values).map_err(|e| ModelError::Ort {
+            model: path.clone(),
+            what: "run",
+            reason: e.to_string(),
+        })?;
+        let Some(v) = res.get(output) else {
+            return Err(ModelError::Signature {
+                model: path,
+                reason: format!("run returned no output `{output}`"),
+            });
+        };
+        let (shape, data) = v.try_extract_tensor::<f32>().map_err(|e| ModelError::Ort {
+            model: path.clone(),
+            what: "reading the output",
+            reason: e.to_string(),
+        })?;
+        out.clear();
+        out.extend_from_slice(data);
+        Ok(shape.iter().map(|&d| d.max(0) as usize).collect())
+    }
+}
+
+/// An image feature extractor: input `[1, 3, H, W]` (RGB in [0, 1]), output with 128 values.
+/// The crop of a detection box is resized (bilinear) into a reused input tensor.
+#[derive(Debug)]
+pub struct FeatureModel {
+    model: Model,
+    input: Tensor<f32>,
+    input_name: String,
+    output_name: String,
+    w: usize,
+    h: usize,
+}
+
+impl FeatureModel {
+    /// Loads the model and checks its signature (`[1,3,H,W]` with static H, W → 128 values).
+    pub fn load(rt: &Runtime, path: &Path, opts: &ModelOptions) -> Result<Self, ModelError> {
+        let model = Model::load(rt, path, opts)?;
+        let (Some(inp), Some(outp)) = (model.inputs.first(), model.outputs.first()) else {
+            return Err(model.sig("needs one input and one output".into()));
+        };
+        let s = &inp.shape;
+        if s.len() != 4 || s[1] != 3 || s[2] <= 0 || s[3] <= 0 || !inp.is_f32 {
+            return Err(model.sig(format!(
+                "input `{}` has shape {s:?}; expected f32 [1, 3, H, W] with static H and W",
+                inp.name
+            )));
+        }
+        let n: i64 = outp.shape.iter().map(|&d| d.max(1)).product();
+        if n != FEATURE_DIM as i64 {
+            return Err(model.sig(format!(
+                "output `{}` has shape {:?}; expected {FEATURE_DIM} values",
+                outp.name, outp.shape
+            )));
+        }
+        let (h, w) = (s[2] as usize, s[3] as usize);
+        let input =
+            Tensor::from_array(([1usize, 3, h, w], vec![0f32; 3 * h * w].into_boxed_slice()))
+                .map_err(|e| model.err("allocating the input", e))?;
+        Ok(Self {
+            input_name: inp.name.clone(),
+            output_name: outp.name.clone(),
+            model,
+            input,
+            w,
+            h,
+        })
+    }
+
+    /// Feature of the box `[u0, v0, u1, v1]` of an RGB8 image `w × h` (L2-normalised).
+    pub fn extract_rgb8(
+        &mut self,
+        img: &[u8],
+        w: usize,
+        h: usize,
+        bbox: [f32; 4],
+        out: &mut [f32; FEATURE_DIM],
+    ) -> Result<(), ModelError> {
+        if img.len() < w * h * 3 || w == 0 || h == 0 {
+            return Err(self.model.sig(format!(
+                "image buffer of {} bytes is too small for {w}×{h} RGB",
+                img.len()
+            )));
+        }
+        let (tw, th) = (self.w, self.h);
+        let (_, data) = self.input.extract_tensor_mut();
+        let u0 = bbox[0].clamp(0.0, w as f32 - 1.0);
+        let v0 = bbox[1].clamp(0.0, h as f32 - 1.0);
+        let u1 = bbox[2].clamp(u0, w as f32 - 1.0);
+        let v1 = bbox[3].clamp(v0, h as f32 - 1.0);
+        for y in 0..th {
+            let sv = v0 + (v1 - v0) * (y as f32 + 0.5) / th as f32;
+            for x in 0..tw {
+                let su = u0 + (u1 - u0) * (x as f32 + 0.5) / tw as f32;
+                let px = crate::yolo::bilinear_rgb8(img, w, h, su, sv);
+                for (c, v) in px.iter().enumerate() {
+                    data[(c * th + y) * tw + x] = *v;
+                }
+            }
+        }
+        let path = self.model.path.clone();
+        let res = self
+            .model
+            .session
+            .run(ort::inputs![self.input_name.as_str() => &self.input])
+            .map_err(|e| ModelError::Ort {
+                model: path.clone(),
+                what: "run",
+                reason: e.to_string(),
+            })?;
+        let Some(v) = res.get(&self.output_name) else {
+            return Err(ModelError::Signature {
+                model: path,
+                reason: "run returned no output".into(),
+            });
+        };
+        let (_, f) = v.try_extract_tensor::<f32>().map_err(|e| ModelError::Ort {
+            model: path.clone(),
+            what: "reading the output",
+            reason: e.to_string(),
+        })?;
+        let norm = f.iter().map(|x| x * x).sum::<f32>().sqrt();
+        for (o, x) in out.iter_mut().zip(f) {
+            *o = if norm > 0.0 && x.is_finite() {
+                x / norm
+            } else {
+                0.0
+            };
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,578 @@
+//! YOLO output decoding, NMS and letterboxing, shared by the radar (RA image) and camera paths.
+//!
+//! Layouts (one image per batch):
+//! - YOLOv5 style `[1, N, 5 + C]`: per candidate `cx, cy, w, h, objectness, p_0 … p_{C−1}`,
+//!   score = objectness · max p;
+//! - YOLOv8 style `[1, 4 + C, N]`: per candidate (column) `cx, cy, w, h, p_0 … p_{C−1}`,
+//!   score = max p.
+//!
+//! Boxes are in model-input pixels; [`Letterbox::to_source`] maps them back to the source image.
+
+use crate::Runtime;
+use crate::model::{Model, ModelError, ModelOptions};
+use ort::value::Tensor;
+use std::path::Path;
+
+/// Output layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum YoloLayout {
+    /// From the output shape (and the class count if known).
+    #[default]
+    Auto,
+    /// `[1, N, 5 + C]`.
+    V5,
+    /// `[1, 4 + C, N]`.
+    V8,
+}
+
+/// One decoded box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// `[x0, y0, x1, y1]` in pixels.
+    pub bbox: [f32; 4],
+    /// Score in [0, 1].
+    pub score: f32,
+    /// Index of the best class.
+    pub class_index: usize,
+}
+
+/// Errors of [`decode`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum YoloDecodeError {
+    /// The output shape fits neither layout.
+    #[error(
+        "unexpected YOLO output shape {shape:?}: expected [1, N, 5+C] (YOLOv5) or [1, 4+C, N] (YOLOv8){classes}"
+    )]
+    Shape {
+        /// The shape.
+        shape: Vec<usize>,
+        /// Class-count note.
+        classes: String,
+    },
+    /// Data length does not match the shape.
+    #[error("YOLO output has {len} values, shape {shape:?} needs {need}")]
+    Length {
+        /// Shape.
+        shape: Vec<usize>,
+        /// Values.
+        len: usize,
+        /// Needed.
+        need: usize,
+    },
+}
+
+/// Resolves the layout and returns `(layout, N, C)`.
+pub fn resolve_layout(
+    shape: &[usize],
+    layout: YoloLayout,
+    num_classes: Option<usize>,
+) -> Result<(YoloLayout, usize, usize), YoloDecodeError> {
+    let err = || YoloDecodeError::Shape {
+        shape: shape.to_vec(),
+        classes: match num_classes {
+            Some(c) => format!(" with C = {c} classes"),
+            None => String::new(),
+        },
+    };
+    if shape.len() != 3 || shape[0] != 1 {
+        return Err(err());
+    }
+    let (a, b) = (shape[1], shape[2]);
+    let v5 = |n: usize, w: usize| {
+        (w > 5 && num_classes.is_none_or(|c| w == 5 + c)).then(|| (YoloLayout::V5, n, w - 5))
+    };
+    let v8 = |w: usize, n: usize| {
+        (w > 4 && num_classes.is_none_or(|c| w == 4 + c)).then(|| (YoloLayout::V8, n, w - 4))
+    };
+    let r = match layout {
+        YoloLayout::V5 => v5(a, b),
+        YoloLayout::V8 => v8(a, b),
+        YoloLayout::Auto => match num_classes {
+            Some(_) => v5(a, b).or_else(|| v8(a, b)),
+            // Without a class count: candidates outnumber attributes in real models.
+            None => {
+                if b > a {
+                    v8(a, b)
+                } else {
+                    v5(a, b)
+                }
+            }
+        },
+    };
+    r.ok_or_else(err)
+}
+
+/// Decodes candidates with score ≥ `conf_threshold` into `out` (cleared first).
+pub fn decode(
+    shape: &[usize],
+    data: &[f32],
+    layout: YoloLayout,
+    num_classes: Option<usize>,
+    conf_threshold: f32,
+    out: &mut Vec<Detection>,
+) -> Result<YoloLayout, YoloDecodeError> {
+    out.clear();
+    let (lay, n, c) = resolve_layout(shape, layout, num_classes)?;
+    let need = shape.iter().product::<usize>();
+    if data.len() != need {
+        return Err(YoloDecodeError::Length {
+            shape: shape.to_vec(),
+            len: data.len(),
+            need,
+        });
+    }
+    for i in 0..n {
+        let at = |k: usize| match lay {
+            YoloLayout::V8 => data[k * n + i],
+            _ => data[i * (5 + c) + k],
+        };
+        let first_cls = if lay == YoloLayout::V8 { 4 } else { 5 };
+        let obj = if lay == YoloLayout::V8 { 1.0 } else { at(4) };
+        let mut best = (0usize, f32::MIN);
+        for k in 0..c {
+            let p = at(first_cls + k);
+            if p > best.1 {
+                best = (k, p);
+            }
+        }
+        let score = obj * best.1;
+        if score.is_nan() || score < conf_threshold || !score.is_finite() {
+            continue;
+        }
+        let (cx, cy, w, h) = (at(0), at(1), at(2), at(3));
+        if !(cx.is_finite() && cy.is_finite() && w.is_finite() && h.is_finite()) {
+            continue;
+        }
+        out.push(Detection {
+            bbox: [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0],
+            score,
+            class_index: best.0,
+        });
+    }
+    Ok(lay)
+}
+
+/// Intersection over union.
+pub fn iou(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    let ua = (a[2] - a[0]).max(0.0) * (a[3] - a[1]).max(0.0)
+        + (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
+        - inter;
+    if ua > 0.0 { inter / ua } else { 0.0 }
+}
+
+/// Greedy per-class NMS in place: keeps the highest-scoring boxes, drops boxes of the same class
+/// overlapping a kept one by more than `iou_threshold`, keeps at most `max_detections`; the
+/// result is sorted by descending score.
+pub fn nms(dets: &mut Vec<Detection>, iou_threshold: f32, max_detections: usize) {
+    dets.sort_unstable_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.class_index.cmp(&b.class_index))
+            .then(a.bbox[0].total_cmp(&b.bbox[0]))
+    });
+    let mut kept = 0usize;
+    for i in 0..dets.len() {
+        if kept >= max_detections {
+            break;
+        }
+        let d = dets[i];
+        let suppressed = dets[..kept]
+            .iter()
+            .any(|k| k.class_index == d.class_index && iou(&k.bbox, &d.bbox) > iou_threshold);
+        if !suppressed {
+            dets[kept] = d;
+            kept += 1;
+        }
+    }
+    dets.truncate(kept);
+}
+
+/// Letterbox geometry: source scaled by `scale` and offset by `(pad_x, pad_y)` in the input.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Letterbox {
+    /// Scale source → input.
+    pub scale: f32,
+    /// Left padding (input px).
+    pub pad_x: f32,
+    /// Top padding (input px).
+    pub pad_y: f32,
+}
+
+impl Letterbox {
+    /// Geometry for a `src_w × src_h` image into `dst_w × dst_h`, aspect kept, centred.
+    pub fn new(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Self {
+        let s = (dst_w as f32 / src_w.max(1) as f32).min(dst_h as f32 / src_h.max(1) as f32);
+        let nw = src_w as f32 * s;
+        let nh = src_h as f32 * s;
+        Self {
+            scale: s,
+            pad_x: ((dst_w as f32 - nw) / 2.0).floor(),
+            pad_y: ((dst_h as f32 - nh) / 2.0).floor(),
+        }
+    }
+
+    /// Maps a box from input pixels to source pixels.
+    pub fn to_source(&self, b: [f32; 4]) -> [f32; 4] {
+        let s = if self.scale > 0.0 { self.scale } else { 1.0 };
+        [
+            (b[0] - self.pad_x) / s,
+            (b[1] - self.pad_y) / s,
+            (b[2] - self.pad_x) / s,
+            (b[3] - self.pad_y) / s,
+        ]
+    }
+}
+
+/// Bilinear sample of an RGB8 image at (u, v) (pixel centres at integer + 0.5), in [0, 1].
+pub fn bilinear_rgb8(img: &[u8], w: usize, h: usize, u: f32, v: f32) -> [f32; 3] {
+    let x = (u - 0.5).clamp(0.0, (w - 1) as f32);
+    let y = (v - 0.5).clamp(0.0, (h - 1) as f32);
+    let (x0, y0) = (x as usize, y as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+    let px = |xx: usize, yy: usize, c: usize| {
+        img.get((yy * w + xx) * 3 + c).copied().unwrap_or(0) as f32
+    };
+    let mut out = [0f32; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let top = px(x0, y0, c) * (1.0 - fx) + px(x1, y0, c) * fx;
+        let bot = px(x0, y1, c) * (1.0 - fx) + px(x1, y1, c) * fx;
+        *o = (top * (1.0 - fy) + bot * fy) / 255.0;
+    }
+    out
+}
+
+/// YOLO model options.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct YoloOptions {
+    /// Session options.
+    #[serde(flatten)]
+    pub model: ModelOptions,
+    /// Output layout (`auto`, `v5`, `v8`).
+    pub layout: YoloLayout,
+    /// Number of classes, if known (class-name file length); disambiguates the layout.
+    pub num_classes: Option<usize>,
+    /// Minimum score.
+    pub conf_threshold: f32,
+    /// NMS IoU threshold.
+    pub iou_threshold: f32,
+    /// Maximum boxes after NMS.
+    pub max_detections: usize,
+    /// Input size used when the model's input H/W are dynamic.
+    pub default_input_size: usize,
+}
+
+impl Default for YoloOptions {
+    fn default() -> Self {
+        Self {
+            model: ModelOptions::default(),
+            layout: YoloLayout::Auto,
+            num_classes: None,
+            conf_threshold: 0.25,
+            iou_threshold: 0.45,
+            max_detections: 100,
+            default_input_size: 640,
+        }
+    }
+}
+
+/// A YOLO model: one session, a reused `[1, C, H, W]` input tensor, decode + NMS into a reused list.
+#[derive(Debug)]
+pub struct YoloModel {
+    model: Model,
+    opts: YoloOptions,
+    input: Tensor<f32>,
+    input_name: String,
+    output_name: String,
+    channels: usize,
+    w: usize,
+    h: usize,
+    letterbox: Letterbox,
+    dets: Vec<Detection>,
+    shape: Vec<usize>,
+    layout: Option<YoloLayout>,
+}
+
+impl YoloModel {
+    /// Loads the model and checks its signature (f32 input `[1, 1|3, H, W]`, one rank-3 output
+    /// fitting a layout when its shape is static).
+    pub fn load(rt: &Runtime, path: &Path, opts: YoloOptions) -> Result<Self, ModelError> {
+        let model = Model::load(rt, path, &opts.model)?;
+        let (Some(inp), Some(outp)) = (model.inputs().first(), model.outputs().first()) else {
+            return Err(model.sig("needs an input and an output".into()));
+        };
+        let s = &inp.shape;
+        if s.len() != 4 || !(s[1] == 1 || s[1] == 3) || !inp.is_f32 || s[0] > 1 {
+            return Err(model.sig(format!(
+                "input `{}` has shape {s:?}; expected f32 [1, 3 or 1, H, W]",
+                inp.name
+            )));
+        }
+        let dim = |d: i64| {
+            if d > 0 {
+                d as usize
+            } else {
+                opts.default_input_size
+            }
+        };
+        let (channels, h, w) = (s[1] as usize, dim(s[2]), dim(s[3]));
+        let mut layout = None;
+        if outp.shape.iter().all(|&d| d > 0) {
+            let shape: Vec<usize> = outp.shape.iter().map(|&d| d as usize).collect();
+            let (l, _, _) = resolve_layout(&shape, opts.layout, opts.num_classes)
+                .map_err(|e| model.sig(format!("output `{}`: {e}", outp.name)))?;
+            layout = Some(l);
+        }
+        let input = Tensor::from_array((
+            [1usize, channels, h, w],
+            vec![0f32; channels * h * w].into_boxed_slice(),
+        ))
+        .map_err(|e| model.err("allocating the input", e))?;
+        Ok(Self {
+            input_name: inp.name.clone(),
+            output_name: outp.name.clone(),
+            model,
+            input,
+            channels,
+            w,
+            h,
+            letterbox: Letterbox::default(),
+            dets: Vec::with_capacity(1024),
+            shape: Vec::with_capacity(4),
+            layout,
+            opts,
+        })
+    }
+
+    /// Model input `(width, height)`.
+    pub fn input_size(&self) -> (usize, usize) {
+        (self.w, self.h)
+    }
+
+    /// Input channels (1 or 3).
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// The letterbox of the last input.
+    pub fn letterbox(&self) -> Letterbox {
+        self.letterbox
+    }
+
+    /// The loaded model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Letterboxes an RGB8 image (`w × h × 3`, row-major) into the input (bilinear, pad 114/255,
+    /// RGB scaled to [0, 1]; a 1-channel model gets the mean of R, G, B).
+    pub fn set_input_rgb8(&mut self, img: &[u8], w: usize, h: usize) -> Result<(), ModelError> {
+        if w == 0 || h == 0 || img.len() < w * h * 3 {
+            return Err(self.model.sig(format!(
+                "image buffer of {} bytes is too small for {w}×{h} RGB",
+                img.len()
+            )));
+        }
+        let lb = Letterbox::new(w, h, self.w, self.h);
+        self.letterbox = lb;
+        let (tw, th, ch) = (self.w, self.h, self.channels);
+        let (_, data) = self.input.extract_tensor_mut();
+        for y in 0..th {
+            for x in 0..tw {
+                let su = (x as f32 + 0.5 - lb.pad_x) / lb.scale;
+                let sv = (y as f32 + 0.5 - lb.pad_y) / lb.scale;
+                let px = if su < 0.0 || sv < 0.0 || su >= w as f32 || sv >= h as f32 {
+                    [114.0 / 255.0; 3]
+                } else {
+                    bilinear_rgb8(img, w, h, su, sv)
+                };
+                if ch == 3 {
+                    for (c, v) in px.iter().enumerate() {
+                        data[(c * th + y) * tw + x] = *v;
+                    }
+                } else {
+                    data[y * tw + x] = (px[0] + px[1] + px[2]) / 3.0;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Letterboxes a single-channel f32 image (`w × h`, row-major), mapping `[lo, hi]` to
+    /// `[0, 1]` (clamped, nearest-neighbour), replicated to every input channel.
+    pub fn set_input_gray_f32(
+        &mut self,
+        img: &[f32],
+        w: usize,
+        h: usize,
+        lo: f32,
+        hi: f32,
+    ) -> Result<(), ModelError> {
+        if w == 0 || h == 0 || img.len() < w * h {
+            return Err(self.model.sig(format!(
+                "image of {} values is too small for {w}×{h}",
+                img.len()
+            )));
+        }
+        let lb = Letterbox::new(w, h, self.w, self.h);
+        self.letterbox = lb;
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        let (tw, th, ch) = (self.w, self.h, self.channels);
+        let (_, data) = self.input.extract_tensor_mut();
+        for y in 0..th {
+            let sv = (y as f32 + 0.5 - lb.pad_y) / lb.scale;
+            for x in 0..tw {
+                let su = (x as f32 + 0.5 - lb.pad_x) / lb.scale;
+                let v = if su < 0.0 || sv < 0.0 || su >= w as f32 || sv >= h as f32 {
+                    0.0
+                } else {
+                    ((img[sv as usize * w + su as usize] - lo) / span).clamp(0.0, 1.0)
+                };
+                for c in 0..ch {
+                    data[(c * th + y) * tw + x] = v;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the model on the current input; returns the boxes after decode and NMS, in source
+    /// image pixels (letterbox undone), sorted by descending score.
+    pub fn infer(&mut self) -> Result<&[Detection], ModelError> {
+        let path = self.model.path().to_path_buf();
+        let res = self
+            .model
+            .session
+            .run(ort::inputs![self.input_name.as_str() => &self.input])
+            .map_err(|e| ModelError::Ort {
+                model: path.clone(),
+                what: "run",
+                reason: e.to_string(),
+            })?;
+        let Some(v) = res.get(&self.output_name) else {
+            return Err(ModelError::Signature {
+                model: path,
+                reason: format!("run returned no output `{}`", self.output_name),
+            });
+        };
+        let (shape, data) = v.try_extract_tensor::<f32>().map_err(|e| ModelError::Ort {
+            model: path.clone(),
+            what: "reading the output",
+            reason: e.to_string(),
+        })?;
+        self.shape.clear();
+        self.shape.extend(shape.iter().map(|&d| d.max(0) as usize));
+        let layout = self.layout.unwrap_or(self.opts.layout);
+        let lay = decode(
+            &self.shape,
+            data,
+            layout,
+            self.opts.num_classes,
+            self.opts.conf_threshold,
+            &mut self.dets,
+        )
+        .map_err(|e| ModelError::Signature {
+            model: path,
+            reason: format!("output `{}`: {e}", self.output_name),
+        })?;
+        drop(res);
+        self.layout = Some(lay);
+        nms(
+            &mut self.dets,
+            self.opts.iou_threshold,
+            self.opts.max_detections,
+        );
+        for d in &mut self.dets {
+            d.bbox = self.letterbox.to_source(d.bbox);
+        }
+        Ok(&self.dets)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v5_data() -> (Vec<usize>, Vec<f32>) {
+        // N = 4 candidates, C = 2.
+        let rows = [
+            [20.0, 20.0, 10.0, 10.0, 0.9, 0.1, 0.8], // A: class 1, 0.72
+            [21.0, 20.0, 10.0, 10.0, 0.8, 0.1, 0.7], // overlaps A, class 1, 0.56 → suppressed
+            [21.0, 20.0, 10.0, 10.0, 0.8, 0.7, 0.1], // overlaps A, class 0, 0.56 → kept (other class)
+            [50.0, 40.0, 8.0, 12.0, 0.1, 0.9, 0.1],  // 0.09 < 0.25 → dropped
+        ];
+        (vec![1, 4, 7], rows.iter().flatten().copied().collect())
+    }
+
+    #[test]
+    fn decodes_v5_and_nms() {
+        let (shape, data) = v5_data();
+        let mut out = Vec::new();
+        let lay = decode(&shape, &data, YoloLayout::Auto, Some(2), 0.25, &mut out).unwrap();
+        assert_eq!(lay, YoloLayout::V5);
+        assert_eq!(out.len(), 3);
+        nms(&mut out, 0.45, 100);
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[0].class_index, 1);
+        assert!((out[0].score - 0.72).abs() < 1e-6);
+        assert_eq!(out[0].bbox, [15.0, 15.0, 25.0, 25.0]);
+        assert_eq!(out[1].class_index, 0);
+    }
+
+    #[test]
+    fn decodes_v8_transposed() {
+        let (_, v5) = v5_data();
+        // v8: [1, 4 + C, N], no objectness: use class probs directly.
+        let n = 4;
+        let mut data = vec![0f32; 6 * n];
+        for i in 0..n {
+            let r = &v5[i * 7..i * 7 + 7];
+            for k in 0..4 {
+                data[k * n + i] = r[k];
+            }
+            data[4 * n + i] = r[5];
+            data[5 * n + i] = r[6];
+        }
+        let mut out = Vec::new();
+        let lay = decode(&[1, 6, 4], &data, YoloLayout::Auto, Some(2), 0.25, &mut out).unwrap();
+        assert_eq!(lay, YoloLayout::V8);
+        nms(&mut out, 0.45, 100);
+        // A (0.8 class 1), C (0.7 class 0), D (0.9 class 0 at 50,40).
+        assert_eq!(out.len(), 3);
+        assert!((out[0].score - 0.9).abs() < 1e-6);
+        assert_eq!(out[0].bbox, [46.0, 34.0, 54.0, 46.0]);
+    }
+
+    #[test]
+    fn bad_shapes_are_errors() {
+        let mut out = Vec::new();
+        let e = decode(&[1, 7], &[0.0; 7], YoloLayout::Auto, None, 0.1, &mut out).unwrap_err();
+        assert!(e.to_string().contains("[1, 7]"), "{e}");
+        let e = decode(
+            &[1, 4, 9],
+            &[0.0; 36],
+            YoloLayout::Auto,
+            Some(2),
+            0.1,
+            &mut out,
+        )
+        .unwrap_err();
+        assert!(matches!(e, YoloDecodeError::Shape { .. }));
+        let e = decode(&[1, 4, 7], &[0.0; 10], YoloLayout::V5, None, 0.1, &mut out).unwrap_err();
+        assert!(matches!(e, YoloDecodeError::Length { .. }));
+    }
+
+    #[test]
+    fn letterbox_round_trip() {
+        let lb = Letterbox::new(1280, 720, 640, 640);
+        assert_eq!(lb.scale, 0.5);
+        assert_eq!(lb.pad_y, 140.0);
+        let b = lb.to_source([10.0, 150.0, 20.0, 160.0]);
+        assert_eq!(b, [20.0, 20.0, 40.0, 40.0]);
+    }
+}
