@@ -14,6 +14,7 @@
 //!     max_restarts: 0,
 //!     restart_delay: std::time::Duration::ZERO,
 //!     restart_window: std::time::Duration::from_secs(60),
+//!     log_path: None,
 //! };
 //! let mut c = Child::new(launch);
 //! c.start().unwrap();
@@ -50,6 +51,8 @@ pub struct Launch {
     pub restart_delay: Duration,
     /// Window over which restarts count.
     pub restart_window: Duration,
+    /// File that receives the child's stdout and stderr (appended; `None` = inherit).
+    pub log_path: Option<PathBuf>,
 }
 
 /// Life-cycle state of a child as shown in the status line and the report.
@@ -105,6 +108,16 @@ pub enum SpawnError {
         name: String,
         /// Executable.
         program: String,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The log file could not be opened.
+    #[error("cannot open log file {path} of process {name:?}: {source}")]
+    Log {
+        /// Process name.
+        name: String,
+        /// The log file.
+        path: PathBuf,
         /// OS error.
         source: std::io::Error,
     },
@@ -174,6 +187,22 @@ impl Child {
             .envs(l.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .stdin(Stdio::null())
             .process_group(0);
+        if let Some(path) = &l.log_path {
+            let open = || {
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(path)
+            };
+            let io_err = |source| SpawnError::Log {
+                name: l.name.clone(),
+                path: path.clone(),
+                source,
+            };
+            let out = open().map_err(io_err)?;
+            let err = out.try_clone().map_err(io_err)?;
+            cmd.stdout(out).stderr(err);
+        }
         if let Some(core) = l.core {
             // SAFETY: the closure runs between fork and exec and only calls the async-signal-safe
             // `sched_setaffinity` syscall on a stack-local cpu_set_t; it allocates nothing.
@@ -408,6 +437,26 @@ pub fn lock_memory() -> Option<String> {
     })
 }
 
+/// The last `n` lines of a (log) file, empty when unreadable.
+pub fn tail_lines(path: &std::path::Path, n: usize) -> Vec<String> {
+    let Ok(text) = std::fs::read(path) else {
+        return Vec::new();
+    };
+    let text = String::from_utf8_lossy(&text);
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..]
+        .iter()
+        .map(|l| (*l).to_owned())
+        .collect()
+}
+
+/// Resident set size of `pid` in KiB (`VmRSS` of `/proc/<pid>/status`).
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 /// Number of CPUs the supervisor may run on.
 pub fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
@@ -429,6 +478,7 @@ mod tests {
             max_restarts: max,
             restart_delay: Duration::ZERO,
             restart_window: Duration::from_secs(60),
+            log_path: None,
         }
     }
 

@@ -91,7 +91,7 @@ impl Default for RunConfig {
             realtime: false,
             realtime_priority: 40,
             sim_seed: 1,
-            scenario: "crossing".into(),
+            scenario: "campus-street".into(),
             radar_cfg: "radar/awr1843_rad256.cfg".into(),
             recording: String::new(),
             sim_start_delay_ms: 1500,

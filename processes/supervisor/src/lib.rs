@@ -12,3 +12,5 @@
 pub mod child;
 pub mod config;
 pub mod locate;
+pub mod report;
+pub mod runtime;
