@@ -1,0 +1,206 @@
+//! What every process binary shares: common command-line flags, tracing set-up, core pinning,
+//! and [`ProcessContext`] (node + telemetry + the wait/shutdown loop).
+//!
+//! ```no_run
+//! use clap::Parser;
+//! use rcmot_ipc::{CommonArgs, ProcessContext};
+//!
+//! #[derive(Parser)]
+//! struct Args {
+//!     #[command(flatten)]
+//!     common: CommonArgs,
+//! }
+//!
+//! let args = Args::parse();
+//! rcmot_ipc::init_tracing(&args.common);
+//! let mut ctx = ProcessContext::start("radar_fft", &args.common).unwrap();
+//! while ctx.running() {
+//!     // wait on an Inbox with ctx.wait_timeout(), drain subscribers, publish ...
+//!     # break;
+//! }
+//! ctx.finish();
+//! ```
+
+use std::time::Duration;
+
+use iceoryx2::prelude::{LogLevel, set_log_level_from_env_or};
+use shm_types::service_names;
+
+use crate::node::{IpcNode, NodeError};
+use crate::service::{Inbox, OpenError, WaitError, Woken};
+use crate::telemetry::{FLAG_FINAL, TelemetryPublisher};
+
+/// Flags every rcmot process accepts (flatten into the process's clap struct).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct CommonArgs {
+    /// iceoryx2 namespace of the run (services `rcmot/<ns>/...`, files `rcmot_<ns>_*`);
+    /// default: env RCMOT_NAMESPACE, else "default".
+    #[arg(long)]
+    pub namespace: Option<String>,
+    /// Telemetry period in milliseconds (0 = only a final report at exit).
+    #[arg(long, default_value_t = 500)]
+    pub telemetry_ms: u64,
+    /// Pin the process to this CPU core.
+    #[arg(long)]
+    pub core: Option<usize>,
+    /// tracing filter (e.g. "info", "rcmot=debug"); default: env RUST_LOG, else "info".
+    #[arg(long)]
+    pub log: Option<String>,
+    /// Instance name used as node and telemetry name (default: the process's stage name).
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+impl CommonArgs {
+    /// The namespace: `--namespace`, else env `RCMOT_NAMESPACE`, else `default`.
+    pub fn namespace(&self) -> String {
+        self.namespace
+            .clone()
+            .or_else(|| {
+                std::env::var("RCMOT_NAMESPACE")
+                    .ok()
+                    .filter(|s| !s.is_empty())
+            })
+            .unwrap_or_else(|| service_names::DEFAULT_NAMESPACE.to_owned())
+    }
+}
+
+/// Installs a `tracing` subscriber writing to stderr with the `--log` / `RUST_LOG` filter, and
+/// sets iceoryx2's own log level (`IOX2_LOG_LEVEL`, default warn); iceoryx2 messages arrive in
+/// the same `tracing` stream (its `tracing` logger feature). Safe to call twice.
+pub fn init_tracing(args: &CommonArgs) {
+    use tracing_subscriber::EnvFilter;
+    let filter = args
+        .log
+        .clone()
+        .or_else(|| std::env::var("RUST_LOG").ok())
+        .unwrap_or_else(|| "info".to_owned());
+    let filter = EnvFilter::try_new(&filter).unwrap_or_else(|e| {
+        eprintln!("invalid log filter {filter:?} ({e}); using \"info\"");
+        EnvFilter::new("info")
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+    set_log_level_from_env_or(LogLevel::Warn);
+}
+
+/// Errors of [`pin_to_core`].
+#[derive(Debug, thiserror::Error)]
+pub enum PinError {
+    /// The core does not exist.
+    #[error("--core {core}: this machine has cores 0..{available}")]
+    NoSuchCore {
+        /// Requested core.
+        core: usize,
+        /// Number of cores.
+        available: usize,
+    },
+    /// The OS refused.
+    #[error("pinning to core {0} failed")]
+    Refused(usize),
+}
+
+/// Pins the calling thread (the process's main thread) to `core`.
+pub fn pin_to_core(core: usize) -> Result<(), PinError> {
+    let ids = core_affinity::get_core_ids().unwrap_or_default();
+    let Some(id) = ids.into_iter().find(|c| c.id == core) else {
+        let available = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return Err(PinError::NoSuchCore { core, available });
+    };
+    if core_affinity::set_for_current(id) {
+        Ok(())
+    } else {
+        Err(PinError::Refused(core))
+    }
+}
+
+/// Errors of [`ProcessContext::start`].
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// Node creation failed.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// Telemetry service could not be opened.
+    #[error(transparent)]
+    Telemetry(#[from] OpenError),
+    /// Pinning failed.
+    #[error(transparent)]
+    Pin(#[from] PinError),
+}
+
+/// Longest single wait, so that shutdown and telemetry are handled promptly even without input.
+pub const MAX_WAIT: Duration = Duration::from_millis(100);
+
+/// Node + telemetry + loop helpers of one process.
+#[derive(Debug)]
+pub struct ProcessContext {
+    /// The iceoryx2 node.
+    pub node: IpcNode,
+    /// Counters and histograms, sent periodically.
+    pub telemetry: TelemetryPublisher,
+}
+
+impl ProcessContext {
+    /// Pins (if `--core`), creates the node `args.name` or `default_name` in the namespace,
+    /// cleans up dead nodes of the namespace (a crashed predecessor) and opens telemetry.
+    pub fn start(default_name: &str, args: &CommonArgs) -> Result<Self, StartError> {
+        if let Some(core) = args.core {
+            pin_to_core(core)?;
+        }
+        let name = args.name.clone().unwrap_or_else(|| default_name.to_owned());
+        let namespace = args.namespace();
+        let node = IpcNode::new(&name, &namespace)?;
+        let (cleaned, failed) = node.cleanup_dead_nodes();
+        if cleaned + failed > 0 {
+            tracing::info!(cleaned, failed, "cleaned up dead iceoryx2 nodes");
+        }
+        let telemetry = TelemetryPublisher::open(&node, args.telemetry_ms)?;
+        tracing::info!(%name, %namespace, pid = std::process::id(), "started");
+        Ok(Self { node, telemetry })
+    }
+
+    /// Once per loop iteration: false when shutdown was requested; sends telemetry when due
+    /// (a failure is logged and counted, not fatal).
+    pub fn running(&mut self) -> bool {
+        if self.node.shutdown_requested() {
+            return false;
+        }
+        let now = shm_types::monotonic_ns();
+        if let Err(e) = self.telemetry.maybe_publish(now) {
+            tracing::warn!(error = %e, "telemetry publish failed");
+        }
+        true
+    }
+
+    /// How long the next inbox wait may block: until telemetry is due, at most [`MAX_WAIT`].
+    pub fn wait_timeout(&self) -> Duration {
+        let due = self.telemetry.due_in_ns(shm_types::monotonic_ns());
+        Duration::from_nanos(due.min(MAX_WAIT.as_nanos() as u64)).max(Duration::from_micros(100))
+    }
+
+    /// Waits on `inbox` for at most [`ProcessContext::wait_timeout`].
+    pub fn wait(&self, inbox: &Inbox) -> Result<Woken, WaitError> {
+        inbox.wait(self.wait_timeout())
+    }
+
+    /// Sends the final telemetry sample; the node is dropped afterwards, removing its
+    /// resources.
+    pub fn finish(mut self) {
+        let now = shm_types::monotonic_ns();
+        if let Err(e) = self.telemetry.publish(now, FLAG_FINAL) {
+            tracing::warn!(error = %e, "final telemetry publish failed");
+        }
+        let c = self.telemetry.counters;
+        tracing::info!(
+            received = c.received,
+            processed = c.processed,
+            dropped_overflow = c.dropped_overflow,
+            dropped_late = c.dropped_late,
+            errors = c.errors,
+            produced = c.produced,
+            "stopped"
+        );
+    }
+}
