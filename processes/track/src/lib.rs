@@ -36,6 +36,7 @@ pub mod config;
 pub mod fusion;
 pub mod kalman;
 pub mod node;
+pub mod synthetic;
 pub mod tracker;
 
 pub use config::{CameraNoise, RadarNoise, TrackConfig, TrackConfigError};

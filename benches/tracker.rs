@@ -1,0 +1,82 @@
+//! One fusion-tracker update with 50 detections × 50 tracks (budget ≤ 200 µs median), plus the
+//! whole `TrackNode` step (radar + camera + fusion trackers) for the same scene.
+//!
+//! `cargo bench -p rcmot-workspace --bench tracker`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rcmot_track::fusion::{Fuser, NoCfd};
+use rcmot_track::synthetic::SyntheticScene;
+use rcmot_track::{MAX_MEASUREMENTS, TrackConfig, TrackNode, Tracker};
+use shm_types::{CameraDetections, RadarDetections, TrackerKind, Tracks};
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let cfg = TrackConfig::default();
+    let calib = SyntheticScene::calibration();
+
+    // Fusion tracker fed with 50 fused measurements (radar detections), 50 confirmed tracks.
+    let mut scene = SyntheticScene::new(50, 1);
+    let mut radar = Box::new(RadarDetections::EMPTY);
+    let mut camera = Box::new(CameraDetections::EMPTY);
+    let mut fuser = Fuser::new();
+    let mut meas = Vec::with_capacity(MAX_MEASUREMENTS);
+    let mut tracker = Tracker::new(TrackerKind::Fusion, &cfg);
+    let mut out = Box::new(Tracks::EMPTY);
+    for _ in 0..30 {
+        scene.step(&mut radar, &mut camera);
+        fuser.fuse(
+            radar.as_slice(),
+            &camera.as_slice()[..0],
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut meas,
+        );
+        tracker.update(scene.t_ns(), &meas, &cfg);
+    }
+    tracker.write(&mut out, &cfg);
+    assert!(out.count >= 45, "only {} tracks", out.count);
+    let mut t = scene.t_ns();
+    c.bench_function("fusion_tracker_update_50x50", |b| {
+        b.iter(|| {
+            t += scene.period_ns;
+            tracker.update(t, black_box(&meas), &cfg);
+        })
+    });
+
+    // Fusion step including detection-level fusion of 50 radar + 50 camera detections.
+    c.bench_function("fuse_and_update_50r_50c_50tracks", |b| {
+        b.iter(|| {
+            t += scene.period_ns;
+            fuser.fuse(
+                radar.as_slice(),
+                camera.as_slice(),
+                Some(&calib),
+                &mut NoCfd,
+                &cfg,
+                &mut meas,
+            );
+            tracker.update(t, black_box(&meas), &cfg);
+        })
+    });
+
+    // Whole node step: radar, camera and fusion trackers on a moving 50-object scene.
+    let mut node = TrackNode::new(cfg).unwrap_or_else(|e| panic!("{e}"));
+    node.on_calibration(&calib);
+    let mut scene = SyntheticScene::new(50, 2);
+    let mut outs = Box::new([Tracks::EMPTY; 3]);
+    let mut step = |node: &mut TrackNode| {
+        scene.step(&mut radar, &mut camera);
+        let t = scene.t_ns();
+        node.on_camera(&camera, t);
+        node.on_radar(&radar, t);
+        while node.poll(t, &mut outs) {}
+    };
+    for _ in 0..30 {
+        step(&mut node);
+    }
+    c.bench_function("track_node_step_50_objects", |b| b.iter(|| step(&mut node)));
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
