@@ -1,5 +1,119 @@
-//! `rcmot-radar-fft`: thin process wrapper (config, tracing, iceoryx2 node, loop) around the library.
+//! `rcmot-radar-fft`: subscribes ADC frames, computes the RAD cube straight into the loaned
+//! shared-memory sample (no tensor-sized allocation or copy per frame) and publishes it.
+//!
+//! Latency histograms: `hop.adc` (ingest publish → received here), `proc` (received →
+//! published), `age` (capture → published).
 
-fn main() -> anyhow::Result<()> {
-    anyhow::bail!("rcmot-radar-fft: process wrapper not written yet")
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use rcmot_ipc::{CommonArgs, Inbox, ProcessContext, SeqTracker, SlicePublisher, SliceSubscriber};
+use rcmot_radar::RadarConfig;
+use rcmot_radar_fft::{FftOptions, RadFft};
+use shm_types::{
+    AdcHeader, C32, CI16, RadCubeHeader, ServiceSizing, Stage, monotonic_ns, service_names as names,
+};
+
+/// Range–azimuth–Doppler FFT process.
+#[derive(Debug, Parser)]
+#[command(name = "rcmot-radar-fft", version)]
+struct Args {
+    /// TI mmWave CLI profile of the radar.
+    #[arg(long, default_value = "configs/radar/awr1843_rad256.cfg")]
+    cfg: PathBuf,
+    /// TOML with FFT options (azimuth_bins, range_window, doppler_window, clutter_removal).
+    #[arg(long)]
+    fft_config: Option<PathBuf>,
+    /// Exit after this many processed frames (tests).
+    #[arg(long)]
+    max_frames: Option<u64>,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn load_options(path: Option<&PathBuf>) -> Result<FftOptions> {
+    let Some(path) = path else {
+        return Ok(FftOptions::default());
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading FFT config {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("parsing FFT config {}", path.display()))
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    rcmot_ipc::init_tracing(&args.common);
+    let cfg = RadarConfig::from_file(&args.cfg)
+        .with_context(|| format!("loading radar config {}", args.cfg.display()))?;
+    let opts = load_options(args.fft_config.as_ref())?;
+    let mut fft = RadFft::new(&cfg, opts).context("setting up the RAD FFT")?;
+    let template = fft.header_template();
+
+    let mut ctx = ProcessContext::start(Stage::RadarFft.name(), &args.common)?;
+    let input: SliceSubscriber<CI16, AdcHeader> =
+        SliceSubscriber::open(&ctx.node, names::ADC, &ServiceSizing::ADC)?;
+    let inbox = Inbox::open(&ctx.node, &[names::ADC])?;
+    let output: SlicePublisher<C32, RadCubeHeader> =
+        SlicePublisher::open(&ctx.node, names::RAD, &ServiceSizing::RAD, fft.output_len())?;
+    let lat = &mut ctx.telemetry.latency;
+    let h_hop = lat.register("hop.adc")?;
+    let h_proc = lat.register("proc")?;
+    let h_age = lat.register("age")?;
+    tracing::info!(
+        kernel = fft.kernel_name(),
+        range_bins = template.range_bins,
+        azimuth_bins = template.azimuth_bins,
+        doppler_bins = template.doppler_bins,
+        "radar_fft ready"
+    );
+
+    let mut seq = SeqTracker::new();
+    'outer: while ctx.running() {
+        ctx.wait(&inbox)?;
+        while let Some(adc) = input.receive()? {
+            let t_rx = monotonic_ns();
+            let frame = adc.header().frame;
+            let tel = &mut ctx.telemetry;
+            tel.counters.received += 1;
+            tel.counters.dropped_overflow += seq.observe(frame.seq);
+            if let Some(t) = frame.stamp_of(Stage::RadarIngest) {
+                tel.latency.record(h_hop, t_rx.saturating_sub(t));
+            }
+            let mut loan = match output.loan(fft.output_len()) {
+                Ok(l) => l,
+                Err(e) => {
+                    tel.counters.errors += 1;
+                    tracing::warn!(error = %e, seq = frame.seq, "no RAD sample to loan");
+                    continue;
+                }
+            };
+            if let Err(e) = fft.process(adc.payload(), loan.payload_uninit_mut()) {
+                tel.counters.errors += 1;
+                tracing::warn!(error = %e, seq = frame.seq, "ADC frame rejected");
+                continue;
+            }
+            drop(adc); // release the ADC sample before publishing
+            let t_pub = monotonic_ns();
+            let h = loan.header_mut();
+            *h = template;
+            h.frame = frame;
+            h.frame.stamp(Stage::RadarFft, t_pub);
+            if let Err(e) = loan.send() {
+                tel.counters.errors += 1;
+                tracing::warn!(error = %e, seq = frame.seq, "RAD publish failed");
+                continue;
+            }
+            tel.counters.processed += 1;
+            tel.latency.record(h_proc, t_pub.saturating_sub(t_rx));
+            tel.latency.record(h_age, frame.age_ns(t_pub));
+            tracing::trace!(seq = frame.seq, proc_ns = t_pub - t_rx, "RAD published");
+            if args.max_frames.is_some_and(|m| tel.counters.processed >= m) {
+                ctx.node.request_shutdown();
+                break 'outer;
+            }
+        }
+    }
+    ctx.finish();
+    Ok(())
 }
