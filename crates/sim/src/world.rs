@@ -1,0 +1,372 @@
+//! Object kinematics: where every scenario object is at scenario time `t`.
+//!
+//! ```
+//! # #[cfg(feature = "truth")] {
+//! use rcmot_sim::{Scenario, world::World};
+//! let s = Scenario::parse(
+//!     "duration_s = 10.0\n[[objects]]\nclass = \"person\"\nwaypoints = [[0.0, 0.0, 5.0], [10.0, 0.0, 15.0]]\n",
+//!     "inline",
+//! ).unwrap();
+//! let w = World::new(&s);
+//! let mut states = Vec::new();
+//! w.states_at(5.0, &mut states);
+//! assert!((states[0].y_m - 10.0).abs() < 1e-9 && (states[0].vy_mps - 1.0).abs() < 1e-9);
+//! # }
+//! ```
+
+use crate::scenario::{ObjectSpec, Scenario, SimClass};
+
+/// State of one object at one instant (world frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectState {
+    /// Index into `Scenario::objects`.
+    pub index: usize,
+    /// Ground-truth id.
+    pub id: u32,
+    /// Class.
+    pub class: SimClass,
+    /// Centre x (m).
+    pub x_m: f64,
+    /// Centre y (m).
+    pub y_m: f64,
+    /// Velocity x (m/s).
+    pub vx_mps: f64,
+    /// Velocity y (m/s).
+    pub vy_mps: f64,
+    /// Heading, radians from +y towards +x.
+    pub heading_rad: f64,
+    /// `[length, width, height]` (m).
+    pub extent_m: [f64; 3],
+    /// Radar cross-section (m²).
+    pub rcs_m2: f64,
+}
+
+impl ObjectState {
+    /// Speed over ground (m/s).
+    pub fn speed_mps(&self) -> f64 {
+        self.vx_mps.hypot(self.vy_mps)
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Motion {
+    Waypoints(Vec<[f64; 3]>),
+    Path {
+        points: Vec<[f64; 2]>,
+        /// Cumulative length at each point (and at the closing point for closed paths).
+        cum_m: Vec<f64>,
+        total_m: f64,
+        closed: bool,
+        /// `[t, v]` knots; a single knot = constant speed.
+        speed: Vec<[f64; 2]>,
+        /// `F(t_k)` = distance travelled from the first knot to knot k.
+        cum_dist: Vec<f64>,
+        start_s: f64,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct Body {
+    id: u32,
+    class: SimClass,
+    extent_m: [f64; 3],
+    rcs_m2: f64,
+    appear_s: f64,
+    disappear_s: f64,
+    heading_override: Option<f64>,
+    motion: Motion,
+}
+
+/// All objects' trajectories, evaluated at any time.
+#[derive(Debug, Clone)]
+pub struct World {
+    bodies: Vec<Body>,
+}
+
+fn heading_of(dx: f64, dy: f64) -> Option<f64> {
+    if dx.hypot(dy) > 1e-9 {
+        Some(dx.atan2(dy))
+    } else {
+        None
+    }
+}
+
+impl Motion {
+    fn from_spec(o: &ObjectSpec) -> Self {
+        if !o.waypoints.is_empty() {
+            return Motion::Waypoints(o.waypoints.clone());
+        }
+        let points = o.path_m.clone();
+        let mut cum_m = vec![0.0];
+        let n = points.len();
+        let segs = if o.closed { n } else { n.saturating_sub(1) };
+        for i in 0..segs {
+            let a = points[i];
+            let b = points[(i + 1) % n];
+            let last = cum_m.last().copied().unwrap_or(0.0);
+            cum_m.push(last + (b[0] - a[0]).hypot(b[1] - a[1]));
+        }
+        let total_m = cum_m.last().copied().unwrap_or(0.0);
+        let speed = if o.speed_profile.is_empty() {
+            vec![[0.0, o.speed_mps.unwrap_or(0.0)]]
+        } else {
+            o.speed_profile.clone()
+        };
+        let mut cum_dist = vec![0.0];
+        for w in speed.windows(2) {
+            let last = cum_dist.last().copied().unwrap_or(0.0);
+            cum_dist.push(last + 0.5 * (w[0][1] + w[1][1]) * (w[1][0] - w[0][0]));
+        }
+        Motion::Path {
+            points,
+            cum_m,
+            total_m,
+            closed: o.closed,
+            speed,
+            cum_dist,
+            start_s: o.start_s,
+        }
+    }
+}
+
+/// Speed and distance-from-first-knot of a piecewise-linear profile at `t`.
+fn profile_at(speed: &[[f64; 2]], cum: &[f64], t: f64) -> (f64, f64) {
+    let Some(first) = speed.first() else {
+        return (0.0, 0.0);
+    };
+    if speed.len() == 1 || t <= first[0] {
+        return (first[1], first[1] * (t - first[0]));
+    }
+    for (k, w) in speed.windows(2).enumerate() {
+        if t < w[1][0] {
+            let f = (t - w[0][0]) / (w[1][0] - w[0][0]);
+            let v = w[0][1] + f * (w[1][1] - w[0][1]);
+            return (v, cum[k] + 0.5 * (w[0][1] + v) * (t - w[0][0]));
+        }
+    }
+    let last = speed[speed.len() - 1];
+    let c = cum.last().copied().unwrap_or(0.0);
+    (last[1], c + last[1] * (t - last[0]))
+}
+
+impl Body {
+    /// Position, velocity and heading at `t` (None heading = undefined, caller keeps default).
+    fn kinematics(&self, t: f64) -> ([f64; 2], [f64; 2], Option<f64>) {
+        match &self.motion {
+            Motion::Waypoints(w) => {
+                let seg_heading = |i: usize| {
+                    // Heading of segment i, else the nearest moving segment.
+                    let h = |j: usize| {
+                        w.get(j + 1)
+                            .and_then(|b| heading_of(b[1] - w[j][1], b[2] - w[j][2]))
+                    };
+                    h(i).or_else(|| (0..i).rev().find_map(h))
+                        .or_else(|| (i + 1..w.len().saturating_sub(1)).find_map(h))
+                };
+                let (Some(first), Some(last)) = (w.first(), w.last()) else {
+                    return ([0.0, 0.0], [0.0, 0.0], None);
+                };
+                if t <= first[0] || w.len() == 1 {
+                    return ([first[1], first[2]], [0.0, 0.0], seg_heading(0));
+                }
+                if t >= last[0] {
+                    return (
+                        [last[1], last[2]],
+                        [0.0, 0.0],
+                        seg_heading(w.len().saturating_sub(2)),
+                    );
+                }
+                let i = w.windows(2).position(|s| t < s[1][0]).unwrap_or(0);
+                let (a, b) = (w[i], w[i + 1]);
+                let dt = b[0] - a[0];
+                let f = (t - a[0]) / dt;
+                let v = [(b[1] - a[1]) / dt, (b[2] - a[2]) / dt];
+                (
+                    [a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])],
+                    v,
+                    seg_heading(i),
+                )
+            }
+            Motion::Path {
+                points,
+                cum_m,
+                total_m,
+                closed,
+                speed,
+                cum_dist,
+                start_s,
+            } => {
+                let n = points.len();
+                let Some(p0) = points.first().copied() else {
+                    return ([0.0, 0.0], [0.0, 0.0], None);
+                };
+                let first_heading = points.get(1).and_then(|b| heading_of(b[0] - p0[0], b[1] - p0[1]));
+                if n == 1 || *total_m <= 1e-9 {
+                    return (p0, [0.0, 0.0], None);
+                }
+                let (v_now, f_now) = profile_at(speed, cum_dist, t);
+                let (_, f_start) = profile_at(speed, cum_dist, *start_s);
+                let mut s = f_now - f_start;
+                let mut v = v_now;
+                if t < *start_s {
+                    return (p0, [0.0, 0.0], first_heading);
+                }
+                if *closed {
+                    s = s.rem_euclid(*total_m);
+                } else if s >= *total_m {
+                    s = *total_m;
+                    v = 0.0;
+                }
+                let s = s.max(0.0);
+                let segs = cum_m.len() - 1;
+                let i = (0..segs).find(|&i| s < cum_m[i + 1]).unwrap_or(segs - 1);
+                let a = points[i];
+                let b = points[(i + 1) % n];
+                let len = cum_m[i + 1] - cum_m[i];
+                let f = if len > 1e-12 { (s - cum_m[i]) / len } else { 0.0 };
+                let h = heading_of(b[0] - a[0], b[1] - a[1]);
+                let dir = if len > 1e-12 {
+                    [(b[0] - a[0]) / len, (b[1] - a[1]) / len]
+                } else {
+                    [0.0, 0.0]
+                };
+                (
+                    [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])],
+                    [dir[0] * v, dir[1] * v],
+                    h,
+                )
+            }
+        }
+    }
+}
+
+impl World {
+    /// Builds the trajectories of a validated scenario.
+    pub fn new(s: &Scenario) -> Self {
+        let bodies = s
+            .objects
+            .iter()
+            .enumerate()
+            .map(|(i, o)| Body {
+                id: s.object_id(i),
+                class: o.class,
+                extent_m: o.extent_m.unwrap_or_else(|| o.class.default_extent_m()),
+                rcs_m2: o.rcs_m2.unwrap_or_else(|| o.class.default_rcs_m2()),
+                appear_s: o.appear_s.unwrap_or(f64::NEG_INFINITY),
+                disappear_s: o.disappear_s.unwrap_or(f64::INFINITY),
+                heading_override: o.heading_deg.map(f64::to_radians),
+                motion: Motion::from_spec(o),
+            })
+            .collect();
+        Self { bodies }
+    }
+
+    /// Number of objects in the scenario.
+    pub fn len(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// True when the scenario has no objects.
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// The objects that exist at `t_s`, appended to `out` after clearing it.
+    pub fn states_at(&self, t_s: f64, out: &mut Vec<ObjectState>) {
+        out.clear();
+        for (index, b) in self.bodies.iter().enumerate() {
+            if t_s < b.appear_s || t_s >= b.disappear_s {
+                continue;
+            }
+            let (p, v, h) = b.kinematics(t_s);
+            let moving = v[0].hypot(v[1]) > 1e-6;
+            let heading_rad = match (moving, b.heading_override, h) {
+                (true, _, _) => v[0].atan2(v[1]),
+                (false, Some(o), _) => o,
+                (false, None, Some(h)) => h,
+                (false, None, None) => 0.0,
+            };
+            out.push(ObjectState {
+                index,
+                id: b.id,
+                class: b.class,
+                x_m: p[0],
+                y_m: p[1],
+                vx_mps: v[0],
+                vy_mps: v[1],
+                heading_rad,
+                extent_m: b.extent_m,
+                rcs_m2: b.rcs_m2,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn world(objects: &str) -> World {
+        let s = Scenario::parse(&format!("duration_s = 20.0\n{objects}"), "t").unwrap();
+        World::new(&s)
+    }
+
+    #[test]
+    fn waypoints_interpolate_and_hold() {
+        let w = world("[[objects]]\nclass = \"car\"\nwaypoints = [[2.0, 0.0, 10.0], [4.0, 4.0, 10.0]]\n");
+        let mut st = Vec::new();
+        w.states_at(0.0, &mut st);
+        assert_eq!((st[0].x_m, st[0].vx_mps), (0.0, 0.0));
+        assert!((st[0].heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        w.states_at(3.0, &mut st);
+        assert!((st[0].x_m - 2.0).abs() < 1e-12 && (st[0].vx_mps - 2.0).abs() < 1e-12);
+        w.states_at(9.0, &mut st);
+        assert_eq!((st[0].x_m, st[0].vx_mps), (4.0, 0.0));
+    }
+
+    #[test]
+    fn closed_path_repeats_at_constant_speed() {
+        // Square of side 2 m at 1 m/s: period 8 s.
+        let w = world(
+            "[[objects]]\nclass = \"person\"\npath_m = [[0.0, 5.0], [2.0, 5.0], [2.0, 7.0], [0.0, 7.0]]\nclosed = true\nspeed_mps = 1.0\n",
+        );
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        w.states_at(1.0, &mut a);
+        w.states_at(9.0, &mut b);
+        assert!((a[0].x_m - b[0].x_m).abs() < 1e-9 && (a[0].y_m - b[0].y_m).abs() < 1e-9);
+        assert!((a[0].x_m - 1.0).abs() < 1e-9 && (a[0].vx_mps - 1.0).abs() < 1e-9);
+        w.states_at(3.0, &mut a);
+        assert!((a[0].x_m - 2.0).abs() < 1e-9 && (a[0].y_m - 6.0).abs() < 1e-9);
+        assert!((a[0].vy_mps - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn speed_profile_integrates() {
+        // v ramps 0 → 2 m/s over 2 s (2 m travelled), then constant 2 m/s; open path ends at 10 m.
+        let w = world(
+            "[[objects]]\nclass = \"car\"\npath_m = [[0.0, 5.0], [10.0, 5.0]]\nspeed_profile = [[0.0, 0.0], [2.0, 2.0]]\n",
+        );
+        let mut st = Vec::new();
+        w.states_at(2.0, &mut st);
+        assert!((st[0].x_m - 2.0).abs() < 1e-9, "{:?}", st[0]);
+        w.states_at(4.0, &mut st);
+        assert!((st[0].x_m - 6.0).abs() < 1e-9 && (st[0].vx_mps - 2.0).abs() < 1e-9);
+        w.states_at(100.0, &mut st);
+        assert!((st[0].x_m - 10.0).abs() < 1e-9 && st[0].vx_mps == 0.0);
+    }
+
+    #[test]
+    fn appear_and_disappear() {
+        let w = world(
+            "[[objects]]\nclass = \"person\"\nwaypoints = [[0.0, 0.0, 5.0]]\nappear_s = 1.0\ndisappear_s = 2.0\n",
+        );
+        let mut st = Vec::new();
+        w.states_at(0.5, &mut st);
+        assert!(st.is_empty());
+        w.states_at(1.5, &mut st);
+        assert_eq!(st.len(), 1);
+        w.states_at(2.0, &mut st);
+        assert!(st.is_empty());
+    }
+}
