@@ -271,6 +271,27 @@ pub fn cleanup_dead_nodes(ns: &str) -> usize {
     n
 }
 
+/// When no node of namespace `ns` is alive or dead any more, removes iceoryx2's per-domain
+/// global management segment (`<prefix>…node.<version>.global_mgmt`), which iceoryx2 keeps on
+/// purpose; with it gone nothing of the run is left in /dev/shm. Returns whether it was removed.
+pub fn remove_namespace_segment(ns: &str) -> bool {
+    let Ok(config) = rcmot_ipc::iceoryx_config(ns) else {
+        return false;
+    };
+    let mut any = false;
+    let _ = Node::<ipc::Service>::list(&config, |_| {
+        any = true;
+        CallbackProgression::Stop
+    });
+    if any {
+        return false;
+    }
+    // SAFETY: the node list of the namespace is empty, so no process of this namespace uses the
+    // segment; namespaces are private to one run (`rcmot run` refuses a namespace in use).
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+        .unwrap_or(false)
+}
+
 /// `executable (pid)` of every live node of namespace `ns` except this process.
 fn live_nodes(ns: &str) -> Vec<String> {
     let Ok(config) = rcmot_ipc::iceoryx_config(ns) else {
@@ -358,7 +379,9 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
         warnings.push(w);
     }
 
-    // 4. The supervisor's own node: telemetry in, fused tracks in.
+    // 4. The supervisor's own node: telemetry in, fused tracks in. iceoryx2 warnings (e.g. "no
+    // config file") only at IOX2_LOG_LEVEL.
+    set_log_level_from_env_or(LogLevel::Error);
     let node = IpcNode::new("supervisor", &ns).map_err(|e| RunError::Ipc(e.to_string()))?;
     let telemetry = TelemetrySubscriber::open(&node).map_err(|e| RunError::Ipc(e.to_string()))?;
     let tracks_sub = ValueSubscriber::<Tracks>::open(
@@ -437,6 +460,7 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             drop(telemetry);
             drop(node);
             cleanup_dead_nodes(&ns);
+            remove_namespace_segment(&ns);
             return Err(e.into());
         }
         slots.push(Slot {
@@ -626,6 +650,7 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
     drop(telemetry);
     drop(node);
     cleanup_dead_nodes(&ns);
+    remove_namespace_segment(&ns);
     let leftovers: Vec<String> = shm_files(&ns).into_iter().map(|(n, _, _)| n).collect();
     if !leftovers.is_empty() {
         let w = format!("left in /dev/shm after shutdown: {}", leftovers.join(", "));
