@@ -42,8 +42,11 @@ fn main() -> Result<()> {
     let input: SliceSubscriber<C32, RadCubeHeader> =
         SliceSubscriber::open(&ctx.node, names::RAD, &ServiceSizing::RAD)?;
     let inbox = Inbox::open(&ctx.node, &[names::RAD])?;
-    let output: ValuePublisher<RadarDetections> =
-        ValuePublisher::open(&ctx.node, names::RADAR_DETECTIONS, &ServiceSizing::DETECTIONS)?;
+    let output: ValuePublisher<RadarDetections> = ValuePublisher::open(
+        &ctx.node,
+        names::RADAR_DETECTIONS,
+        &ServiceSizing::DETECTIONS,
+    )?;
     let lat = &mut ctx.telemetry.latency;
     let h_hop = lat.register("hop.rad")?;
     let h_proc = lat.register("proc")?;
