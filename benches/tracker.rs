@@ -4,11 +4,23 @@
 //! `cargo bench -p rcmot-workspace --bench tracker`
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use rcmot_track::FrameView;
 use rcmot_track::fusion::{Fuser, NoCfd};
 use rcmot_track::synthetic::SyntheticScene;
 use rcmot_track::{MAX_MEASUREMENTS, TrackConfig, TrackNode, Tracker};
 use shm_types::{CameraDetections, RadarDetections, TrackerKind, Tracks};
 use std::hint::black_box;
+
+fn view<'a>(r: &'a RadarDetections, c: &'a [shm_types::CameraDetection]) -> FrameView<'a> {
+    FrameView {
+        t_radar_ns: r.frame.t_capture_ns,
+        t_camera_ns: r.frame.t_capture_ns,
+        radar: r.as_slice(),
+        camera: c,
+        image_width: 640,
+        image_height: 480,
+    }
+}
 
 fn bench(c: &mut Criterion) {
     let cfg = TrackConfig::default();
@@ -25,8 +37,7 @@ fn bench(c: &mut Criterion) {
     for _ in 0..30 {
         scene.step(&mut radar, &mut camera);
         fuser.fuse(
-            radar.as_slice(),
-            &camera.as_slice()[..0],
+            &view(&radar, &camera.as_slice()[..0]),
             Some(&calib),
             &mut NoCfd,
             &cfg,
@@ -49,8 +60,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             t += scene.period_ns;
             fuser.fuse(
-                radar.as_slice(),
-                camera.as_slice(),
+                &view(&radar, camera.as_slice()),
                 Some(&calib),
                 &mut NoCfd,
                 &cfg,

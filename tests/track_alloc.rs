@@ -2,27 +2,30 @@
 //! allocations over many `TrackNode` updates after warm-up (radar + camera + fusion, 20 objects,
 //! CFD stage 1 active).
 
-use rcmot_track::fusion::PairScorer;
+use rcmot_track::CommonFeatureDiscriminator;
 use rcmot_track::synthetic::SyntheticScene;
 use rcmot_track::{TrackConfig, TrackNode};
 use shm_types::{CameraDetection, CameraDetections, RadarDetection, RadarDetections, Tracks};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
 thread_local! {
+    // Per thread, so tests running in parallel do not see each other's allocations.
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn note() {
-    // `try_with`: the thread-local may already be gone during thread teardown.
+    // `try_with`: the thread-locals may already be gone during thread teardown.
     if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
     }
+}
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(|a| a.get())
 }
 
 // SAFETY: forwards every call unchanged to the system allocator; only counts.
@@ -54,7 +57,7 @@ static GLOBAL: Counting = Counting;
 /// Pairs detections of the same object index (the synthetic scene emits both lists in object
 /// order), so stage 1 of the fusion runs every frame.
 struct IndexCfd;
-impl PairScorer for IndexCfd {
+impl CommonFeatureDiscriminator for IndexCfd {
     fn score(&mut self, r: &RadarDetection, c: &CameraDetection) -> f32 {
         if r.feature[0] == c.feature[0] {
             0.95
@@ -62,12 +65,26 @@ impl PairScorer for IndexCfd {
             0.1
         }
     }
+    fn name(&self) -> &'static str {
+        "index"
+    }
 }
 
 #[test]
 fn track_node_updates_allocate_nothing_after_warm_up() {
+    check(Some(Box::new(IndexCfd)));
+}
+
+#[test]
+fn track_node_with_the_builtin_cfd_allocates_nothing_after_warm_up() {
+    check(None);
+}
+
+fn check(cfd: Option<Box<dyn CommonFeatureDiscriminator + Send>>) {
     let mut node = TrackNode::new(TrackConfig::default()).unwrap();
-    node.set_scorer(Box::new(IndexCfd));
+    if let Some(cfd) = cfd {
+        node.set_cfd(cfd);
+    }
     node.on_calibration(&SyntheticScene::calibration());
     let mut scene = SyntheticScene::new(20, 5);
     let mut radar = Box::new(RadarDetections::EMPTY);
@@ -103,7 +120,7 @@ fn track_node_updates_allocate_nothing_after_warm_up() {
     COUNTING.with(|c| c.set(true));
     let steps = run(300, &mut node, &mut out);
     COUNTING.with(|c| c.set(false));
-    let n = ALLOCATIONS.load(Ordering::Relaxed);
+    let n = allocations();
     assert!(steps >= 290, "steps {steps}");
     assert_eq!(n, 0, "{n} allocations in {steps} tracking steps");
     assert!(node.stats().paired_steps > 250);
@@ -112,5 +129,5 @@ fn track_node_updates_allocate_nothing_after_warm_up() {
     let v = std::hint::black_box(vec![1u8; 10]);
     COUNTING.with(|c| c.set(false));
     drop(v);
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > 0);
+    assert!(allocations() > n);
 }

@@ -7,13 +7,16 @@
 //!   calibration's `reproj_error_m`. Without a valid calibration a camera detection cannot be
 //!   placed and yields no measurement.
 //! - Fusion ([`Fuser::fuse`]): stage 1 matches radar–camera pairs whose CFD score exceeds
-//!   `cfd_threshold` and whose distance is ≤ `fusion_gate_m` (optimal assignment on `1 − score`);
+//!   `cfd_threshold` and whose distance is ≤ `fusion_gate_m` (optimal assignment on `1 − score`;
+//!   scores from `rcmot_calibrate`'s [`CommonFeatureDiscriminator::score_frame`], by default its
+//!   calibration-free `BuiltinCfd`);
 //!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion_gate_m`, classes
 //!   compatible). A matched pair gives the radar position with the camera class; an unmatched
 //!   radar detection gives the radar position with an unknown class; an unmatched camera
 //!   detection gives its calibrated position with the camera class.
 //!
 //! ```
+//! use rcmot_calibrate::cfd::FrameView;
 //! use rcmot_track::fusion::{Fuser, NoCfd};
 //! use rcmot_track::{Measurement, TrackConfig};
 //! use shm_types::{CameraDetection, Calibration, ObjectClass, RadarDetection};
@@ -24,7 +27,8 @@
 //! let c = CameraDetection::from_box(ObjectClass::Person, 0.9, [0.5, 0.0, 1.5, 10.5]);
 //! let mut fuser = Fuser::new();
 //! let mut out: Vec<Measurement> = Vec::with_capacity(128);
-//! fuser.fuse(&[r], &[c], Some(&calib), &mut NoCfd, &cfg, &mut out);
+//! let frame = FrameView { t_radar_ns: 0, t_camera_ns: 0, radar: &[r], camera: &[c], image_width: 640, image_height: 480 };
+//! fuser.fuse(&frame, Some(&calib), &mut NoCfd, &cfg, &mut out);
 //! assert_eq!(out.len(), 1);
 //! assert_eq!((out[0].x, out[0].class), (1.0, ObjectClass::Person));
 //! ```
@@ -32,27 +36,28 @@
 use crate::TrackConfig;
 use crate::kalman::polar_noise;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement};
+use rcmot_calibrate::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use rcmot_eval::lsap::{Lsap, UNASSIGNED};
 use shm_types::{
     Calibration, CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass,
     RadarDetection, Track,
 };
 
-/// Scores how likely a radar and a camera detection are the same object (the paper's Common
-/// Feature Discriminator), in [0, 1]. Same signature as
-/// `rcmot_calibrate::cfd::CommonFeatureDiscriminator::score`.
-pub trait PairScorer: Send {
-    /// Score of the pair; must not allocate per call on the hot path.
-    fn score(&mut self, radar: &RadarDetection, camera: &CameraDetection) -> f32;
-}
-
 /// No discriminator: every score is 0, so stage 1 never fires and fusion is distance-only.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoCfd;
 
-impl PairScorer for NoCfd {
+impl CommonFeatureDiscriminator for NoCfd {
     fn score(&mut self, _radar: &RadarDetection, _camera: &CameraDetection) -> f32 {
         0.0
+    }
+
+    fn score_frame(&mut self, frame: &FrameView<'_>, out: &mut ScoreMatrix) {
+        out.reset(frame.camera.len(), frame.radar.len());
+    }
+
+    fn name(&self) -> &'static str {
+        "none"
     }
 }
 
@@ -118,6 +123,7 @@ pub struct Fuser {
     camera_taken: Vec<bool>,
     rows: Vec<usize>,
     cols: Vec<usize>,
+    scores: ScoreMatrix,
     /// Pairs matched in stage 1 / stage 2 in the last call.
     pub last_stage_pairs: [u32; 2],
 }
@@ -143,6 +149,7 @@ impl Fuser {
             camera_taken: vec![false; nc],
             rows: Vec::with_capacity(nr),
             cols: Vec::with_capacity(nc),
+            scores: ScoreMatrix::new(),
             last_stage_pairs: [0; 2],
         }
     }
@@ -153,14 +160,14 @@ impl Fuser {
     /// radar-only.
     pub fn fuse(
         &mut self,
-        radar: &[RadarDetection],
-        camera: &[CameraDetection],
+        frame: &FrameView<'_>,
         calib: Option<&Calibration>,
-        cfd: &mut dyn PairScorer,
+        cfd: &mut dyn CommonFeatureDiscriminator,
         cfg: &TrackConfig,
         out: &mut Vec<Measurement>,
     ) {
         out.clear();
+        let (radar, camera) = (frame.radar, frame.camera);
         let radar = &radar[..radar.len().min(MAX_RADAR_DETECTIONS)];
         let camera = match calib.filter(|c| c.is_valid()) {
             Some(_) => &camera[..camera.len().min(MAX_CAMERA_DETECTIONS)],
@@ -180,14 +187,20 @@ impl Fuser {
 
         if nr > 0 && nc > 0 {
             // Stage 1: CFD score above the threshold, within the gate.
+            let view = FrameView {
+                radar,
+                camera,
+                ..*frame
+            };
+            cfd.score_frame(&view, &mut self.scores);
             let mut any = false;
-            for (i, rd) in radar.iter().enumerate() {
-                for (j, cd) in camera.iter().enumerate() {
+            for i in 0..nr {
+                for j in 0..nc {
                     let mut c = FORBIDDEN;
                     if let (Some(rm), Some(cm)) = (&self.radar[i], &self.camera[j])
                         && dist(rm, cm) <= gate
                     {
-                        let s = cfd.score(rd, cd);
+                        let s = self.scores.get(j, i);
                         if s.is_finite() && s > cfg.cfd_threshold {
                             c = 1.0 - s;
                             any = true;
@@ -303,13 +316,27 @@ mod tests {
 
     /// Scores by the feature's first element: pairs with equal tags score 1.
     struct TagCfd;
-    impl PairScorer for TagCfd {
+    impl CommonFeatureDiscriminator for TagCfd {
         fn score(&mut self, r: &RadarDetection, c: &CameraDetection) -> f32 {
             if r.feature[0] == c.feature[0] {
                 1.0
             } else {
                 0.0
             }
+        }
+        fn name(&self) -> &'static str {
+            "tag"
+        }
+    }
+
+    fn view<'a>(r: &'a [RadarDetection], c: &'a [CameraDetection]) -> FrameView<'a> {
+        FrameView {
+            t_radar_ns: 0,
+            t_camera_ns: 0,
+            radar: r,
+            camera: c,
+            image_width: 640,
+            image_height: 480,
         }
     }
 
@@ -330,8 +357,7 @@ mod tests {
         cc.feature[0] = 1.0;
         let calib = identity_calib();
         f.fuse(
-            &[ra, rb],
-            &[cp, cc],
+            &view(&[ra, rb], &[cp, cc]),
             Some(&calib),
             &mut TagCfd,
             &cfg,
@@ -343,8 +369,7 @@ mod tests {
         assert_eq!((out[1].x, out[1].class), (1.5, ObjectClass::Person));
         // Without CFD stage 2 pairs by distance.
         f.fuse(
-            &[ra, rb],
-            &[cp, cc],
+            &view(&[ra, rb], &[cp, cc]),
             Some(&calib),
             &mut NoCfd,
             &cfg,
@@ -368,7 +393,7 @@ mod tests {
         // Radar at (0, 10); camera at (10, 10) (beyond the gate).
         let r = rdet(0.0, 10.0);
         let c = cdet(ObjectClass::Car, 10.0, 10.0);
-        f.fuse(&[r], &[c], Some(&calib), &mut NoCfd, &cfg, &mut out);
+        f.fuse(&view(&[r], &[c]), Some(&calib), &mut NoCfd, &cfg, &mut out);
         assert_eq!(out.len(), 2);
         assert_eq!(
             (out[0].class, out[0].sources),
@@ -382,11 +407,10 @@ mod tests {
         // Camera noise is larger than radar noise along range at this distance.
         assert!(out[1].r[(1, 1)] > out[0].r[(1, 1)]);
         // No calibration: the camera detection cannot be placed.
-        f.fuse(&[r], &[c], None, &mut NoCfd, &cfg, &mut out);
+        f.fuse(&view(&[r], &[c]), None, &mut NoCfd, &cfg, &mut out);
         assert_eq!(out.len(), 1);
         f.fuse(
-            &[r],
-            &[c],
+            &view(&[r], &[c]),
             Some(&Calibration::default()),
             &mut NoCfd,
             &cfg,

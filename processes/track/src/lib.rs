@@ -40,6 +40,7 @@ pub mod synthetic;
 pub mod tracker;
 
 pub use config::{CameraNoise, RadarNoise, TrackConfig, TrackConfigError};
-pub use fusion::{Fuser, NoCfd, PairScorer};
+pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
+pub use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};

@@ -40,8 +40,9 @@
 //! ```
 
 use crate::config::{TrackConfig, TrackConfigError};
-use crate::fusion::{Fuser, NoCfd, PairScorer, camera_measurement, radar_measurement};
+use crate::fusion::{Fuser, camera_measurement, radar_measurement};
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
 use tracing::{info, trace};
 
@@ -87,7 +88,7 @@ pub struct TrackNode {
     cfg: TrackConfig,
     trackers: [Tracker; 3],
     fuser: Fuser,
-    cfd: Box<dyn PairScorer>,
+    cfd: Box<dyn CommonFeatureDiscriminator + Send>,
     calib: Option<Calibration>,
     radar_q: Box<[RadarSlot]>,
     radar_head: usize,
@@ -125,8 +126,8 @@ fn ms_to_ns(ms: f32) -> u64 {
 }
 
 impl TrackNode {
-    /// A node with the given configuration (validated) and no CFD (fusion stage 2 only until
-    /// [`TrackNode::set_scorer`]).
+    /// A node with the given configuration (validated) and `rcmot_calibrate`'s calibration-free
+    /// `BuiltinCfd` for fusion stage 1 (replace it with [`TrackNode::set_cfd`]).
     pub fn new(cfg: TrackConfig) -> Result<Self, TrackConfigError> {
         cfg.validate()?;
         let trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg));
@@ -143,7 +144,7 @@ impl TrackNode {
             cfg,
             trackers,
             fuser: Fuser::new(),
-            cfd: Box::new(NoCfd),
+            cfd: Box::new(BuiltinCfd::default()),
             calib: None,
             radar_q: vec![radar_slot; RADAR_QUEUE].into_boxed_slice(),
             radar_head: 0,
@@ -159,8 +160,8 @@ impl TrackNode {
         })
     }
 
-    /// Uses `cfd` for fusion stage 1.
-    pub fn set_scorer(&mut self, cfd: Box<dyn PairScorer>) {
+    /// Uses `cfd` for fusion stage 1 (`rcmot_track::fusion::NoCfd` turns stage 1 off).
+    pub fn set_cfd(&mut self, cfd: Box<dyn CommonFeatureDiscriminator + Send>) {
         self.cfd = cfd;
     }
 
@@ -405,9 +406,16 @@ impl TrackNode {
 
         // Fusion.
         let cam_dets = camera.map_or(&[][..], |c| c.dets.as_slice());
-        self.fuser.fuse(
+        let view = FrameView {
+            t_radar_ns: t_r,
+            t_camera_ns: camera.map_or(t_r, |c| c.t_ns),
             radar,
-            cam_dets,
+            camera: cam_dets,
+            image_width: camera.map_or(0, |c| c.dets.image_width),
+            image_height: camera.map_or(0, |c| c.dets.image_height),
+        };
+        self.fuser.fuse(
+            &view,
             calib.as_ref(),
             self.cfd.as_mut(),
             &cfg,
