@@ -37,14 +37,21 @@ fn crash_loop_stops_after_max_restarts_and_the_report_says_so() {
         ),
     );
     let r = s::rcmot(&["run", p.to_str().unwrap(), "--status", "off"], LIMIT);
-    assert!(!r.status.success(), "a process that gave up fails the run:\n{}", r.stderr);
+    assert!(
+        !r.status.success(),
+        "a process that gave up fails the run:\n{}",
+        r.stderr
+    );
     assert!(r.stderr.contains("crashy"), "{}", r.stderr);
     let sum = s::summary(&out);
     let crashy = s::process(&sum, "crashy");
     assert_eq!(crashy["restarts"], 3, "{crashy:#}");
     assert_eq!(crashy["gave_up"], true);
     assert_eq!(crashy["state"], "gave-up");
-    assert!(crashy["exit"].as_str().unwrap().contains("SIGABRT"), "{crashy:#}");
+    assert!(
+        crashy["exit"].as_str().unwrap().contains("SIGABRT"),
+        "{crashy:#}"
+    );
     // The rest keeps running.
     let steady = s::process(&sum, "steady");
     assert_eq!(steady["restarts"], 0);
@@ -79,8 +86,14 @@ fn a_child_ignoring_sigterm_is_killed_after_the_grace_period() {
         assert_eq!(pr["state"], "stopped", "{pr:#}");
         assert!(pr["exit"].as_str().unwrap().contains("SIGKILL"), "{pr:#}");
     }
-    assert!(sum["warnings"].to_string().contains("did not exit"), "{sum:#}");
-    assert!(t0.elapsed() >= Duration::from_secs(4), "ran 3 s + 1 s grace");
+    assert!(
+        sum["warnings"].to_string().contains("did not exit"),
+        "{sum:#}"
+    );
+    assert!(
+        t0.elapsed() >= Duration::from_secs(4),
+        "ran 3 s + 1 s grace"
+    );
     // The SIGKILLed node's resources were cleaned up.
     assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
     assert_eq!(sum["shm_leftovers"].as_array().map(Vec::len), Some(0));
@@ -116,13 +129,24 @@ fn a_crashed_producer_is_restarted_and_its_tracks_resume() {
     let rows = s::tracks_csv(&out.join("tracks_fusion.csv"));
     // Tracks before the crash (frames from the first instance) and after (seq restarts at 0).
     let restarts_in_seq = rows.windows(2).filter(|w| w[1].0 < w[0].0).count();
-    assert_eq!(restarts_in_seq, 1, "one sequence restart in {} rows", rows.len());
+    assert_eq!(
+        restarts_in_seq,
+        1,
+        "one sequence restart in {} rows",
+        rows.len()
+    );
     let last_seq = rows.last().map(|r| r.0).unwrap_or(0);
-    assert!(last_seq >= 30, "tracks resumed for ≥ 1 s after the restart: last seq {last_seq}");
+    assert!(
+        last_seq >= 30,
+        "tracks resumed for ≥ 1 s after the restart: last seq {last_seq}"
+    );
     let ids: std::collections::BTreeSet<u64> = rows.iter().map(|r| r.1).collect();
     assert_eq!(ids.into_iter().collect::<Vec<_>>(), vec![1, 2]);
     // Accounting adds up over both instances.
-    assert!(pr["accounting"]["processed"].as_u64().unwrap() >= rows.len() as u64 / 2 - 5, "{pr:#}");
+    assert!(
+        pr["accounting"]["processed"].as_u64().unwrap() >= rows.len() as u64 / 2 - 5,
+        "{pr:#}"
+    );
     assert!(s::shm_left(&ns).is_empty());
 }
 
@@ -163,9 +187,16 @@ fn sigint_stops_the_run_cleanly_and_writes_the_report() {
     }
     let r = s::wait_bounded(child, LIMIT);
     assert!(r.status.success(), "{}", r.stderr);
-    assert!(r.stderr.contains("producer"), "status lines name the process:\n{}", r.stderr);
+    assert!(
+        r.stderr.contains("producer"),
+        "status lines name the process:\n{}",
+        r.stderr
+    );
     let sum = s::summary(&out);
-    assert!(sum["end_reason"].as_str().unwrap().contains("interrupted"), "{sum:#}");
+    assert!(
+        sum["end_reason"].as_str().unwrap().contains("interrupted"),
+        "{sum:#}"
+    );
     assert!(sum["tracks_rows"].as_u64().unwrap() > 20, "{sum:#}");
     assert_eq!(s::process(&sum, "producer")["state"], "stopped");
     assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
@@ -194,7 +225,11 @@ fn bad_pipeline_toml_names_the_key_and_line() {
         assert!(all.contains("restart_polcy"), "{cmd}: {all}");
         assert!(all.contains("bad.toml:7:"), "{cmd}: {all}");
     }
-    let p = s::write(dir.path(), "bad2.toml", "[run]\nduration_s = -3\n[[process]]\nname = \"a\"\nbinary = \"x\"\n");
+    let p = s::write(
+        dir.path(),
+        "bad2.toml",
+        "[run]\nduration_s = -3\n[[process]]\nname = \"a\"\nbinary = \"x\"\n",
+    );
     let r = s::rcmot(&["validate", p.to_str().unwrap()], LIMIT);
     assert!(!r.status.success());
     assert!(r.stdout.contains("run.duration_s"), "{}", r.stdout);
@@ -222,7 +257,10 @@ fn a_missing_binary_is_named_and_nothing_starts() {
     assert!(r.stderr.contains("ghost"), "{}", r.stderr);
     assert!(r.stderr.contains("cargo build"), "build hint: {}", r.stderr);
     assert!(!out.join("logs/ok.log").exists(), "nothing was started");
-    let r = s::rcmot(&["validate", "--check-binaries", p.to_str().unwrap()], LIMIT);
+    let r = s::rcmot(
+        &["validate", "--check-binaries", p.to_str().unwrap()],
+        LIMIT,
+    );
     assert!(!r.status.success());
     assert!(r.stdout.contains("rcmot-no-such-stage"), "{}", r.stdout);
 }

@@ -23,7 +23,11 @@ pub fn bin(name: &str) -> PathBuf {
         p.exists(),
         "{} is not built: run `cargo build{} --workspace --bins` first (tools/test.sh does)",
         p.display(),
-        if cfg!(debug_assertions) { "" } else { " --release" }
+        if cfg!(debug_assertions) {
+            ""
+        } else {
+            " --release"
+        }
     );
     p
 }

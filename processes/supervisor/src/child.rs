@@ -495,11 +495,18 @@ mod tests {
 
     #[test]
     fn failing_child_is_restarted_until_max_restarts() {
-        let mut c = Child::new(launch("/bin/sh", &["-c", "exit 3"], RestartPolicy::OnFailure, 2));
+        let mut c = Child::new(launch(
+            "/bin/sh",
+            &["-c", "exit 3"],
+            RestartPolicy::OnFailure,
+            2,
+        ));
         c.start().unwrap();
         for round in 0..2 {
             match wait_event(&mut c) {
-                PollEvent::Ended { exit, will_restart, .. } => {
+                PollEvent::Ended {
+                    exit, will_restart, ..
+                } => {
                     assert_eq!(exit, "exit 3");
                     assert!(will_restart, "round {round}");
                 }
@@ -520,11 +527,23 @@ mod tests {
     fn clean_exit_is_not_restarted_and_never_policy_holds() {
         let mut c = Child::new(launch("/bin/true", &[], RestartPolicy::OnFailure, 5));
         c.start().unwrap();
-        assert!(matches!(wait_event(&mut c), PollEvent::Ended { will_restart: false, .. }));
+        assert!(matches!(
+            wait_event(&mut c),
+            PollEvent::Ended {
+                will_restart: false,
+                ..
+            }
+        ));
         assert_eq!(c.state, ChildState::Exited);
         let mut c = Child::new(launch("/bin/false", &[], RestartPolicy::Never, 5));
         c.start().unwrap();
-        assert!(matches!(wait_event(&mut c), PollEvent::Ended { will_restart: false, .. }));
+        assert!(matches!(
+            wait_event(&mut c),
+            PollEvent::Ended {
+                will_restart: false,
+                ..
+            }
+        ));
         assert_eq!(c.state.word(), "failed");
     }
 
@@ -534,7 +553,9 @@ mod tests {
         c.start().unwrap();
         c.request_stop();
         match wait_event(&mut c) {
-            PollEvent::Ended { exit, will_restart, .. } => {
+            PollEvent::Ended {
+                exit, will_restart, ..
+            } => {
                 assert!(exit.contains("SIGTERM"), "{exit}");
                 assert!(!will_restart);
             }

@@ -25,12 +25,27 @@ use std::path::{Path, PathBuf};
 
 /// Placeholders accepted in `args`, `env` values and `output_dir`, with their meaning.
 pub const PLACEHOLDERS: [(&str, &str); 8] = [
-    ("namespace", "the run's iceoryx2 namespace ([run] namespace or --namespace)"),
-    ("sim_epoch_ns", "shared CLOCK_MONOTONIC start time of the simulated scenario"),
+    (
+        "namespace",
+        "the run's iceoryx2 namespace ([run] namespace or --namespace)",
+    ),
+    (
+        "sim_epoch_ns",
+        "shared CLOCK_MONOTONIC start time of the simulated scenario",
+    ),
     ("sim_seed", "[run] sim_seed"),
-    ("scenario", "[run] scenario (preset name or scenario TOML path)"),
-    ("radar_cfg", "[run] radar_cfg, resolved against the pipeline file's directory"),
-    ("recording", "[run] recording, resolved against the pipeline file's directory"),
+    (
+        "scenario",
+        "[run] scenario (preset name or scenario TOML path)",
+    ),
+    (
+        "radar_cfg",
+        "[run] radar_cfg, resolved against the pipeline file's directory",
+    ),
+    (
+        "recording",
+        "[run] recording, resolved against the pipeline file's directory",
+    ),
     ("output_dir", "the run's output directory"),
     ("config_dir", "directory of the pipeline file"),
 ];
@@ -204,7 +219,10 @@ impl SizingOverride {
         [
             ("max_publishers", self.max_publishers),
             ("max_subscribers", self.max_subscribers),
-            ("subscriber_max_buffer_size", self.subscriber_max_buffer_size),
+            (
+                "subscriber_max_buffer_size",
+                self.subscriber_max_buffer_size,
+            ),
             (
                 "subscriber_max_borrowed_samples",
                 self.subscriber_max_borrowed_samples,
@@ -267,10 +285,7 @@ impl PipelineConfig {
     /// Parses and validates pipeline TOML; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let cfg: Self = toml::from_str(text).map_err(|e| {
-            let (line, column) = e
-                .span()
-                .map(|s| line_col(text, s.start))
-                .unwrap_or((0, 0));
+            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
             ConfigError::Parse {
                 path: origin.to_string(),
                 line,
@@ -353,13 +368,15 @@ impl PipelineConfig {
                 return Err(bad(at("binary"), "must not be empty".into()));
             }
             for (j, a) in p.args.iter().enumerate() {
-                check_placeholders(a, false).map_err(|m| bad(format!("process[{i}].args[{j}]"), m))?;
+                check_placeholders(a, false)
+                    .map_err(|m| bad(format!("process[{i}].args[{j}]"), m))?;
             }
             for (k, v) in &p.env {
                 if k.is_empty() || k.contains('=') {
                     return Err(bad(at("env"), format!("invalid variable name {k:?}")));
                 }
-                check_placeholders(v, false).map_err(|m| bad(format!("process[{i}].env.{k}"), m))?;
+                check_placeholders(v, false)
+                    .map_err(|m| bad(format!("process[{i}].env.{k}"), m))?;
             }
             if p.restart == RestartPolicy::OnFailure
                 && !(p.restart_window_s.is_finite() && p.restart_window_s > 0.0)
@@ -428,7 +445,10 @@ pub fn line_col(text: &str, pos: usize) -> (usize, usize) {
     let pos = pos.min(text.len());
     let before = text.get(..pos).unwrap_or(text);
     let line = before.matches('\n').count() + 1;
-    let column = before.rfind('\n').map_or(before.len(), |n| before.len() - n - 1) + 1;
+    let column = before
+        .rfind('\n')
+        .map_or(before.len(), |n| before.len() - n - 1)
+        + 1;
     (line, column)
 }
 
@@ -441,7 +461,8 @@ fn check_placeholders(s: &str, allow_ts: bool) -> Result<(), String> {
             return Err(format!("unclosed '{{' in {s:?}"));
         };
         let name = after.get(..close).unwrap_or("");
-        let known = PLACEHOLDERS.iter().any(|(n, _)| *n == name) || (allow_ts && name == "timestamp");
+        let known =
+            PLACEHOLDERS.iter().any(|(n, _)| *n == name) || (allow_ts && name == "timestamp");
         if !known {
             let list: Vec<&str> = PLACEHOLDERS.iter().map(|(n, _)| *n).collect();
             return Err(format!(
@@ -508,28 +529,51 @@ mod tests {
         assert!(msg.contains("durations"), "{msg}");
         assert!(msg.starts_with("bad.toml:3:"), "{msg}");
         let text = format!("{MIN}restart = \"sometimes\"\n");
-        let msg = PipelineConfig::parse(&text, "bad.toml").unwrap_err().to_string();
-        assert!(msg.contains("sometimes") && msg.starts_with("bad.toml:4:"), "{msg}");
+        let msg = PipelineConfig::parse(&text, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("sometimes") && msg.starts_with("bad.toml:4:"),
+            "{msg}"
+        );
         let text = format!("{MIN}cores = 1\n");
-        let msg = PipelineConfig::parse(&text, "bad.toml").unwrap_err().to_string();
+        let msg = PipelineConfig::parse(&text, "bad.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("cores"), "{msg}");
     }
 
     #[test]
     fn semantic_errors_name_the_field() {
         let dup = format!("{MIN}{MIN}");
-        let msg = PipelineConfig::parse(&dup, "d.toml").unwrap_err().to_string();
-        assert!(msg.contains("process[1].name") && msg.contains("duplicate"), "{msg}");
+        let msg = PipelineConfig::parse(&dup, "d.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("process[1].name") && msg.contains("duplicate"),
+            "{msg}"
+        );
         let neg = format!("[run]\nduration_s = -1\n{MIN}");
-        let msg = PipelineConfig::parse(&neg, "n.toml").unwrap_err().to_string();
+        let msg = PipelineConfig::parse(&neg, "n.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("run.duration_s"), "{msg}");
         let ph = format!("{MIN}args = [\"--x\", \"{{nope}}\"]\n");
-        let msg = PipelineConfig::parse(&ph, "p.toml").unwrap_err().to_string();
-        assert!(msg.contains("process[0].args[1]") && msg.contains("nope"), "{msg}");
+        let msg = PipelineConfig::parse(&ph, "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("process[0].args[1]") && msg.contains("nope"),
+            "{msg}"
+        );
         let svc = format!("{MIN}[services.radd]\nhistory_size = 1\n");
-        let msg = PipelineConfig::parse(&svc, "s.toml").unwrap_err().to_string();
+        let msg = PipelineConfig::parse(&svc, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("services.radd"), "{msg}");
-        let msg = PipelineConfig::parse("[run]\n", "e.toml").unwrap_err().to_string();
+        let msg = PipelineConfig::parse("[run]\n", "e.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("no [[process]]"), "{msg}");
     }
 
@@ -538,7 +582,10 @@ mod tests {
         let text = format!("{MIN}[services.rad]\nsubscriber_max_buffer_size = 2\n");
         let c = PipelineConfig::parse(&text, "s.toml").unwrap();
         assert_eq!(c.sizing("rad").subscriber_max_buffer_size, 2);
-        assert_eq!(c.sizing("rad").max_loaned_samples, ServiceSizing::RAD.max_loaned_samples);
+        assert_eq!(
+            c.sizing("rad").max_loaned_samples,
+            ServiceSizing::RAD.max_loaned_samples
+        );
         assert_eq!(c.sizing("adc"), ServiceSizing::ADC);
         assert_eq!(c.sizing_env(), "rad:subscriber_max_buffer_size=2");
     }

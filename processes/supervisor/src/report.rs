@@ -150,7 +150,9 @@ impl Intervals {
         let mut serializer = V2DeflateSerializer::new();
         let mut builder = IntervalLogWriterBuilder::new();
         builder
-            .add_comment("rcmot latency interval log; values in nanoseconds; tag = <process>/<histogram>")
+            .add_comment(
+                "rcmot latency interval log; values in nanoseconds; tag = <process>/<histogram>",
+            )
             .with_start_time(run_start)
             .with_base_time(run_start)
             .with_max_value_divisor(1e6);
@@ -406,7 +408,11 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
             p.name, p.restarts, p.exit
         );
     }
-    for p in summary.processes.iter().filter(|p| !p.gave_up && p.state == "failed") {
+    for p in summary
+        .processes
+        .iter()
+        .filter(|p| !p.gave_up && p.state == "failed")
+    {
         let _ = writeln!(s, "  ! {} failed and was not restarted: {}", p.name, p.exit);
     }
     s.push('\n');
@@ -439,7 +445,11 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
 }
 
 /// The Markdown report (`report.md`): the same content as [`format_text`] in tables.
-pub fn format_markdown(summary: &RunSummary, latency: &LatencyTable, pipeline_text: &str) -> String {
+pub fn format_markdown(
+    summary: &RunSummary,
+    latency: &LatencyTable,
+    pipeline_text: &str,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# rcmot run report\n");
     let _ = writeln!(
@@ -448,7 +458,10 @@ pub fn format_markdown(summary: &RunSummary, latency: &LatencyTable, pipeline_te
         summary.pipeline, summary.namespace, summary.duration_s, summary.end_reason
     );
     let _ = writeln!(s, "## Latency (ms)\n");
-    let _ = writeln!(s, "| stage/histogram | count | p50 | p90 | p99 | p99.9 | max |");
+    let _ = writeln!(
+        s,
+        "| stage/histogram | count | p50 | p90 | p99 | p99.9 | max |"
+    );
     let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     let mut rows: Vec<(&String, &Histogram<u64>)> = latency.by_tag.iter().collect();
     rows.sort_by_key(|(t, _)| (!is_end_to_end(t), (*t).clone()));
@@ -465,7 +478,10 @@ pub fn format_markdown(summary: &RunSummary, latency: &LatencyTable, pipeline_te
         s,
         "| process | produced | received | processed | dropped | late | errors | state | restarts | last exit | peak RSS MiB |"
     );
-    let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- | ---: |");
+    let _ = writeln!(
+        s,
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- | ---: |"
+    );
     for p in &summary.processes {
         let a = &p.accounting;
         let _ = writeln!(
@@ -479,7 +495,11 @@ pub fn format_markdown(summary: &RunSummary, latency: &LatencyTable, pipeline_te
             a.dropped_late,
             a.errors,
             p.state,
-            if p.gave_up { " (max_restarts reached)" } else { "" },
+            if p.gave_up {
+                " (max_restarts reached)"
+            } else {
+                ""
+            },
             p.restarts,
             p.exit,
             p.peak_rss_kib as f64 / 1024.0
@@ -515,7 +535,11 @@ pub fn format_markdown(summary: &RunSummary, latency: &LatencyTable, pipeline_te
         }
         s.push('\n');
     }
-    let _ = writeln!(s, "## Pipeline used\n\n```toml\n{}\n```", pipeline_text.trim_end());
+    let _ = writeln!(
+        s,
+        "## Pipeline used\n\n```toml\n{}\n```",
+        pipeline_text.trim_end()
+    );
     s
 }
 
@@ -588,7 +612,11 @@ mod tests {
         let t = back.totals();
         let e2e = t.get("track/e2e.radar").unwrap();
         assert_eq!(e2e.len(), 3);
-        assert!((6_990_000..=7_010_000).contains(&e2e.max()), "{}", e2e.max());
+        assert!(
+            (6_990_000..=7_010_000).contains(&e2e.max()),
+            "{}",
+            e2e.max()
+        );
         assert!((back.entries[2].start_s - 1.0).abs() < 1e-3);
         assert!(Intervals::read_hlog(b"garbage,1,2\n").is_err());
     }
@@ -619,8 +647,14 @@ mod tests {
             ..Default::default()
         };
         let t = format_text(&summary, &lt);
-        let e2e_line = t.lines().position(|l| l.contains("track/e2e.radar")).unwrap();
-        let fft_line = t.lines().position(|l| l.contains("radar_fft/proc")).unwrap();
+        let e2e_line = t
+            .lines()
+            .position(|l| l.contains("track/e2e.radar"))
+            .unwrap();
+        let fft_line = t
+            .lines()
+            .position(|l| l.contains("radar_fft/proc"))
+            .unwrap();
         assert!(e2e_line < fft_line, "end to end first:\n{t}");
         assert!(t.contains("10.0"), "{t}");
         assert!(t.contains("max_restarts reached"), "{t}");

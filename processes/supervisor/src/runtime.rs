@@ -326,7 +326,13 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
     let config_dir = opts
         .pipeline_path
         .parent()
-        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
+        .map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        })
         .unwrap_or(Path::new("."))
         .to_path_buf();
     let config_dir = std::path::absolute(&config_dir).unwrap_or(config_dir);
@@ -361,7 +367,9 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
     // 3. The namespace must be free; remnants of a crashed run are cleaned up.
     let cleaned = cleanup_dead_nodes(&ns);
     if cleaned > 0 {
-        tracing::info!("removed {cleaned} dead iceoryx2 node(s) of namespace {ns:?} from an earlier run");
+        tracing::info!(
+            "removed {cleaned} dead iceoryx2 node(s) of namespace {ns:?} from an earlier run"
+        );
     }
     let live = live_nodes(&ns);
     if !live.is_empty() {
@@ -418,7 +426,11 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
         if cfg.run.realtime {
             env.push(("RCMOT_MLOCKALL".into(), "1".into()));
         }
-        env.extend(p.env.iter().map(|(k, v)| (k.clone(), substitute(v, &values))));
+        env.extend(
+            p.env
+                .iter()
+                .map(|(k, v)| (k.clone(), substitute(v, &values))),
+        );
         let mut core = p.core;
         if let Some(c) = core
             && c >= cores
@@ -455,7 +467,10 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             for other in children.iter_mut().rev() {
                 Child::request_stop(other);
             }
-            stop_all(&mut children, Duration::from_millis(cfg.run.shutdown_grace_ms));
+            stop_all(
+                &mut children,
+                Duration::from_millis(cfg.run.shutdown_grace_ms),
+            );
             drop(tracks_sub);
             drop(telemetry);
             drop(node);
@@ -510,7 +525,11 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
         for (c, slot) in children.iter_mut().zip(slots.iter_mut()) {
             match c.poll(now) {
                 PollEvent::None => {}
-                PollEvent::Ended { pid, exit, will_restart } => {
+                PollEvent::Ended {
+                    pid,
+                    exit,
+                    will_restart,
+                } => {
                     let n = node.cleanup_dead_nodes().0;
                     let tail = slot
                         .log
@@ -555,7 +574,13 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             end_reason = "every process ended".to_owned();
             break;
         }
-        drain_telemetry(&telemetry, &children, &mut slots, &mut pending, &mut telemetry_errors);
+        drain_telemetry(
+            &telemetry,
+            &children,
+            &mut slots,
+            &mut pending,
+            &mut telemetry_errors,
+        );
         drain_tracks(
             &tracks_sub,
             &mut tracks_out,
@@ -605,7 +630,13 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
         for c in &mut children {
             let _ = c.poll(Instant::now());
         }
-        drain_telemetry(&telemetry, &children, &mut slots, &mut pending, &mut telemetry_errors);
+        drain_telemetry(
+            &telemetry,
+            &children,
+            &mut slots,
+            &mut pending,
+            &mut telemetry_errors,
+        );
         drain_tracks(
             &tracks_sub,
             &mut tracks_out,
@@ -624,10 +655,19 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             );
             tracing::warn!("{w}");
             warnings.push(w);
-            c.kill_and_reap(&format!("SIGKILL after {} ms grace", cfg.run.shutdown_grace_ms));
+            c.kill_and_reap(&format!(
+                "SIGKILL after {} ms grace",
+                cfg.run.shutdown_grace_ms
+            ));
         }
     }
-    drain_telemetry(&telemetry, &children, &mut slots, &mut pending, &mut telemetry_errors);
+    drain_telemetry(
+        &telemetry,
+        &children,
+        &mut slots,
+        &mut pending,
+        &mut telemetry_errors,
+    );
     drain_tracks(
         &tracks_sub,
         &mut tracks_out,
@@ -641,7 +681,9 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
     tracks_out.flush().map_err(io_err(&tracks_path))?;
     drop(tracks_out);
     if telemetry_errors > 0 {
-        warnings.push(format!("{telemetry_errors} telemetry samples did not decode (see log)"));
+        warnings.push(format!(
+            "{telemetry_errors} telemetry samples did not decode (see log)"
+        ));
     }
 
     // 8. iceoryx2 clean-up: dead nodes of killed children, then our own node.
@@ -785,7 +827,9 @@ fn drain_telemetry(
         slot.absorb(&r);
         for (name, h) in &r.histograms {
             let tag = format!("{}/{name}", slot.name);
-            let e = pending.entry(tag).or_insert_with(LatencyTable::new_histogram);
+            let e = pending
+                .entry(tag)
+                .or_insert_with(LatencyTable::new_histogram);
             let _ = e.add(h);
         }
     }
@@ -979,7 +1023,13 @@ mod tests {
     fn timestamps_are_utc_civil_dates() {
         assert_eq!(timestamp_utc(0), "19700101-000000");
         // 2026-12-14 17:37:25 UTC
-        assert_eq!(timestamp_utc(1_797_269_845 * 1_000_000_000), "20261214-173725");
-        assert_eq!(timestamp_utc(951_782_400 * 1_000_000_000), "20000229-000000");
+        assert_eq!(
+            timestamp_utc(1_797_269_845 * 1_000_000_000),
+            "20261214-173725"
+        );
+        assert_eq!(
+            timestamp_utc(951_782_400 * 1_000_000_000),
+            "20000229-000000"
+        );
     }
 }

@@ -20,8 +20,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (summary, latency) = report::load_run_dir(&args.run_dir)
         .with_context(|| format!("reading run directory {}", args.run_dir.display()))?;
     if args.markdown {
-        let pipeline = std::fs::read_to_string(args.run_dir.join(report::files::PIPELINE))
-            .unwrap_or_default();
+        let pipeline =
+            std::fs::read_to_string(args.run_dir.join(report::files::PIPELINE)).unwrap_or_default();
         print!("{}", report::format_markdown(&summary, &latency, &pipeline));
     } else {
         print!("{}", report::format_text(&summary, &latency));

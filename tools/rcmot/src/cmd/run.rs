@@ -80,7 +80,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     opts.bin_dirs = args.bin_dir;
     opts.output_dir = args.output_dir;
     opts.stop_after_tracks = args.stop_after_tracks;
-    let outcome = runtime::run(&cfg, &opts).with_context(|| format!("running {}", path.display()))?;
+    let outcome =
+        runtime::run(&cfg, &opts).with_context(|| format!("running {}", path.display()))?;
     let failed: Vec<&str> = outcome
         .summary
         .processes

@@ -37,12 +37,17 @@ pub fn classify(path: &Path, text: &str) -> Kind {
         let l = l.trim();
         l == "[run]" || l == "[[process]]" || l.starts_with("[services.")
     });
-    if pipeline { Kind::Pipeline } else { Kind::Scenario }
+    if pipeline {
+        Kind::Pipeline
+    } else {
+        Kind::Scenario
+    }
 }
 
 /// Validates one file; returns a one-line description of what it is.
 pub fn validate_file(path: &Path, check_binaries: bool) -> anyhow::Result<String> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     match classify(path, &text) {
         Kind::RadarCfg => {
             let cfg = rcmot_radar::RadarConfig::parse(&text, &path.display().to_string())?;
@@ -58,7 +63,10 @@ pub fn validate_file(path: &Path, check_binaries: bool) -> anyhow::Result<String
             ))
         }
         Kind::Pipeline => {
-            let cfg = rcmot_supervisor::config::PipelineConfig::parse(&text, &path.display().to_string())?;
+            let cfg = rcmot_supervisor::config::PipelineConfig::parse(
+                &text,
+                &path.display().to_string(),
+            )?;
             let mut missing = Vec::new();
             for p in cfg.enabled() {
                 if let Err(e) = rcmot_supervisor::locate::find_binary(&p.binary, &[]) {
