@@ -1,0 +1,2 @@
+//! placeholder, filled in shortly
+fn main() {}
