@@ -907,7 +907,8 @@ fn sample_resources(ns: &str, children: &[Child], slots: &mut [Slot], shm_peak: 
 fn headline(recent: &BTreeMap<String, Histogram<u64>>) -> Option<(String, Percentiles)> {
     let pick = recent
         .iter()
-        .find(|(n, _)| n.starts_with("e2e"))
+        .find(|(n, _)| n.as_str() == "e2e.radar")
+        .or_else(|| recent.iter().find(|(n, _)| n.starts_with("e2e")))
         .or_else(|| recent.iter().find(|(n, _)| n.as_str() == "proc"))
         .or_else(|| recent.iter().next())?;
     (!pick.1.is_empty()).then(|| (pick.0.clone(), Percentiles::of(pick.1)))
