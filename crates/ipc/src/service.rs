@@ -12,6 +12,7 @@
 //! (radar detections, camera detections, calibration: what `calibrate` and `track` wait on),
 //! `wake/tracks`, `wake/telemetry`.
 
+use std::borrow::Cow;
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
@@ -64,16 +65,20 @@ unsafe impl Pod for shm_types::RadCubeHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader, a byte array and u32/u64 fields.
 unsafe impl Pod for shm_types::TelemetryHeader {}
 
-/// Wake (event) service of a data service: the inputs one consumer waits on share one.
-pub fn wake_service(service: &str) -> &'static str {
+/// Wake (event) service of a data service: the inputs one consumer waits on share one; a name
+/// outside [`shm_types::service_names`] gets its own `wake/<name>`.
+pub fn wake_service(service: &str) -> Cow<'static, str> {
     match service {
-        names::ADC => "wake/adc",
-        names::RAD => "wake/rad",
+        names::ADC => Cow::Borrowed("wake/adc"),
+        names::RAD => Cow::Borrowed("wake/rad"),
         names::RADAR_DETECTIONS | names::CAMERA_DETECTIONS | names::CALIBRATION => {
-            "wake/detections"
+            Cow::Borrowed("wake/detections")
         }
-        names::TELEMETRY => "wake/telemetry",
-        _ => "wake/tracks",
+        names::TELEMETRY => Cow::Borrowed("wake/telemetry"),
+        names::TRACKS_FUSION | names::TRACKS_RADAR | names::TRACKS_CAMERA => {
+            Cow::Borrowed("wake/tracks")
+        }
+        other => Cow::Owned(format!("wake/{other}")),
     }
 }
 
@@ -278,7 +283,7 @@ pub struct Waker {
 impl Waker {
     /// Opens the wake service of data service `service` (see [`wake_service`]).
     pub fn open(node: &IpcNode, service: &str) -> Result<Self, OpenError> {
-        let (full, factory) = open_event(node, wake_service(service))?;
+        let (full, factory) = open_event(node, &wake_service(service))?;
         let notifier =
             retry_open(|| factory.notifier_builder().create()).map_err(|e| OpenError::Port {
                 port: "notifier",
@@ -332,13 +337,13 @@ impl Inbox {
         let first = services
             .first()
             .map(|s| wake_service(s))
-            .unwrap_or("wake/tracks");
+            .unwrap_or(Cow::Borrowed("wake/tracks"));
         if services.iter().any(|s| wake_service(s) != first) {
             return Err(OpenError::MixedWakeServices(
                 services.iter().map(|s| s.to_string()).collect(),
             ));
         }
-        let (full, factory) = open_event(node, first)?;
+        let (full, factory) = open_event(node, &first)?;
         let listener =
             retry_open(|| factory.listener_builder().create()).map_err(|e| OpenError::Port {
                 port: "listener",
@@ -779,6 +784,7 @@ mod tests {
         assert_eq!(wake_service(names::CAMERA_DETECTIONS), "wake/detections");
         assert_ne!(wake_service(names::ADC), wake_service(names::RAD));
         assert_eq!(wake_service(names::TRACKS_FUSION), "wake/tracks");
+        assert_eq!(wake_service("bench/rad"), "wake/bench/rad");
         let mut ids: Vec<usize> = names::ALL.iter().map(|n| event_id_of(n)).collect();
         ids.sort();
         ids.dedup();
