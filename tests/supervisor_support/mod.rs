@@ -148,3 +148,126 @@ pub fn tracks_csv(path: &Path) -> Vec<(u64, u64, String, f32, f32)> {
         })
         .collect()
 }
+
+/// The repository root (the root package's manifest directory).
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Writes a variant of `configs/demo.toml` into `dir`: namespace `ns`, output `dir/run`,
+/// absolute radar profile path, `duration_s`, then `edit` on the TOML tree.
+pub fn demo_pipeline(
+    dir: &Path,
+    ns: &str,
+    duration_s: f64,
+    edit: impl FnOnce(&mut toml::Table),
+) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/demo.toml")).expect("demo.toml");
+    let mut t: toml::Table = toml::from_str(&text).expect("demo.toml parses");
+    {
+        let run = t
+            .get_mut("run")
+            .and_then(toml::Value::as_table_mut)
+            .expect("[run]");
+        run.insert("namespace".into(), ns.into());
+        run.insert(
+            "output_dir".into(),
+            dir.join("run").display().to_string().into(),
+        );
+        run.insert(
+            "radar_cfg".into(),
+            repo()
+                .join("configs/radar/awr1843_rad256.cfg")
+                .display()
+                .to_string()
+                .into(),
+        );
+        run.insert("duration_s".into(), duration_s.into());
+    }
+    edit(&mut t);
+    write(
+        dir,
+        "pipeline.toml",
+        &toml::to_string(&t).expect("serialise"),
+    )
+}
+
+/// The `[[process]]` table called `name` of a pipeline tree.
+pub fn process_table<'a>(t: &'a mut toml::Table, name: &str) -> &'a mut toml::Table {
+    t.get_mut("process")
+        .and_then(toml::Value::as_array_mut)
+        .and_then(|a| {
+            a.iter_mut()
+                .filter_map(toml::Value::as_table_mut)
+                .find(|p| p.get("name").and_then(toml::Value::as_str) == Some(name))
+        })
+        .unwrap_or_else(|| panic!("no process {name}"))
+}
+
+/// Pids of running processes whose command line contains `binary` and `--namespace ns`.
+pub fn pids_of(binary: &str, ns: &str) -> Vec<i32> {
+    let Ok(rd) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    rd.filter_map(Result::ok)
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<i32>().ok())
+        .filter(|pid| {
+            let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+                return false;
+            };
+            let args: Vec<String> = cmd
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            args.first().is_some_and(|a| a.ends_with(binary))
+                && args.windows(2).any(|w| w[0] == "--namespace" && w[1] == ns)
+        })
+        .collect()
+}
+
+/// Sends `sig` to `pid`.
+pub fn kill(pid: i32, sig: i32) {
+    // SAFETY: plain syscall; the pid is a process of this test run.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+/// Runs `rcmot run <pipeline> --duration-s 0`, calls `during(rcmot_pid)` once tracks flow, then
+/// SIGINTs it and waits (bounded). `during` runs the fault injection.
+pub fn run_with(pipeline: &Path, extra: &[&str], during: impl FnOnce(u32)) -> Finished {
+    let mut args = vec![
+        "run".to_owned(),
+        pipeline.display().to_string(),
+        "--duration-s".into(),
+        "0".into(),
+        "--status".into(),
+        "plain".into(),
+    ];
+    args.extend(extra.iter().map(|s| (*s).to_owned()));
+    let child = Command::new(bin("rcmot"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn rcmot");
+    let pid = child.id();
+    during(pid);
+    kill(pid as i32, libc::SIGINT);
+    wait_bounded(child, Duration::from_secs(60))
+}
+
+/// Waits until `path` holds at least `rows` data rows (bounded by `limit`); returns the count.
+pub fn wait_rows(path: &Path, rows: usize, limit: Duration) -> usize {
+    let t0 = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(path)
+            .map(|t| t.lines().count().saturating_sub(1))
+            .unwrap_or(0);
+        if n >= rows || t0.elapsed() > limit {
+            return n;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}

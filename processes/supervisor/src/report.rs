@@ -266,6 +266,10 @@ pub struct RunSummary {
     pub namespace: String,
     /// Wall-clock start, ns since the Unix epoch.
     pub start_wall_ns: u64,
+    /// Scenario epoch given to the simulated sources (`{sim_epoch_ns}`, CLOCK_MONOTONIC ns):
+    /// scenario time of a track row = `t_ns − sim_epoch_ns` (modulo the scenario duration).
+    #[serde(default)]
+    pub sim_epoch_ns: u64,
     /// Run length, seconds.
     pub duration_s: f64,
     /// Why the run ended (`duration reached`, `SIGINT`, `all processes ended`).

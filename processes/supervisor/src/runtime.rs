@@ -597,6 +597,7 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             let dt = now.duration_since(last_status).as_secs_f64();
             last_status = now;
             sample_resources(&ns, &children, &mut slots, &mut shm_peak);
+            let _ = tracks_out.flush();
             for s in &mut slots {
                 let t = s.total();
                 let count = t.processed.max(t.produced);
@@ -731,6 +732,7 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
         pipeline: opts.pipeline_path.display().to_string(),
         namespace: ns,
         start_wall_ns: start_wall,
+        sim_epoch_ns: epoch_ns,
         duration_s: end.duration_since(run_start).as_secs_f64(),
         end_reason,
         processes,

@@ -108,12 +108,18 @@ pub fn format_result(
         s,
         "End to end = fused tracks published − t_capture of the radar frame (`{E2E_TAG}`).\n"
     );
-    let _ = writeln!(s, "| window | frames | p50 ms | p90 ms | p99 ms | p99.9 ms | max ms |");
+    let _ = writeln!(
+        s,
+        "| window | frames | p50 ms | p90 ms | p99 ms | p99.9 ms | max ms |"
+    );
     let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     let mut p_steady = None;
     for (label, table) in [
         ("whole run", all),
-        (&format!("after {} s warm-up", args.warmup_s) as &str, steady),
+        (
+            &format!("after {} s warm-up", args.warmup_s) as &str,
+            steady,
+        ),
     ] {
         match table.get(E2E_TAG) {
             Some(h) => {
@@ -146,7 +152,10 @@ pub fn format_result(
         s,
         "| process | produced | received | processed | dropped | late | errors | restarts | peak RSS MiB |"
     );
-    let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    let _ = writeln!(
+        s,
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    );
     let mut drops = 0;
     for p in &summary.processes {
         let a = &p.accounting;
@@ -198,7 +207,11 @@ pub fn format_result(
             let _ = writeln!(s, "- FAIL no end-to-end samples (is `track` running?)");
         }
     }
-    let _ = writeln!(s, "- {} frames dropped: {drops} (whole run)", verdict(drops == 0));
+    let _ = writeln!(
+        s,
+        "- {} frames dropped: {drops} (whole run)",
+        verdict(drops == 0)
+    );
     let _ = writeln!(
         s,
         "- {} /dev/shm {shm_mib:.1} MiB ≤ {SHM_BUDGET_MIB} MiB",
@@ -207,8 +220,7 @@ pub fn format_result(
     let _ = writeln!(
         s,
         "\nCommand: `rcmot bench e2e --seconds {}` (pipeline {}).",
-        args.seconds,
-        summary.pipeline
+        args.seconds, summary.pipeline
     );
     s
 }

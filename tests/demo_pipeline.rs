@@ -1,0 +1,260 @@
+//! The demo pipeline (`configs/demo.toml`) as real processes under `rcmot run`: it tracks the
+//! simulated objects, survives `kill -9` of the FFT, keeps fusing when one sensor stops, counts
+//! the drops of a slow tracker, and leaves nothing in /dev/shm. Every test runs its own
+//! namespace and output directory; every wait is bounded.
+
+mod supervisor_support;
+
+use rcmot_sim::{Scenario, Scene};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+use std::time::{Duration, Instant};
+use supervisor_support as s;
+
+/// Scenario the demo runs and the seed.
+const SCENARIO: &str = "campus-street";
+/// Rows of fused tracks to wait for before injecting a fault (≈ 3 s at 30 fps, 2+ objects).
+const WARM_ROWS: usize = 150;
+const WARM_LIMIT: Duration = Duration::from_secs(60);
+
+/// (frame, t_ns, id, x, y) rows of a tracks CSV.
+fn rows(path: &Path) -> Vec<(u64, u64, u64, f64, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                f.first()?.parse().ok()?,
+                f.get(1)?.parse().ok()?,
+                f.get(2)?.parse().ok()?,
+                f.get(4)?.parse().ok()?,
+                f.get(5)?.parse().ok()?,
+            ))
+        })
+        .collect()
+}
+
+/// Fraction of ground-truth objects (in the radar field of view) with a fused track within
+/// `gate_m`, over the track lists with `t_ns ≥ from_ns`; and the number of (list, object) pairs.
+fn recall(run: &Path, from_ns: u64, gate_m: f64) -> (f64, usize) {
+    let sum = s::summary(run);
+    let epoch = sum["sim_epoch_ns"].as_u64().expect("sim_epoch_ns");
+    let scenario = Scenario::load(SCENARIO).expect("scenario");
+    let scene = Scene::new(&scenario, 1);
+    let mut lists: BTreeMap<u64, Vec<(f64, f64)>> = BTreeMap::new();
+    for (_, t, _, x, y) in rows(&run.join("tracks_fusion.csv")) {
+        if t >= from_ns {
+            lists.entry(t).or_default().push((x, y));
+        }
+    }
+    let (mut hit, mut total) = (0usize, 0usize);
+    let mut states = Vec::new();
+    let mut truth = Vec::new();
+    for (t, tracks) in &lists {
+        let ts = (t.saturating_sub(epoch)) as f64 / 1e9 % scenario.duration_s;
+        scene.world.states_at(ts, &mut states);
+        scene.truth(&states, 40.0, &mut truth);
+        for g in &truth {
+            total += 1;
+            if tracks
+                .iter()
+                .any(|(x, y)| (x - g.x_m).hypot(y - g.y_m) < gate_m)
+            {
+                hit += 1;
+            }
+        }
+    }
+    (hit as f64 / total.max(1) as f64, total)
+}
+
+fn wait_for_tracks(run: &Path, rows: usize) {
+    let n = s::wait_rows(&run.join("tracks_fusion.csv"), rows, WARM_LIMIT);
+    assert!(n >= rows, "only {n} fused track rows after {WARM_LIMIT:?}");
+}
+
+fn ids_between(run: &Path, from_ns: u64, to_ns: u64) -> BTreeSet<u64> {
+    rows(&run.join("tracks_fusion.csv"))
+        .into_iter()
+        .filter(|r| r.1 >= from_ns && r.1 < to_ns)
+        .map(|r| r.2)
+        .collect()
+}
+
+fn monotonic_now() -> u64 {
+    shm_types::monotonic_ns()
+}
+
+#[test]
+fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
+    let dir = tempfile::tempdir().unwrap();
+    let ns = s::namespace("demo");
+    let p = s::demo_pipeline(dir.path(), &ns, 0.0, |_| {});
+    let run = dir.path().join("run");
+    let mut t_warm = 0;
+    let r = s::run_with(&p, &[], |_| {
+        wait_for_tracks(&run, WARM_ROWS);
+        t_warm = monotonic_now();
+        std::thread::sleep(Duration::from_secs(5));
+    });
+    assert!(r.status.success(), "{}", r.stderr);
+    let sum = s::summary(&run);
+    for p in sum["processes"].as_array().unwrap() {
+        assert_eq!(p["state"], "stopped", "{p:#}");
+        assert_eq!(p["restarts"], 0, "{p:#}");
+        assert!(p["telemetry_samples"].as_u64().unwrap() > 0, "{p:#}");
+    }
+    let (rec, n) = recall(&run, t_warm, 3.0);
+    assert!(n > 50, "ground-truth pairs: {n}");
+    assert!(rec >= 0.7, "recall {rec:.2} over {n} pairs");
+    assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+    let text = std::fs::read_to_string(run.join("latency.txt")).unwrap();
+    assert!(text.contains("track/e2e.radar"), "{text}");
+}
+
+#[test]
+fn kill_9_of_radar_fft_restarts_it_and_tracks_keep_their_ids() {
+    let dir = tempfile::tempdir().unwrap();
+    let ns = s::namespace("kill-fft");
+    let p = s::demo_pipeline(dir.path(), &ns, 0.0, |_| {});
+    let run = dir.path().join("run");
+    let (mut t_kill, mut t_after) = (0, 0);
+    let r = s::run_with(&p, &[], |_| {
+        wait_for_tracks(&run, WARM_ROWS);
+        let pids = s::pids_of("rcmot-radar-fft", &ns);
+        assert_eq!(pids.len(), 1, "one radar_fft: {pids:?}");
+        t_kill = monotonic_now();
+        s::kill(pids[0], libc::SIGKILL);
+        // Restarted (new pid) within a bounded time.
+        let t0 = Instant::now();
+        loop {
+            let now = s::pids_of("rcmot-radar-fft", &ns);
+            if now.len() == 1 && now[0] != pids[0] {
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "radar_fft not restarted"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_secs(4));
+        t_after = monotonic_now();
+    });
+    assert!(r.status.success(), "{}", r.stderr);
+    let sum = s::summary(&run);
+    assert_eq!(s::process(&sum, "radar_fft")["restarts"], 1);
+    for name in [
+        "radar_ingest",
+        "radar_detect",
+        "camera_detect",
+        "calibrate",
+        "track",
+    ] {
+        assert_eq!(s::process(&sum, name)["restarts"], 0, "{name}");
+    }
+    let before = ids_between(&run, t_kill - 1_000_000_000, t_kill);
+    let after = ids_between(&run, t_after - 1_000_000_000, t_after);
+    assert!(!after.is_empty(), "fused tracks resumed");
+    let kept = before.intersection(&after).count();
+    assert!(
+        kept * 2 >= before.len() && kept >= 1,
+        "persistent objects keep their ids: before {before:?} after {after:?}"
+    );
+    let (rec, _) = recall(&run, t_after - 1_500_000_000, 3.0);
+    assert!(rec >= 0.6, "recall after the restart {rec:.2}");
+    assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+}
+
+fn sensor_stopped(stop: &str, tag: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let ns = s::namespace(tag);
+    let binary = format!("rcmot-{}", stop.replace('_', "-"));
+    let p = s::demo_pipeline(dir.path(), &ns, 0.0, |t| {
+        s::process_table(t, stop).insert("restart".into(), "never".into());
+    });
+    let run = dir.path().join("run");
+    let (mut t_stop, mut t_end) = (0, 0);
+    let r = s::run_with(&p, &[], |_| {
+        wait_for_tracks(&run, WARM_ROWS);
+        let pids = s::pids_of(&binary, &ns);
+        assert_eq!(pids.len(), 1, "{binary}: {pids:?}");
+        s::kill(pids[0], libc::SIGKILL);
+        t_stop = monotonic_now();
+        std::thread::sleep(Duration::from_secs(5));
+        t_end = monotonic_now();
+    });
+    // The stopped source failed (policy never): the run reports it.
+    assert!(!r.status.success());
+    let sum = s::summary(&run);
+    assert_eq!(s::process(&sum, stop)["state"], "failed");
+    // Fusion continues on the other sensor: track lists keep coming and still find the objects.
+    let late = ids_between(&run, t_stop + 2_000_000_000, t_end);
+    assert!(
+        !late.is_empty(),
+        "fused tracks continue after {stop} stopped"
+    );
+    let (rec, n) = recall(&run, t_stop + 2_000_000_000, 3.5);
+    assert!(
+        n > 20 && rec >= 0.5,
+        "recall on one sensor {rec:.2} over {n}"
+    );
+    assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+}
+
+#[test]
+fn camera_source_stopped_fusion_continues_on_radar() {
+    sensor_stopped("camera_detect", "no-camera");
+}
+
+#[test]
+fn radar_source_stopped_fusion_continues_on_camera() {
+    sensor_stopped("radar_ingest", "no-radar");
+}
+
+#[test]
+fn slow_tracker_drops_are_counted_and_the_radar_chain_keeps_the_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let ns = s::namespace("slow");
+    let p = s::demo_pipeline(dir.path(), &ns, 8.0, |t| {
+        let track = s::process_table(t, "track");
+        let mut args = track
+            .get("args")
+            .and_then(toml::Value::as_array)
+            .cloned()
+            .unwrap_or_default();
+        args.push("--debug-delay-ms".into());
+        args.push("80".into());
+        track.insert("args".into(), args.into());
+    });
+    let r = s::rcmot(
+        &["run", p.to_str().unwrap(), "--status", "off"],
+        Duration::from_secs(120),
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    let run = dir.path().join("run");
+    let sum = s::summary(&run);
+    let acc = |n: &str| s::process(&sum, n)["accounting"].clone();
+    let produced = acc("radar_ingest")["produced"].as_u64().unwrap();
+    // 8 s at 30 fps; allow start-up slack.
+    assert!(
+        produced >= 8 * 30 * 8 / 10,
+        "ingest kept the rate: {produced}"
+    );
+    let fft = acc("radar_fft")["processed"].as_u64().unwrap();
+    assert!(
+        fft * 10 >= produced * 9,
+        "fft kept the rate: {fft} of {produced}"
+    );
+    let track = acc("track");
+    let dropped =
+        track["dropped_overflow"].as_u64().unwrap() + track["dropped_late"].as_u64().unwrap();
+    assert!(
+        dropped > 0,
+        "the slow tracker's drops are counted: {track:#}"
+    );
+    let rss = s::process(&sum, "track")["peak_rss_kib"].as_u64().unwrap();
+    assert!(rss < 512 * 1024, "memory stays bounded: {rss} KiB");
+    assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+}
