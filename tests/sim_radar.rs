@@ -77,8 +77,15 @@ fn static_point_target_lands_in_expected_bins() {
         rig.run(&[Scatterer::point(r, az_for_bin(m, a), 0.0, 1.0)], 200.0);
         let (pk, pm, pd, _) = rig.peak();
         assert!(near(pk, k, 1.0), "range bin {pk}, want {k}");
-        assert!(near(pm, m, 1.0), "azimuth bin {pm}, want {m} (x > 0 must be above A/2)");
-        assert_eq!(pd, rig.hdr.doppler_bins as usize / 2, "static target at zero Doppler");
+        assert!(
+            near(pm, m, 1.0),
+            "azimuth bin {pm}, want {m} (x > 0 must be above A/2)"
+        );
+        assert_eq!(
+            pd,
+            rig.hdr.doppler_bins as usize / 2,
+            "static target at zero Doppler"
+        );
     }
 }
 
@@ -92,7 +99,8 @@ fn predicted_azimuth_bin(cfg: &RadarConfig, sin_theta: f64, v: f64, a_bins: usiz
         for va in &cfg.virtual_azimuth {
             let p = va.position.x - cfg.virtual_azimuth[0].position.x;
             let ph = std::f64::consts::PI * p * (sin_theta - s)
-                + 4.0 * std::f64::consts::PI * v * va.tx_slot as f64 * cfg.chirp_slot_s / cfg.wavelength_m;
+                + 4.0 * std::f64::consts::PI * v * va.tx_slot as f64 * cfg.chirp_slot_s
+                    / cfg.wavelength_m;
             re += ph.cos();
             im += ph.sin();
         }
@@ -110,24 +118,40 @@ fn moving_point_target_doppler_sign_and_tdm_coupling() {
     let dv = rig.hdr.velocity_resolution_mps as f64;
     let half_d = rig.hdr.doppler_bins as f64 / 2.0;
     let a_bins = rig.hdr.azimuth_bins as usize;
-    for (k, dbins, m) in [(40.0, 10.0, 128.0), (80.0, -12.0, 150.0), (60.0, 25.0, 100.0)] {
+    for (k, dbins, m) in [
+        (40.0, 10.0, 128.0),
+        (80.0, -12.0, 150.0),
+        (60.0, 25.0, 100.0),
+    ] {
         let v = dbins * dv;
         let az = az_for_bin(m, a_bins as f64);
         rig.run(&[Scatterer::point(rig.range_of_bin(k), az, v, 1.0)], 200.0);
         let (pk, pm, pd, _) = rig.peak();
         assert!(near(pk, k, 1.0), "range bin {pk}, want {k}");
-        assert!(near(pd, half_d + dbins, 1.0), "Doppler bin {pd}, want {} (receding above D/2)", half_d + dbins);
+        assert!(
+            near(pd, half_d + dbins, 1.0),
+            "Doppler bin {pd}, want {} (receding above D/2)",
+            half_d + dbins
+        );
         let want_m = predicted_azimuth_bin(&rig.cfg, az.sin(), v, a_bins);
-        assert!(near(pm, want_m, 1.0), "azimuth bin {pm}, want {want_m} (TDM-coupled)");
+        assert!(
+            near(pm, want_m, 1.0),
+            "azimuth bin {pm}, want {want_m} (TDM-coupled)"
+        );
         // The coupling is real: the peak moved away from the static position for these speeds.
-        assert!((want_m - m).abs() >= 1.0, "coupling too small to test at v = {v}");
+        assert!(
+            (want_m - m).abs() >= 1.0,
+            "coupling too small to test at v = {v}"
+        );
     }
 }
 
 /// Local maxima of the azimuth profile at (range k, Doppler d) within 6 dB of its maximum.
 fn azimuth_peaks(rig: &Rig, k: usize, d: usize) -> usize {
     let a = rig.hdr.azimuth_bins as usize;
-    let prof: Vec<f32> = (0..a).map(|m| rig.rad[rig.hdr.index(k, m, d)].norm_sqr()).collect();
+    let prof: Vec<f32> = (0..a)
+        .map(|m| rig.rad[rig.hdr.index(k, m, d)].norm_sqr())
+        .collect();
     let max = prof.iter().cloned().fold(0.0f32, f32::max);
     (1..a - 1)
         .filter(|&m| prof[m] > prof[m - 1] && prof[m] >= prof[m + 1] && prof[m] > max / 4.0)
@@ -140,10 +164,16 @@ fn angular_resolution_merges_close_targets_and_separates_far_ones() {
     let r = rig.range_of_bin(60.0);
     let d0 = rig.hdr.doppler_bins as usize / 2;
     // Rayleigh resolution of the 8-element λ/2 array: Δsinθ = 2/8 = 0.25.
-    let close = [Scatterer::point(r, 0.04f64.asin(), 0.0, 1.0), Scatterer::point(r, (-0.04f64).asin(), 0.0, 1.0)];
+    let close = [
+        Scatterer::point(r, 0.04f64.asin(), 0.0, 1.0),
+        Scatterer::point(r, (-0.04f64).asin(), 0.0, 1.0),
+    ];
     rig.run(&close, 150.0);
     assert_eq!(azimuth_peaks(&rig, 60, d0), 1, "Δsinθ = 0.08 must merge");
-    let far = [Scatterer::point(r, 0.3f64.asin(), 0.0, 1.0), Scatterer::point(r, (-0.3f64).asin(), 0.0, 1.0)];
+    let far = [
+        Scatterer::point(r, 0.3f64.asin(), 0.0, 1.0),
+        Scatterer::point(r, (-0.3f64).asin(), 0.0, 1.0),
+    ];
     rig.run(&far, 150.0);
     assert_eq!(azimuth_peaks(&rig, 60, d0), 2, "Δsinθ = 0.6 must separate");
 }
@@ -153,7 +183,10 @@ fn received_power_follows_the_radar_equation() {
     let mut rig = Rig::new();
     let mut power = Vec::new();
     for k in [25.0, 50.0, 100.0] {
-        rig.run(&[Scatterer::point(rig.range_of_bin(k), 0.0, 0.0, 1.0)], 300.0);
+        rig.run(
+            &[Scatterer::point(rig.range_of_bin(k), 0.0, 0.0, 1.0)],
+            300.0,
+        );
         let (pk, _, _, p) = rig.peak();
         assert!(near(pk, k, 0.0));
         power.push(p as f64);
@@ -164,7 +197,10 @@ fn received_power_follows_the_radar_equation() {
         assert!((db - 12.04).abs() < 0.3, "{db:.2} dB per range doubling");
     }
     // And ∝ σ: 4× the RCS is +6.02 dB.
-    rig.run(&[Scatterer::point(rig.range_of_bin(50.0), 0.0, 0.0, 4.0)], 300.0);
+    rig.run(
+        &[Scatterer::point(rig.range_of_bin(50.0), 0.0, 0.0, 4.0)],
+        300.0,
+    );
     let db = 10.0 * (rig.peak().3 as f64 / power[1]).log10();
     assert!((db - 6.02).abs() < 0.3, "{db:.2} dB for 4× RCS");
 }
@@ -175,7 +211,9 @@ fn quantisation_saturates_instead_of_wrapping() {
     let mut synth = RadarSynth::new(&cfg, 1e6, 0.0);
     let mut adc = vec![CI16::default(); cfg.adc_frame_len()];
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let st = synth.render(&[Scatterer::point(5.0, 0.0, 0.0, 1.0)], &mut rng, &mut adc).unwrap();
+    let st = synth
+        .render(&[Scatterer::point(5.0, 0.0, 0.0, 1.0)], &mut rng, &mut adc)
+        .unwrap();
     assert!(st.saturated > 0);
     assert!(adc.iter().any(|s| s.re == i16::MAX || s.re == i16::MIN));
     // Wrong buffer length is an error, not a panic.

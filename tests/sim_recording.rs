@@ -10,14 +10,30 @@ use std::path::Path;
 
 fn record(dir: &Path, scenario: &str, seconds: f64, seed: Option<u64>) -> rcmot_sim::RecordSummary {
     let s = Scenario::load(scenario).unwrap();
-    write_recording(&s, dir, &RecordOptions { seconds: Some(seconds), seed }, &mut |_, _| {}).unwrap()
+    write_recording(
+        &s,
+        dir,
+        &RecordOptions {
+            seconds: Some(seconds),
+            seed,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap()
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    ["radar.cfg", "adc.bin", "camera.csv", "gt.csv", "scenario.toml", "meta.json"]
-        .iter()
-        .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap()))
-        .collect()
+    [
+        "radar.cfg",
+        "adc.bin",
+        "camera.csv",
+        "gt.csv",
+        "scenario.toml",
+        "meta.json",
+    ]
+    .iter()
+    .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap()))
+    .collect()
 }
 
 #[test]
@@ -31,9 +47,19 @@ fn same_seed_gives_byte_identical_recordings_and_other_seeds_differ() {
     for ((name, x), (_, y)) in fa.iter().zip(&fb) {
         assert!(x == y, "{name} differs between two runs with the same seed");
     }
-    let differ = |n: &str| fa.iter().zip(&fc).any(|((name, x), (_, y))| name == n && x != y);
-    assert!(differ("adc.bin"), "different seeds must give different noise");
-    assert!(differ("camera.csv"), "different seeds must give different detector errors");
+    let differ = |n: &str| {
+        fa.iter()
+            .zip(&fc)
+            .any(|((name, x), (_, y))| name == n && x != y)
+    };
+    assert!(
+        differ("adc.bin"),
+        "different seeds must give different noise"
+    );
+    assert!(
+        differ("camera.csv"),
+        "different seeds must give different detector errors"
+    );
     assert!(differ("meta.json"));
 }
 
@@ -62,7 +88,10 @@ fn recording_matches_the_live_generators_and_reads_back() {
         let chunk = &bytes[k * cfg.adc_frame_bytes..(k + 1) * cfg.adc_frame_bytes];
         decode_frame(chunk, &mut from_file).unwrap();
         assert!(live.frame(k as u64, &mut from_live));
-        assert!(from_file == from_live, "radar frame {k}: live and recorded ADC differ");
+        assert!(
+            from_file == from_live,
+            "radar frame {k}: live and recorded ADC differ"
+        );
     }
     let rows = read_camera_csv(&rec.camera_csv).unwrap();
     assert_eq!(rows.len() as u64, sum.camera_rows);
@@ -74,12 +103,18 @@ fn recording_matches_the_live_generators_and_reads_back() {
         assert_eq!(dets.as_slice().len(), want.len(), "camera frame {j}");
         for (d, r) in dets.as_slice().iter().zip(want) {
             assert_eq!(shm_types::ObjectClass::from_u8(d.class), r.class);
-            assert!((d.u0 - r.u0).abs() < 2e-3 && (d.v1 - r.v1).abs() < 2e-3, "{d:?} vs {r:?}");
+            assert!(
+                (d.u0 - r.u0).abs() < 2e-3 && (d.v1 - r.v1).abs() < 2e-3,
+                "{d:?} vs {r:?}"
+            );
             assert!((d.confidence - r.conf).abs() < 1e-3);
         }
         // Camera timing: frame j at offset + j·period.
         if let Some(r) = rows.iter().find(|r| r.frame == j) {
-            assert_eq!(r.t_ns as i64, cam.offset_ns() + j as i64 * cam.period_ns() as i64);
+            assert_eq!(
+                r.t_ns as i64,
+                cam.offset_ns() + j as i64 * cam.period_ns() as i64
+            );
         }
     }
     let gt = read_gt_csv(&rec.gt_csv).unwrap();
@@ -103,7 +138,11 @@ fn outages_produce_no_data() {
     for j in (0..900u64).step_by(7) {
         let t = (cam.offset_ns() as f64 + j as f64 * cam.period_ns() as f64) * 1e-9;
         let up = cam.frame(j, &mut dets);
-        assert_eq!(up, !(18.0..24.0).contains(&t), "camera frame {j} at {t:.3} s");
+        assert_eq!(
+            up,
+            !(18.0..24.0).contains(&t),
+            "camera frame {j} at {t:.3} s"
+        );
         if !up {
             assert_eq!(dets.count, 0);
         }
@@ -126,7 +165,11 @@ fn outages_produce_no_data() {
     assert_eq!(sum.camera_outage_frames, 6);
     let bytes = std::fs::read(t.path().join("adc.bin")).unwrap();
     for (k, f) in bytes.chunks(cfg.adc_frame_bytes).enumerate() {
-        assert_eq!(f.iter().all(|&b| b == 0), (7..=12).contains(&k), "frame {k}");
+        assert_eq!(
+            f.iter().all(|&b| b == 0),
+            (7..=12).contains(&k),
+            "frame {k}"
+        );
     }
     let rows = read_camera_csv(&t.path().join("camera.csv")).unwrap();
     assert!(rows.iter().all(|r| !(16..=21).contains(&r.frame)));
@@ -176,7 +219,10 @@ fn every_preset_runs_ten_seconds_with_expected_frame_counts() {
                 boxes += dets.as_slice().len();
                 assert_eq!(dets.overflow, 0, "{name}");
                 for d in dets.as_slice() {
-                    assert!(d.u0 >= 0.0 && d.u1 <= 640.0 && d.v0 >= 0.0 && d.v1 <= 480.0, "{name}: {d:?}");
+                    assert!(
+                        d.u0 >= 0.0 && d.u1 <= 640.0 && d.v0 >= 0.0 && d.v1 <= 480.0,
+                        "{name}: {d:?}"
+                    );
                     assert!(d.u0 <= d.u1 && d.v0 <= d.v1 && (0.0..=1.0).contains(&d.confidence));
                 }
             }
@@ -188,14 +234,18 @@ fn every_preset_runs_ten_seconds_with_expected_frame_counts() {
             })
             .count() as u64;
         assert_eq!(cam_up + outage_frames, n_cam, "{name}");
-        assert!(boxes as u64 > n_cam / 2, "{name}: only {boxes} detections in {n_cam} frames");
+        assert!(
+            boxes as u64 > n_cam / 2,
+            "{name}: only {boxes} detections in {n_cam} frames"
+        );
         // Recording frame counts for 10 s (without rendering: the writer's counting rule).
         let w = rcmot_sim::scene::Scene::new(&s, 3);
         let mut st = Vec::new();
         let mut truth = Vec::new();
         let mut gt_rows = 0;
         for k in 0..n_radar {
-            w.world.states_at(k as f64 * radar.period_ns() as f64 * 1e-9, &mut st);
+            w.world
+                .states_at(k as f64 * radar.period_ns() as f64 * 1e-9, &mut st);
             w.truth(&st, cfg.max_range_m, &mut truth);
             gt_rows += truth.len();
         }
@@ -215,7 +265,11 @@ fn every_preset_records_ten_seconds() {
         let meta = read_meta(&t.path().join("meta.json")).unwrap();
         assert_eq!(meta.camera_frames, sum.camera_frames);
         let off = Scenario::load(name).unwrap().camera.time_offset_ms * 1e6;
-        assert_eq!(sum.camera_frames, expected_frames(10.0, off, meta.camera_period_ns as f64), "{name}");
+        assert_eq!(
+            sum.camera_frames,
+            expected_frames(10.0, off, meta.camera_period_ns as f64),
+            "{name}"
+        );
         assert_eq!(sum.saturated_values, 0, "{name}: ADC clipped");
     }
 }

@@ -32,6 +32,9 @@
 #![cfg_attr(not(feature = "truth"), allow(dead_code, unused_imports))]
 
 pub mod live;
+#[cfg(feature = "truth")]
+pub mod rng;
+#[cfg(not(feature = "truth"))]
 mod rng;
 
 macro_rules! truth_mod {
