@@ -57,12 +57,13 @@ pub fn file_prefix(namespace: &str) -> String {
     format!("rcmot_{namespace}_")
 }
 
-/// The iceoryx2 [`Config`] every rcmot process of `namespace` uses: the global config (or
-/// `iceoryx2.toml` if present) with `global.prefix` set to [`file_prefix`]. Processes of one run
-/// must agree on it; a consumer outside rcmot opens its node with this config too.
+/// The iceoryx2 [`Config`] every rcmot process of `namespace` uses: iceoryx2's built-in defaults
+/// (no `iceoryx2.toml` is read, so every process of a run agrees whatever its working directory)
+/// with `global.prefix` set to [`file_prefix`]. A consumer outside rcmot opens its node with
+/// this config too.
 pub fn iceoryx_config(namespace: &str) -> Result<Config, NodeError> {
     validate_namespace(namespace)?;
-    let mut config = Config::global_config().clone();
+    let mut config = Config::default();
     let prefix = file_prefix(namespace);
     config.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|_| NodeError::InvalidNamespace(namespace.to_owned()))?;

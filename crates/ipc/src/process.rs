@@ -102,14 +102,26 @@ pub enum PinError {
     Refused(usize),
 }
 
-/// Pins the calling thread (the process's main thread) to `core`.
+/// Pins the calling thread (the process's main thread) to `core`. Uses `sched_setaffinity`
+/// directly (not the inherited affinity mask), so a child of a pinned parent can move to
+/// another online core.
 pub fn pin_to_core(core: usize) -> Result<(), PinError> {
-    let ids = core_affinity::get_core_ids().unwrap_or_default();
-    let Some(id) = ids.into_iter().find(|c| c.id == core) else {
-        let available = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // SAFETY: sysconf has no memory effects.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    let available = usize::try_from(online).unwrap_or(1).max(1);
+    if core >= available || core >= libc::CPU_SETSIZE as usize {
         return Err(PinError::NoSuchCore { core, available });
+    }
+    // SAFETY: `set` is a plain bit set, zero-initialised and then modified by the libc macros
+    // within its size (`core < CPU_SETSIZE`); sched_setaffinity reads `size_of::<cpu_set_t>()`
+    // bytes of it for the calling thread (pid 0).
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        libc::CPU_SET(core, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
     };
-    if core_affinity::set_for_current(id) {
+    if rc == 0 {
         Ok(())
     } else {
         Err(PinError::Refused(core))
