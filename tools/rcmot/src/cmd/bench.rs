@@ -1,7 +1,8 @@
 //! `rcmot bench <which>`: benchmarks that need real processes. One module per benchmark under
 //! `bench/`: `ipc` (shared-memory hop vs socket copy), `e2e` (whole pipeline latency, drops,
-//! /dev/shm, RSS).
+//! /dev/shm, RSS), `capacity` (frame-rate sweep).
 
+pub mod capacity;
 pub mod e2e;
 pub mod ipc;
 
@@ -18,6 +19,8 @@ enum Which {
     Ipc(ipc::Args),
     /// The whole pipeline at the sensor rate: end-to-end and per-stage latency, drops, /dev/shm, RSS.
     E2e(e2e::Args),
+    /// Highest radar frame rate the whole pipeline sustains with zero drops.
+    Capacity(capacity::Args),
 }
 
 /// Runs the subcommand.
@@ -25,5 +28,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.which {
         Which::Ipc(a) => ipc::run(a),
         Which::E2e(a) => e2e::run(a),
+        Which::Capacity(a) => capacity::run(a),
     }
 }
