@@ -11,6 +11,13 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 use supervisor_support as s;
 
+/// The demo pipeline needs both cores at 30 fps: one pipeline at a time in this binary.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// Scenario the demo runs and the seed.
 const SCENARIO: &str = "campus-street";
 /// Rows of fused tracks to wait for before injecting a fault (≈ 3 s at 30 fps, 2+ objects).
@@ -88,6 +95,7 @@ fn monotonic_now() -> u64 {
 
 #[test]
 fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
+    let _one = serial();
     let dir = tempfile::tempdir().unwrap();
     let ns = s::namespace("demo");
     let p = s::demo_pipeline(dir.path(), &ns, 0.0, |_| {});
@@ -115,6 +123,7 @@ fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
 
 #[test]
 fn kill_9_of_radar_fft_restarts_it_and_tracks_keep_their_ids() {
+    let _one = serial();
     let dir = tempfile::tempdir().unwrap();
     let ns = s::namespace("kill-fft");
     let p = s::demo_pipeline(dir.path(), &ns, 0.0, |_| {});
@@ -168,6 +177,7 @@ fn kill_9_of_radar_fft_restarts_it_and_tracks_keep_their_ids() {
 }
 
 fn sensor_stopped(stop: &str, tag: &str) {
+    let _one = serial();
     let dir = tempfile::tempdir().unwrap();
     let ns = s::namespace(tag);
     let binary = format!("rcmot-{}", stop.replace('_', "-"));
@@ -215,6 +225,7 @@ fn radar_source_stopped_fusion_continues_on_camera() {
 
 #[test]
 fn slow_tracker_drops_are_counted_and_the_radar_chain_keeps_the_rate() {
+    let _one = serial();
     let dir = tempfile::tempdir().unwrap();
     let ns = s::namespace("slow");
     let p = s::demo_pipeline(dir.path(), &ns, 8.0, |t| {
