@@ -1,5 +1,345 @@
-//! `rcmot-camera-detect`: thin process wrapper (config, tracing, iceoryx2 node, loop) around the library.
+//! `rcmot-camera-detect`: publishes one `CameraDetections` per camera frame, built in place in
+//! the loaned sample.
+//!
+//! - `--source sim`: camera frame `j` is captured at `sim_epoch + offset + j·period` of the
+//!   scenario (the same epoch as the radar's `sim` source, so both see one world); a camera
+//!   outage of the scenario publishes nothing.
+//! - `--source csv`: replays a recording's `camera.csv` (`frame,t_ns,class,conf,u0,v0,u1,v1`),
+//!   frame by frame at `sim_epoch + t_ns` (`--pace realtime`, default) or as fast as possible;
+//!   the image size comes from the recording's `meta.json` next to the CSV, else
+//!   `--image-width/--image-height`.
+//! - `--source images`: image files through a YOLO ONNX model — not available in this build
+//!   (exits with an error naming the missing piece).
+//!
+//! Latency histograms: `produce` (generate / parse into the loan), `age` (capture → published),
+//! `late` (published − scheduled time).
+//!
+//! The sources are local to this binary until `rcmot_camera_detect` provides them.
 
-fn main() -> anyhow::Result<()> {
-    anyhow::bail!("rcmot-camera-detect: process wrapper not written yet")
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, ValueEnum};
+use rcmot_ipc::{CommonArgs, IpcNode, ProcessContext, ValuePublisher};
+use rcmot_recording::CameraRow;
+use rcmot_sim::live::LiveCamera;
+use shm_types::{
+    CameraDetection, CameraDetections, FrameHeader, ServiceSizing, Stage, monotonic_ns,
+    service_names as names, wall_ns,
+};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum SourceKind {
+    /// Built-in simulator (live, truth-free).
+    Sim,
+    /// A recording's camera.csv.
+    Csv,
+    /// Image files through a YOLO ONNX model.
+    Images,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Pace {
+    /// At the recorded capture times.
+    Realtime,
+    /// As fast as possible.
+    Fast,
+}
+
+/// Camera detection process.
+#[derive(Debug, Parser)]
+#[command(name = "rcmot-camera-detect", version)]
+struct Args {
+    /// Where detections come from.
+    #[arg(long, value_enum, default_value = "sim")]
+    source: SourceKind,
+    /// sim: scenario preset name or TOML path.
+    #[arg(long, default_value = "campus-street")]
+    scenario: String,
+    /// sim: seed (same seed → same data as `rcmot sim`).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// sim / csv: time 0 of the scenario / recording as CLOCK_MONOTONIC ns (default: now).
+    #[arg(long)]
+    sim_epoch_ns: Option<u64>,
+    /// csv: the camera.csv of a recording.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// csv: pacing.
+    #[arg(long, value_enum, default_value = "realtime")]
+    pace: Pace,
+    /// csv: image width when the recording has no meta.json.
+    #[arg(long, default_value_t = 640)]
+    image_width: u32,
+    /// csv: image height when the recording has no meta.json.
+    #[arg(long, default_value_t = 480)]
+    image_height: u32,
+    /// images: directory of image files.
+    #[arg(long)]
+    images: Option<PathBuf>,
+    /// images: YOLO ONNX model.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Exit after this many published frames.
+    #[arg(long)]
+    max_frames: Option<u64>,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+/// What a source did for one frame slot.
+#[derive(Debug, Clone, Copy, Default)]
+struct SourceFrame {
+    t_capture_ns: u64,
+    publish_at_ns: u64,
+    flags: u32,
+    /// Frames skipped because the source fell behind.
+    skipped: u64,
+    /// Nothing to publish for this slot (outage).
+    outage: bool,
+}
+
+trait CameraSource {
+    /// Fills `out` (zero-filled on entry) with the next frame; `Ok(None)` at the end.
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>>;
+}
+
+struct SimSource {
+    camera: LiveCamera,
+    epoch_ns: u64,
+    next_index: u64,
+}
+
+impl SimSource {
+    fn due(&self, j: u64) -> u64 {
+        let t = self.epoch_ns as i128
+            + self.camera.offset_ns() as i128
+            + j as i128 * self.camera.period_ns() as i128;
+        t.max(0) as u64
+    }
+}
+
+impl CameraSource for SimSource {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
+        let now = monotonic_ns();
+        let mut skipped = 0;
+        while self.due(self.next_index + 1) < now {
+            self.next_index += 1;
+            skipped += 1;
+        }
+        let j = self.next_index;
+        self.next_index += 1;
+        let due = self.due(j);
+        if !self.camera.frame(j, out) {
+            return Ok(Some(SourceFrame {
+                skipped,
+                outage: true,
+                ..Default::default()
+            }));
+        }
+        Ok(Some(SourceFrame {
+            t_capture_ns: due,
+            publish_at_ns: due,
+            flags: FrameHeader::FLAG_SIMULATED,
+            skipped,
+            outage: false,
+        }))
+    }
+}
+
+struct CsvSource {
+    rows: Vec<CameraRow>,
+    at: usize,
+    epoch_ns: u64,
+    pace: Pace,
+    size: (u32, u32),
+}
+
+impl CameraSource for CsvSource {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
+        let Some(first) = self.rows.get(self.at) else {
+            return Ok(None);
+        };
+        let (frame, t_ns) = (first.frame, first.t_ns);
+        out.image_width = self.size.0;
+        out.image_height = self.size.1;
+        while let Some(r) = self.rows.get(self.at).filter(|r| r.frame == frame) {
+            // `push` counts what does not fit in `overflow`; nothing is dropped silently.
+            out.push(CameraDetection::from_box(
+                r.class,
+                r.conf,
+                [r.u0, r.v0, r.u1, r.v1],
+            ));
+            self.at += 1;
+        }
+        let due = match self.pace {
+            Pace::Realtime => self.epoch_ns.saturating_add(t_ns),
+            Pace::Fast => 0,
+        };
+        Ok(Some(SourceFrame {
+            t_capture_ns: if due > 0 { due } else { monotonic_ns() },
+            publish_at_ns: due,
+            flags: FrameHeader::FLAG_REPLAYED,
+            skipped: 0,
+            outage: false,
+        }))
+    }
+}
+
+fn make_source(args: &Args) -> Result<Box<dyn CameraSource>> {
+    let epoch_ns = args.sim_epoch_ns.unwrap_or_else(monotonic_ns);
+    Ok(match args.source {
+        SourceKind::Sim => {
+            let camera = LiveCamera::new(&args.scenario, args.seed)
+                .with_context(|| format!("loading scenario {:?}", args.scenario))?;
+            let now = monotonic_ns();
+            let mut s = SimSource {
+                camera,
+                epoch_ns,
+                next_index: 0,
+            };
+            while s.due(s.next_index) < now {
+                s.next_index += 1;
+            }
+            Box::new(s)
+        }
+        SourceKind::Csv => {
+            let Some(path) = args.csv.clone() else {
+                bail!("--source csv needs --csv <camera.csv>");
+            };
+            let mut rows = rcmot_recording::read_camera_csv(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            // Frames in order; rows of one frame together (stable: keeps the row order).
+            rows.sort_by_key(|r| r.frame);
+            let meta = path.parent().map(|d| d.join("meta.json"));
+            let size = match meta.filter(|m| m.exists()) {
+                Some(m) => {
+                    let meta = rcmot_recording::read_meta(&m)
+                        .with_context(|| format!("reading {}", m.display()))?;
+                    (meta.image_width, meta.image_height)
+                }
+                None => (args.image_width, args.image_height),
+            };
+            Box::new(CsvSource {
+                rows,
+                at: 0,
+                epoch_ns,
+                pace: args.pace,
+                size,
+            })
+        }
+        SourceKind::Images => {
+            bail!(
+                "--source images (YOLO ONNX on image files{}) is not available in this build of \
+                 rcmot-camera-detect yet; use --source sim or --source csv",
+                args.model
+                    .as_ref()
+                    .map(|m| format!(", model {}", m.display()))
+                    .unwrap_or_default()
+            );
+        }
+    })
+}
+
+/// Sleeps until `t_ns` (monotonic), waking for shutdown; true if shutdown was requested.
+fn sleep_until(node: &IpcNode, t_ns: u64) -> bool {
+    loop {
+        let now = monotonic_ns();
+        if node.shutdown_requested() {
+            return true;
+        }
+        if now >= t_ns {
+            return false;
+        }
+        std::thread::sleep(Duration::from_nanos((t_ns - now).min(50_000_000)));
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    rcmot_ipc::init_tracing(&args.common);
+    let mut source = make_source(&args)?;
+
+    let mut ctx = ProcessContext::start(Stage::CameraDetect.name(), &args.common)?;
+    let output: ValuePublisher<CameraDetections> = ValuePublisher::open(
+        &ctx.node,
+        names::CAMERA_DETECTIONS,
+        &ServiceSizing::DETECTIONS,
+    )?;
+    let lat = &mut ctx.telemetry.latency;
+    let h_produce = lat.register("produce")?;
+    let h_age = lat.register("age")?;
+    let h_late = lat.register("late")?;
+    tracing::info!(source = ?args.source, "camera_detect ready");
+
+    let mut seq = 0u64;
+    while ctx.running() {
+        let mut loan = match output.loan() {
+            Ok(l) => l,
+            Err(e) => {
+                ctx.telemetry.counters.errors += 1;
+                tracing::warn!(error = %e, "no detections sample to loan");
+                if ctx.node.sleep_interruptible(Duration::from_millis(10)) {
+                    break;
+                }
+                continue;
+            }
+        };
+        let t0 = monotonic_ns();
+        let Some(frame) = source.next(loan.payload_mut())? else {
+            tracing::info!("end of input");
+            break;
+        };
+        ctx.telemetry.counters.dropped_late += frame.skipped;
+        if frame.outage {
+            drop(loan);
+            // wait for the next frame slot without spinning
+            if ctx.node.sleep_interruptible(Duration::from_millis(5)) {
+                break;
+            }
+            continue;
+        }
+        ctx.telemetry
+            .latency
+            .record(h_produce, monotonic_ns().saturating_sub(t0));
+        if frame.publish_at_ns > 0 && sleep_until(&ctx.node, frame.publish_at_ns) {
+            break;
+        }
+        let t_pub = monotonic_ns();
+        let d = loan.payload_mut();
+        d.frame.seq = seq;
+        d.frame.t_capture_ns = frame.t_capture_ns;
+        d.frame.t_sensor_wall_ns = wall_ns();
+        d.frame.flags = frame.flags;
+        d.frame.stamp(Stage::CameraDetect, t_pub);
+        let (count, overflow, age) = (d.count, d.overflow, d.frame.age_ns(t_pub));
+        if let Err(e) = loan.send() {
+            ctx.telemetry.counters.errors += 1;
+            tracing::warn!(error = %e, seq, "camera detections publish failed");
+            continue;
+        }
+        if overflow > 0 {
+            tracing::debug!(
+                seq,
+                overflow,
+                "camera detections beyond capacity were counted"
+            );
+        }
+        seq += 1;
+        let tel = &mut ctx.telemetry;
+        tel.counters.produced += 1;
+        tel.counters.processed += 1;
+        tel.latency.record(h_age, age);
+        if frame.publish_at_ns > 0 {
+            tel.latency
+                .record(h_late, t_pub.saturating_sub(frame.publish_at_ns));
+        }
+        tracing::trace!(seq, count, "camera detections published");
+        if args.max_frames.is_some_and(|m| tel.counters.produced >= m) {
+            break;
+        }
+    }
+    ctx.finish();
+    Ok(())
 }
