@@ -364,6 +364,11 @@ impl YoloModel {
         self.letterbox
     }
 
+    /// The boxes of the last [`YoloModel::infer`].
+    pub fn last_detections(&self) -> &[Detection] {
+        &self.dets
+    }
+
     /// The loaded model.
     pub fn model(&self) -> &Model {
         &self.model

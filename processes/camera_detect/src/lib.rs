@@ -1,1 +1,728 @@
-//! Camera detection: csv, simulated or images through a YOLO ONNX model
+//! Camera detections for rcmot: sources (`csv` recording, `sim` live generator, `images` through a
+//! YOLO ONNX model) behind one [`CameraSource`] trait, and the 128-f32 camera feature.
+//!
+//! Every source fills a [`CameraDetections`] (image size, boxes, class, confidence, ground point
+//! = bottom centre, feature) and returns a [`CameraFrameInfo`] with its timing, or `None` at the
+//! end of the data. A camera outage produces no frame (never an empty "alive" frame).
+//!
+//! Features: an ONNX image feature extractor ([`rcmot_onnx::FeatureModel`]) when configured for
+//! the `images` source, else the built-in geometric feature of [`builtin_feature`].
+//!
+//! ```
+//! use rcmot_camera_detect::builtin_feature;
+//! use shm_types::{CameraDetection, ObjectClass};
+//! let d = CameraDetection::from_box(ObjectClass::Car, 0.9, [100.0, 200.0, 300.0, 320.0]);
+//! let f = builtin_feature(&d, 1280, 720);
+//! assert_eq!(f[ObjectClass::Car as usize], 1.0);
+//! ```
+
+#![warn(missing_docs)]
+
+use rcmot_onnx::{
+    ExecutionProvider, FeatureModel, ModelOptions, YoloLayout, YoloModel, YoloOptions,
+};
+use serde::{Deserialize, Serialize};
+use shm_types::{
+    CameraDetection, CameraDetections, FEATURE_DIM, FrameHeader, ObjectClass, monotonic_ns,
+};
+use std::path::{Path, PathBuf};
+
+/// Timing of one emitted camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CameraFrameInfo {
+    /// Frame index of the source.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC ns when the frame was complete (emitted, for replayed sources).
+    pub t_capture_ns: u64,
+    /// Sensor/recording time of the frame, ns (the CSV's `t_ns`, scenario time for sim).
+    pub t_sensor_ns: u64,
+}
+
+/// Errors of the camera sources.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    /// Reading a recording failed.
+    #[error(transparent)]
+    Recording(#[from] rcmot_recording::RecordingError),
+    /// The simulator refused the scenario.
+    #[error("camera simulator, scenario `{scenario}`: {reason}")]
+    Sim {
+        /// Scenario.
+        scenario: String,
+        /// Cause.
+        reason: String,
+    },
+    /// A file or directory could not be read.
+    #[error("{what} {path}: {source}")]
+    Io {
+        /// What was read.
+        what: &'static str,
+        /// Path.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A timestamp list line is malformed.
+    #[error("{path} line {line}: {reason}")]
+    Timestamps {
+        /// File.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An image could not be decoded.
+    #[error("decoding image {path}: {reason}")]
+    Image {
+        /// File.
+        path: PathBuf,
+        /// Decoder message.
+        reason: String,
+    },
+    /// ONNX Runtime could not be loaded.
+    #[error(transparent)]
+    Runtime(#[from] rcmot_onnx::InitError),
+    /// A model failed to load or run.
+    #[error(transparent)]
+    Model(#[from] rcmot_onnx::ModelError),
+}
+
+/// A source of camera detection frames.
+pub trait CameraSource: Send {
+    /// Fills `out` with the next frame (blocking until it is due for paced sources); `None` at
+    /// the end. `out.frame` gets seq, t_capture_ns, t_sensor_wall_ns and flags.
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError>;
+    /// Nominal frame period, ns (0 when unknown).
+    fn period_ns(&self) -> u64;
+    /// Image size `(width, height)`.
+    fn image_size(&self) -> (u32, u32);
+}
+
+fn sleep_until(deadline_ns: u64) {
+    loop {
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_nanos(
+            (deadline_ns - now).min(50_000_000),
+        ));
+    }
+}
+
+/// Pacing of replayed sources.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pacing {
+    /// Frames are emitted at their recorded time offsets (frame i at start + t_i − t_0).
+    #[default]
+    Realtime,
+    /// As fast as the consumer asks.
+    AsFastAsPossible,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Built-in feature
+
+/// The built-in 128-f32 camera feature of a detection in a `w × h` image. Layout:
+///
+/// | index | content |
+/// | --- | --- |
+/// | 0..7 | class one-hot (index = `ObjectClass as u8`: 0 unknown, 1 person … 6 truck) |
+/// | 7 | confidence |
+/// | 8..12 | u0/W, v0/H, u1/W, v1/H |
+/// | 12..14 | box centre u/W, v/H |
+/// | 14..16 | box width/W, height/H |
+/// | 16 | ln(width/height) / 2 |
+/// | 17 | ground point v/H (bottom edge) |
+/// | 18 | ground point u/W − 0.5 (bearing proxy) |
+/// | 19 | sqrt(area / (W·H)) |
+/// | 20 | H / (10 · box height) (inverse-height range proxy, clamped to 1) |
+/// | 21..24 | reserved 0 |
+/// | 24..40 | `sin(kπ·u_g/W), cos(kπ·u_g/W)`, k = 1..8 (interleaved) |
+/// | 40..56 | `sin(kπ·v_g/H), cos(kπ·v_g/H)`, k = 1..8 |
+/// | 56..64 | `sin(kπ·h_box/H), cos(kπ·h_box/H)`, k = 1..4 |
+/// | 64..72 | `sin(kπ·w_box/W), cos(kπ·w_box/W)`, k = 1..4 |
+/// | 72..128 | reserved 0 (learned features go through the ONNX extractor instead) |
+pub fn builtin_feature(d: &CameraDetection, w: u32, h: u32) -> [f32; FEATURE_DIM] {
+    let mut f = [0f32; FEATURE_DIM];
+    let (wf, hf) = (w.max(1) as f32, h.max(1) as f32);
+    let c = ObjectClass::from_u8(d.class) as usize;
+    f[c.min(6)] = 1.0;
+    f[7] = d.confidence;
+    let (bw, bh) = ((d.u1 - d.u0).max(0.0), (d.v1 - d.v0).max(0.0));
+    f[8] = d.u0 / wf;
+    f[9] = d.v0 / hf;
+    f[10] = d.u1 / wf;
+    f[11] = d.v1 / hf;
+    f[12] = 0.5 * (d.u0 + d.u1) / wf;
+    f[13] = 0.5 * (d.v0 + d.v1) / hf;
+    f[14] = bw / wf;
+    f[15] = bh / hf;
+    f[16] = if bw > 0.0 && bh > 0.0 {
+        (bw / bh).ln() / 2.0
+    } else {
+        0.0
+    };
+    f[17] = d.ground_v / hf;
+    f[18] = d.ground_u / wf - 0.5;
+    f[19] = (bw * bh / (wf * hf)).sqrt();
+    f[20] = if bh > 0.0 {
+        (hf / (10.0 * bh)).min(1.0)
+    } else {
+        1.0
+    };
+    let pe = |f: &mut [f32; FEATURE_DIM], at: usize, x: f32, k_max: usize| {
+        for k in 1..=k_max {
+            let a = k as f32 * std::f32::consts::PI * x;
+            f[at + 2 * (k - 1)] = a.sin();
+            f[at + 2 * (k - 1) + 1] = a.cos();
+        }
+    };
+    pe(&mut f, 24, d.ground_u / wf, 8);
+    pe(&mut f, 40, d.ground_v / hf, 8);
+    pe(&mut f, 56, bh / hf, 4);
+    pe(&mut f, 64, bw / wf, 4);
+    for x in &mut f {
+        if !x.is_finite() {
+            *x = 0.0;
+        }
+    }
+    f
+}
+
+fn fill_builtin(out: &mut CameraDetections) {
+    let (w, h) = (out.image_width, out.image_height);
+    let n = out.as_slice().len();
+    for d in &mut out.detections[..n] {
+        d.feature = builtin_feature(d, w, h);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// CSV
+
+/// A recording's `camera.csv`, one frame per distinct frame index (frames without rows — no
+/// detections or an outage — are not emitted), paced by its timestamps or as fast as possible.
+#[derive(Debug)]
+pub struct CsvSource {
+    rows: Vec<rcmot_recording::CameraRow>,
+    pos: usize,
+    pacing: Pacing,
+    size: (u32, u32),
+    period_ns: u64,
+    start: Option<(u64, u64)>,
+}
+
+impl CsvSource {
+    /// Opens the recording directory `dir` (camera.csv + meta.json for the image size/period).
+    pub fn open(dir: &Path, pacing: Pacing) -> Result<Self, CameraError> {
+        let rec = rcmot_recording::Recording::open(dir)?;
+        let meta = rec.read_meta()?;
+        Self::from_csv(
+            &rec.camera_csv,
+            (meta.image_width, meta.image_height),
+            meta.camera_period_ns,
+            pacing,
+        )
+    }
+
+    /// Opens a `camera.csv` file directly.
+    pub fn from_csv(
+        path: &Path,
+        image_size: (u32, u32),
+        period_ns: u64,
+        pacing: Pacing,
+    ) -> Result<Self, CameraError> {
+        let mut rows = rcmot_recording::read_camera_csv(path)?;
+        rows.sort_by_key(|r| (r.frame, r.t_ns));
+        Ok(Self {
+            rows,
+            pos: 0,
+            pacing,
+            size: image_size,
+            period_ns,
+            start: None,
+        })
+    }
+}
+
+impl CameraSource for CsvSource {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
+        out.clear();
+        let Some(first) = self.rows.get(self.pos).copied() else {
+            return Ok(None);
+        };
+        if self.pacing == Pacing::Realtime {
+            let (mono0, t0) = *self.start.get_or_insert((monotonic_ns(), first.t_ns));
+            sleep_until(mono0 + first.t_ns.saturating_sub(t0));
+        }
+        out.image_width = self.size.0;
+        out.image_height = self.size.1;
+        while let Some(r) = self.rows.get(self.pos) {
+            if r.frame != first.frame {
+                break;
+            }
+            out.push(CameraDetection::from_box(
+                r.class,
+                r.conf,
+                [r.u0, r.v0, r.u1, r.v1],
+            ));
+            self.pos += 1;
+        }
+        fill_builtin(out);
+        let info = CameraFrameInfo {
+            seq: first.frame,
+            t_capture_ns: monotonic_ns(),
+            t_sensor_ns: first.t_ns,
+        };
+        set_header(out, &info, FrameHeader::FLAG_REPLAYED);
+        Ok(Some(info))
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    fn image_size(&self) -> (u32, u32) {
+        self.size
+    }
+}
+
+fn set_header(out: &mut CameraDetections, info: &CameraFrameInfo, flags: u32) {
+    out.frame.seq = info.seq;
+    out.frame.t_capture_ns = info.t_capture_ns;
+    out.frame.t_sensor_wall_ns = info.t_sensor_ns;
+    out.frame.flags |= flags;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sim
+
+/// The simulator's live camera: frame `i` is due at `epoch + offset + i·period` (monotonic ns),
+/// so radar and camera processes started separately with the same epoch agree on the world.
+/// Started late (e.g. restarted), it resumes at the current frame. Outage frames are skipped.
+#[derive(Debug)]
+pub struct SimSource {
+    cam: rcmot_sim::live::LiveCamera,
+    epoch_ns: u64,
+    next_index: Option<u64>,
+    paced: bool,
+}
+
+impl SimSource {
+    /// A live camera for `scenario` (preset or TOML path) with `seed`, paced from `epoch_ns`.
+    pub fn new(scenario: &str, seed: u64, epoch_ns: u64) -> Result<Self, CameraError> {
+        let cam =
+            rcmot_sim::live::LiveCamera::new(scenario, seed).map_err(|e| CameraError::Sim {
+                scenario: scenario.to_string(),
+                reason: e.to_string(),
+            })?;
+        Ok(Self {
+            cam,
+            epoch_ns,
+            next_index: None,
+            paced: true,
+        })
+    }
+
+    /// Emits frames as fast as asked (tests, offline use), starting at frame 0.
+    pub fn unpaced(mut self) -> Self {
+        self.paced = false;
+        self
+    }
+
+    fn due_ns(&self, i: u64) -> u64 {
+        let t = self.cam.offset_ns() + (i * self.cam.period_ns()) as i64;
+        (self.epoch_ns as i64 + t).max(0) as u64
+    }
+}
+
+impl CameraSource for SimSource {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
+        let period = self.cam.period_ns().max(1);
+        let mut i = match self.next_index {
+            Some(i) => i,
+            None if self.paced => {
+                let now = monotonic_ns() as i64;
+                let since = now - self.epoch_ns as i64 - self.cam.offset_ns();
+                if since <= 0 {
+                    0
+                } else {
+                    (since as u64).div_ceil(period)
+                }
+            }
+            None => 0,
+        };
+        loop {
+            if i >= self.cam.num_frames() {
+                self.next_index = Some(i);
+                return Ok(None);
+            }
+            if self.paced {
+                sleep_until(self.due_ns(i));
+            }
+            let ok = self.cam.frame(i, out);
+            if ok {
+                fill_builtin(out);
+                let info = CameraFrameInfo {
+                    seq: i,
+                    t_capture_ns: if self.paced {
+                        self.due_ns(i)
+                    } else {
+                        monotonic_ns()
+                    },
+                    t_sensor_ns: (self.cam.offset_ns() + (i * period) as i64).max(0) as u64,
+                };
+                set_header(out, &info, FrameHeader::FLAG_SIMULATED);
+                self.next_index = Some(i + 1);
+                return Ok(Some(info));
+            }
+            tracing::trace!(i, "camera outage: no frame");
+            i += 1;
+        }
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.cam.period_ns()
+    }
+
+    fn image_size(&self) -> (u32, u32) {
+        self.cam.image_size()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Images
+
+/// `images` source settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageSourceConfig {
+    /// Directory of `.png` / `.jpg` / `.jpeg` frames.
+    pub dir: PathBuf,
+    /// Timestamp list: CSV `file,t_ns` (header line optional); default: files sorted by name at
+    /// `period_ms` spacing.
+    #[serde(default)]
+    pub timestamps: Option<PathBuf>,
+    /// Frame spacing when there is no timestamp list, ms.
+    #[serde(default = "default_period_ms")]
+    pub period_ms: f64,
+    /// YOLO detector model (COCO-80 order unless `class_names` is given).
+    pub model: PathBuf,
+    /// Class names in model order; default: COCO indices.
+    #[serde(default)]
+    pub class_names: Option<PathBuf>,
+    /// Optional image feature extractor (`[1,3,H,W]` → 128).
+    #[serde(default)]
+    pub feature_model: Option<PathBuf>,
+    /// ONNX Runtime library.
+    #[serde(default)]
+    pub onnxruntime: Option<PathBuf>,
+    /// Execution provider.
+    #[serde(default)]
+    pub provider: ExecutionProvider,
+    /// YOLO output layout.
+    #[serde(default)]
+    pub layout: YoloLayout,
+    /// Minimum score.
+    #[serde(default = "default_conf")]
+    pub conf_threshold: f32,
+    /// NMS IoU threshold.
+    #[serde(default = "default_iou")]
+    pub iou_threshold: f32,
+    /// Pacing.
+    #[serde(default)]
+    pub pacing: Pacing,
+}
+
+fn default_period_ms() -> f64 {
+    1000.0 / 30.0
+}
+fn default_conf() -> f32 {
+    0.25
+}
+fn default_iou() -> f32 {
+    0.45
+}
+
+/// A directory of image frames run through a YOLO model (one session, created once). Decoding an
+/// image allocates (the `image` crate); the model input is a reused tensor.
+#[derive(Debug)]
+pub struct ImageSource {
+    frames: Vec<(PathBuf, u64)>,
+    pos: usize,
+    yolo: YoloModel,
+    feature: Option<FeatureModel>,
+    classes: Option<Vec<Option<ObjectClass>>>,
+    pacing: Pacing,
+    period_ns: u64,
+    size: (u32, u32),
+    start: Option<(u64, u64)>,
+}
+
+fn is_image(p: &Path) -> bool {
+    matches!(
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref(),
+        Some("png" | "jpg" | "jpeg")
+    )
+}
+
+impl ImageSource {
+    /// Lists the frames, loads ONNX Runtime and the models.
+    pub fn open(cfg: &ImageSourceConfig) -> Result<Self, CameraError> {
+        let io = |what, path: &Path| {
+            let path = path.to_path_buf();
+            move |source| CameraError::Io { what, path, source }
+        };
+        let period_ns = (cfg.period_ms.max(0.0) * 1e6) as u64;
+        let frames = match &cfg.timestamps {
+            Some(ts) => {
+                let text = std::fs::read_to_string(ts).map_err(io("reading timestamps", ts))?;
+                let mut v = Vec::new();
+                for (i, line) in text.lines().enumerate() {
+                    let l = line.trim();
+                    if l.is_empty() || l.starts_with('#') || (i == 0 && l.starts_with("file")) {
+                        continue;
+                    }
+                    let Some((f, t)) = l.split_once(',') else {
+                        return Err(CameraError::Timestamps {
+                            path: ts.clone(),
+                            line: i + 1,
+                            reason: format!("expected `file,t_ns`, got `{l}`"),
+                        });
+                    };
+                    let t: u64 = t.trim().parse().map_err(|e| CameraError::Timestamps {
+                        path: ts.clone(),
+                        line: i + 1,
+                        reason: format!("t_ns `{}`: {e}", t.trim()),
+                    })?;
+                    v.push((cfg.dir.join(f.trim()), t));
+                }
+                v
+            }
+            None => {
+                let mut files: Vec<PathBuf> = std::fs::read_dir(&cfg.dir)
+                    .map_err(io("listing images", &cfg.dir))?
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| is_image(p))
+                    .collect();
+                files.sort();
+                files
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, p)| (p, i as u64 * period_ns))
+                    .collect()
+            }
+        };
+        let names = match &cfg.class_names {
+            Some(p) => Some(
+                std::fs::read_to_string(p)
+                    .map_err(io("reading class names", p))?
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty() && !l.starts_with('#'))
+                    .map(str::to_string)
+                    .collect::<Vec<_>>(),
+            ),
+            None => None,
+        };
+        let rt = rcmot_onnx::init_default(cfg.onnxruntime.as_deref())?;
+        let mopts = ModelOptions {
+            provider: cfg.provider,
+            intra_threads: 1,
+        };
+        let yolo = YoloModel::load(
+            &rt,
+            &cfg.model,
+            YoloOptions {
+                model: mopts.clone(),
+                layout: cfg.layout,
+                num_classes: Some(names.as_ref().map_or(80, Vec::len)),
+                conf_threshold: cfg.conf_threshold,
+                iou_threshold: cfg.iou_threshold,
+                max_detections: 100,
+                default_input_size: 640,
+            },
+        )?;
+        let feature = match &cfg.feature_model {
+            Some(p) => Some(FeatureModel::load(&rt, p, &mopts)?),
+            None => None,
+        };
+        let classes = names.map(|n| {
+            n.iter()
+                .map(|s| ObjectClass::from_name(s).filter(|c| *c != ObjectClass::Unknown))
+                .collect()
+        });
+        Ok(Self {
+            frames,
+            pos: 0,
+            yolo,
+            feature,
+            classes,
+            pacing: cfg.pacing,
+            period_ns,
+            size: (0, 0),
+            start: None,
+        })
+    }
+
+    /// Frames listed.
+    pub fn num_frames(&self) -> usize {
+        self.frames.len()
+    }
+
+    fn class_of(&self, idx: usize) -> Option<ObjectClass> {
+        match &self.classes {
+            Some(c) => c.get(idx).copied().flatten(),
+            None => ObjectClass::from_coco_index(idx),
+        }
+    }
+}
+
+impl CameraSource for ImageSource {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
+        out.clear();
+        let Some((path, t)) = self.frames.get(self.pos).cloned() else {
+            return Ok(None);
+        };
+        self.pos += 1;
+        let img = image::open(&path)
+            .map_err(|e| CameraError::Image {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?
+            .to_rgb8();
+        let (w, h) = img.dimensions();
+        self.size = (w, h);
+        if self.pacing == Pacing::Realtime {
+            let (mono0, t0) = *self.start.get_or_insert((monotonic_ns(), t));
+            sleep_until(mono0 + t.saturating_sub(t0));
+        }
+        let t_capture_ns = monotonic_ns();
+        self.yolo
+            .set_input_rgb8(img.as_raw(), w as usize, h as usize)?;
+        out.image_width = w;
+        out.image_height = h;
+        let n = self.yolo.infer()?.len();
+        for k in 0..n {
+            let Some(d) = self.yolo.last_detections().get(k).copied() else {
+                break;
+            };
+            let Some(class) = self.class_of(d.class_index) else {
+                continue;
+            };
+            let b = [
+                d.bbox[0].clamp(0.0, w as f32),
+                d.bbox[1].clamp(0.0, h as f32),
+                d.bbox[2].clamp(0.0, w as f32),
+                d.bbox[3].clamp(0.0, h as f32),
+            ];
+            let mut cd = CameraDetection::from_box(class, d.score, b);
+            match self.feature.as_mut() {
+                Some(fm) => {
+                    fm.extract_rgb8(img.as_raw(), w as usize, h as usize, b, &mut cd.feature)?
+                }
+                None => cd.feature = builtin_feature(&cd, w, h),
+            }
+            out.push(cd);
+        }
+        let info = CameraFrameInfo {
+            seq: (self.pos - 1) as u64,
+            t_capture_ns,
+            t_sensor_ns: t,
+        };
+        set_header(out, &info, 0);
+        Ok(Some(info))
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    fn image_size(&self) -> (u32, u32) {
+        self.size
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Config
+
+/// `[source]` of the camera process config: `kind = "csv" | "sim" | "images"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum SourceConfig {
+    /// A recording's camera.csv.
+    Csv {
+        /// Recording directory.
+        recording: PathBuf,
+        /// Pacing.
+        #[serde(default)]
+        pacing: Pacing,
+    },
+    /// The live simulator.
+    Sim {
+        /// Preset name or scenario TOML.
+        scenario: String,
+        /// Seed.
+        #[serde(default)]
+        seed: u64,
+    },
+    /// Image frames through YOLO.
+    Images(ImageSourceConfig),
+}
+
+/// Opens the configured source (`epoch_ns`: the supervisor's sim epoch, for `sim`).
+pub fn open_source(
+    cfg: &SourceConfig,
+    epoch_ns: u64,
+) -> Result<Box<dyn CameraSource>, CameraError> {
+    Ok(match cfg {
+        SourceConfig::Csv { recording, pacing } => Box::new(CsvSource::open(recording, *pacing)?),
+        SourceConfig::Sim { scenario, seed } => {
+            Box::new(SimSource::new(scenario, *seed, epoch_ns)?)
+        }
+        SourceConfig::Images(c) => Box::new(ImageSource::open(c)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_feature_encodes_class_and_geometry() {
+        let d = CameraDetection::from_box(ObjectClass::Person, 0.8, [600.0, 300.0, 680.0, 500.0]);
+        let f = builtin_feature(&d, 1280, 720);
+        assert_eq!(f[1], 1.0);
+        assert_eq!(f[0] + f[2] + f[3] + f[4] + f[5] + f[6], 0.0);
+        assert!((f[7] - 0.8).abs() < 1e-6);
+        assert!((f[17] - 500.0 / 720.0).abs() < 1e-6);
+        assert!(f[16] < 0.0, "a person is taller than wide");
+        let far = CameraDetection::from_box(ObjectClass::Person, 0.8, [600.0, 300.0, 620.0, 350.0]);
+        assert!(builtin_feature(&far, 1280, 720)[20] > f[20]);
+        assert!(f.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn source_config_parses() {
+        let c: SourceConfig =
+            toml::from_str("kind = \"sim\"\nscenario = \"controlled-1\"\nseed = 3\n").unwrap();
+        assert!(matches!(c, SourceConfig::Sim { seed: 3, .. }));
+        let c: SourceConfig =
+            toml::from_str("kind = \"csv\"\nrecording = \"r\"\npacing = \"as-fast-as-possible\"\n")
+                .unwrap();
+        assert!(matches!(
+            c,
+            SourceConfig::Csv {
+                pacing: Pacing::AsFastAsPossible,
+                ..
+            }
+        ));
+    }
+}

@@ -87,6 +87,7 @@ fn db_profile(v: &mut [f32]) {
 }
 
 /// Fills `f` with the feature vector (layout in the module docs). Reads only the crop.
+#[allow(clippy::too_many_arguments)]
 pub fn compute(
     h: &RadCubeHeader,
     cube: &[C32],

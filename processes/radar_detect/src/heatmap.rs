@@ -11,28 +11,28 @@ pub fn as_f32(cube: &[C32]) -> &[f32] {
 }
 
 /// `Σ v²` over a slice of interleaved floats (8 accumulators so it vectorises).
-#[inline]
+#[inline(always)]
 pub fn sum_squares(v: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let chunks = v.chunks_exact(8);
+    let mut acc = [0f32; 16];
+    let chunks = v.chunks_exact(16);
     let rem = chunks.remainder();
     for c in chunks {
-        for i in 0..8 {
+        for i in 0..16 {
             acc[i] += c[i] * c[i];
         }
     }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    let mut s = 0.0;
+    for i in 0..8 {
+        s += acc[i] + acc[i + 8];
+    }
     for x in rem {
         s += x * x;
     }
     s
 }
 
-/// Linear RA power `Σ_d |RAD[r,a,d]|²` of every cell into `power` (length R·A).
-/// Returns the index of the first non-finite cell, if any.
-pub fn ra_power(cube: &[C32], doppler_bins: usize, power: &mut [f32]) -> Option<usize> {
-    let floats = as_f32(cube);
-    let stride = 2 * doppler_bins;
+#[inline(always)]
+fn ra_power_generic(floats: &[f32], stride: usize, power: &mut [f32]) -> Option<usize> {
     let mut bad = None;
     for (i, (p, cell)) in power
         .iter_mut()
@@ -48,6 +48,26 @@ pub fn ra_power(cube: &[C32], doppler_bins: usize, power: &mut [f32]) -> Option<
     bad
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn ra_power_avx2(floats: &[f32], stride: usize, power: &mut [f32]) -> Option<usize> {
+    ra_power_generic(floats, stride, power)
+}
+
+/// Linear RA power `Σ_d |RAD[r,a,d]|²` of every cell into `power` (length R·A), one streaming
+/// pass (AVX2 when the CPU has it). Returns the index of the first non-finite cell, if any.
+pub fn ra_power(cube: &[C32], doppler_bins: usize, power: &mut [f32]) -> Option<usize> {
+    let floats = as_f32(cube);
+    let stride = 2 * doppler_bins;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
+        // calling a `#[target_feature(enable = "avx2,fma")]` function.
+        return unsafe { ra_power_avx2(floats, stride, power) };
+    }
+    ra_power_generic(floats, stride, power)
+}
+
 /// Fast `10·log10(x)` for `x ≥ 1` (normal positive floats), |error| < 1e-4 dB.
 #[inline]
 pub fn fast_db(x: f32) -> f32 {
@@ -58,8 +78,8 @@ pub fn fast_db(x: f32) -> f32 {
     let s2 = s * s;
     // log2(m) = 2/ln2 · atanh(s)
     let log2m =
-        2.885_390_1 * s * (1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 / 9.0))));
-    3.010_299_9 * (e as f32 + log2m)
+        2.885_39 * s * (1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 / 9.0))));
+    3.010_3 * (e as f32 + log2m)
 }
 
 /// `10·log10(p + 1)` for every cell.
