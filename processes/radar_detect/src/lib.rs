@@ -41,6 +41,8 @@
 pub mod cfar;
 pub mod features;
 pub mod heatmap;
+#[cfg(feature = "offline")]
+pub mod offline;
 pub mod stats;
 pub mod yolo;
 
