@@ -1,1 +1,838 @@
-//! Range-azimuth-Doppler FFT: AdcFrame to RadCube
+//! Range–azimuth–Doppler FFT: one ADC frame (`[CI16]`, `(chirp, rx, sample)`) to one RAD cube
+//! (`[C32]`, `(range, azimuth, Doppler)`), exactly as DESIGN.md defines it:
+//!
+//! 1. range:   `X1[c,a,k] = Σ_n w_N[n]·adc[c,a,n]·e^(−j2πnk/N)` (no shift)
+//! 2. Doppler: `X2[d,a,k] = fftshift_d Σ_c w_L[c]·X1[c,a,k]·e^(−j2πcd/L)`
+//! 3. azimuth: `RAD[k,m,d] = fftshift_m Σ_a X2[d,a,k]·e^(−j2πam/A)`, 8 antennas zero-padded to A
+//!
+//! with `w` the symmetric Hann window (`numpy.hanning`), `c` the loop, `a` the azimuth virtual
+//! antenna (TX0·RX0..3, TX2·RX0..3 for the default profile; chirp `c·T + tx_slot`), `n` the sample.
+//!
+//! The range and Doppler FFTs use rustfft plans made once. The azimuth stage exploits the zero
+//! padding: with `A = 8·Q` and `m = m1 + Q·m2`, `Σ_a x_a e^(−j2πam/A) = Σ_a (x_a·W_A^(a·m1))·W_8^(a·m2)`,
+//! i.e. one twiddle multiply and one 8-point DFT per `m1` — vectorised across Doppler bins, which
+//! are contiguous in the output, and written straight into the caller's (uninitialised) slice.
+//! All buffers are allocated in [`RadFft::new`]; [`RadFft::process`] allocates nothing.
+//!
+//! ```
+//! use rcmot_radar_fft::{FftOptions, RadFft};
+//! use shm_types::{C32, CI16};
+//! let cfg = rcmot_radar::RadarConfig::parse(
+//!     "channelCfg 15 5 0\nadcCfg 2 1\nprofileCfg 0 77 7 6 35 0 0 30 1 16 10000 0 0 30\n\
+//!      chirpCfg 0 0 0 0 0 0 0 1\nchirpCfg 1 1 0 0 0 0 0 4\nframeCfg 0 1 8 0 33.333 1 0\n",
+//!     "tiny.cfg",
+//! ).unwrap();
+//! let opts = FftOptions { azimuth_bins: 16, ..FftOptions::default() };
+//! let mut fft = RadFft::new(&cfg, opts).unwrap();
+//! let adc = vec![CI16 { re: 100, im: 0 }; cfg.adc_frame_len()];
+//! let mut rad = vec![C32::default(); fft.output_len()];
+//! fft.process_into(&adc, &mut rad).unwrap();
+//! let h = fft.header_template();
+//! assert_eq!((h.range_bins, h.azimuth_bins, h.doppler_bins), (16, 16, 8));
+//! // A constant signal is at range bin 0, boresight (A/2), zero velocity (D/2).
+//! let peak = rad.iter().enumerate().max_by(|a, b| a.1.norm_sqr().total_cmp(&b.1.norm_sqr())).unwrap().0;
+//! assert_eq!(peak, h.index(0, 8, 4));
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod npy;
+
+use std::f64::consts::PI;
+use std::mem::MaybeUninit;
+use std::sync::Arc;
+
+use rcmot_radar::RadarConfig;
+use rustfft::num_complex::Complex32;
+use rustfft::{Fft, FftPlanner};
+use shm_types::{C32, CI16, RadCubeHeader};
+
+/// A window function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Window {
+    /// Symmetric Hann, `numpy.hanning(n)`: `0.5 − 0.5·cos(2πi/(n−1))`.
+    #[default]
+    Hann,
+    /// Rectangular (no window).
+    None,
+}
+
+impl Window {
+    /// The `n` coefficients.
+    pub fn coefficients(self, n: usize) -> Vec<f32> {
+        match self {
+            Window::None => vec![1.0; n],
+            Window::Hann if n <= 1 => vec![1.0; n],
+            Window::Hann => (0..n)
+                .map(|i| (0.5 - 0.5 * (2.0 * PI * i as f64 / (n - 1) as f64).cos()) as f32)
+                .collect(),
+        }
+    }
+}
+
+/// Options of the RAD computation; the defaults are DESIGN.md's definition.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FftOptions {
+    /// Azimuth bins A (zero padding of the virtual array); a multiple of 8 uses the fast path.
+    pub azimuth_bins: usize,
+    /// Window over the samples of a chirp.
+    pub range_window: Window,
+    /// Window over the loops of a frame.
+    pub doppler_window: Window,
+    /// Subtract the mean over loops (static clutter) before the Doppler FFT.
+    pub clutter_removal: bool,
+}
+
+impl Default for FftOptions {
+    fn default() -> Self {
+        Self {
+            azimuth_bins: 256,
+            range_window: Window::Hann,
+            doppler_window: Window::Hann,
+            clutter_removal: false,
+        }
+    }
+}
+
+/// Errors of [`RadFft::new`] and [`RadFft::process`].
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum RadFftError {
+    /// The options cannot be used with this radar configuration.
+    #[error("fft option {field}: {reason}")]
+    BadOption {
+        /// The option.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The input slice is not one ADC frame of this configuration.
+    #[error("ADC frame has {got} samples, the radar config needs {expected}")]
+    InputLength {
+        /// Samples given.
+        got: usize,
+        /// Samples expected.
+        expected: usize,
+    },
+    /// The output slice is not one RAD cube.
+    #[error("RAD output has {got} elements, R×A×D is {expected}")]
+    OutputLength {
+        /// Elements given.
+        got: usize,
+        /// Elements expected.
+        expected: usize,
+    },
+}
+
+/// Doppler rows are padded to a multiple of this many floats (vector-friendly lengths).
+const LANES: usize = 8;
+
+/// The RAD FFT with its plans and scratch buffers.
+pub struct RadFft {
+    opts: FftOptions,
+    header: RadCubeHeader,
+    n: usize,
+    l: usize,
+    /// Doppler length padded to a multiple of LANES.
+    l_pad: usize,
+    a: usize,
+    /// Per virtual antenna: (tx slot, rx index).
+    ant: Vec<(usize, usize)>,
+    tx_slots: usize,
+    rx: usize,
+    w_range: Vec<f32>,
+    w_doppler: Vec<f32>,
+    range_fft: Arc<dyn Fft<f32>>,
+    doppler_fft: Arc<dyn Fft<f32>>,
+    /// Range FFT output, `[antenna][loop][range]`.
+    x1: Vec<Complex32>,
+    /// Doppler FFT buffer, `[antenna][range][loop]`.
+    x2: Vec<Complex32>,
+    scratch: Vec<Complex32>,
+    /// Doppler-shifted spectrum split into real/imaginary, `[range][antenna][d (padded)]`.
+    xr: Vec<f32>,
+    xi: Vec<f32>,
+    /// Fast path: twiddles `W_A^(a·m1)` as `[m1][a]` (re, im); generic path: `F[m][a]`.
+    twiddle: Vec<(f32, f32)>,
+    /// Fast path: output row of DFT index `m1 + Q·m2` (fftshift applied).
+    rows: Vec<u32>,
+    /// Azimuth kernel scratch, `[8 or 1][l_pad]`.
+    sr: Vec<f32>,
+    si: Vec<f32>,
+    fast: bool,
+    kernel: Kernel,
+}
+
+impl std::fmt::Debug for RadFft {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RadFft")
+            .field("opts", &self.opts)
+            .field("dims", &(self.n, self.a, self.l))
+            .field("antennas", &self.ant.len())
+            .field("fast_azimuth", &self.fast)
+            .field("kernel", &self.kernel)
+            .finish()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kernel {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl RadFft {
+    /// Plans the FFTs and allocates every buffer for `cfg`.
+    pub fn new(cfg: &RadarConfig, opts: FftOptions) -> Result<Self, RadFftError> {
+        let n = cfg.num_samples;
+        let l = cfg.num_loops;
+        let m = cfg.num_azimuth_antennas();
+        let a = opts.azimuth_bins;
+        if a < m {
+            return Err(RadFftError::BadOption {
+                field: "azimuth_bins",
+                reason: format!("{a} is fewer than the {m} azimuth antennas"),
+            });
+        }
+        if a > 65_536 {
+            return Err(RadFftError::BadOption {
+                field: "azimuth_bins",
+                reason: format!("{a} exceeds 65536"),
+            });
+        }
+        if n == 0 || l == 0 || m == 0 {
+            return Err(RadFftError::BadOption {
+                field: "radar config",
+                reason: format!("empty dimensions: {n} samples, {l} loops, {m} antennas"),
+            });
+        }
+        let ant: Vec<(usize, usize)> = cfg
+            .virtual_azimuth
+            .iter()
+            .map(|v| (v.tx_slot, v.rx_index))
+            .collect();
+        let mut planner = FftPlanner::<f32>::new();
+        let range_fft = planner.plan_fft_forward(n);
+        let doppler_fft = planner.plan_fft_forward(l);
+        let scratch_len = range_fft
+            .get_inplace_scratch_len()
+            .max(doppler_fft.get_inplace_scratch_len());
+        let fast = m == 8 && a.is_multiple_of(8);
+        let twiddle = if fast {
+            let q = a / 8;
+            (0..q)
+                .flat_map(|m1| {
+                    (0..8).map(move |ai| {
+                        let ph = -2.0 * PI * (ai * m1) as f64 / a as f64;
+                        (ph.cos() as f32, ph.sin() as f32)
+                    })
+                })
+                .collect()
+        } else {
+            // F[i][a] = e^(−j2π·a·(i − A/2)/A): the shift folded into the matrix.
+            let half = (a / 2) as f64;
+            (0..a)
+                .flat_map(|i| {
+                    (0..m).map(move |ai| {
+                        let ph = -2.0 * PI * ai as f64 * (i as f64 - half) / a as f64;
+                        (ph.cos() as f32, ph.sin() as f32)
+                    })
+                })
+                .collect()
+        };
+        let l_pad = l.div_ceil(LANES) * LANES;
+        let header = RadCubeHeader {
+            range_bins: n as u32,
+            azimuth_bins: a as u32,
+            doppler_bins: l as u32,
+            flags: if opts.clutter_removal {
+                RadCubeHeader::FLAG_CLUTTER_REMOVED
+            } else {
+                0
+            },
+            range_resolution_m: cfg.range_resolution_m as f32,
+            velocity_resolution_mps: cfg.velocity_resolution_mps as f32,
+            wavelength_m: cfg.wavelength_m as f32,
+            ..RadCubeHeader::default()
+        };
+        Ok(Self {
+            header,
+            n,
+            l,
+            l_pad,
+            a,
+            tx_slots: cfg.num_tx_slots(),
+            rx: cfg.num_rx(),
+            w_range: opts.range_window.coefficients(n),
+            w_doppler: opts.doppler_window.coefficients(l),
+            range_fft,
+            doppler_fft,
+            x1: vec![Complex32::default(); m * l * n],
+            x2: vec![Complex32::default(); m * l * n],
+            scratch: vec![Complex32::default(); scratch_len],
+            xr: vec![0.0; n * m * l_pad],
+            xi: vec![0.0; n * m * l_pad],
+            twiddle,
+            rows: (0..a).map(|i| ((i + a / 2) % a) as u32).collect(),
+            sr: vec![0.0; 8 * l_pad],
+            si: vec![0.0; 8 * l_pad],
+            fast,
+            kernel: detect_kernel(),
+            ant,
+            opts,
+        })
+    }
+
+    /// Name of the azimuth kernel in use (`"avx2"`, `"portable"`, or `"generic"` when the
+    /// antenna count / azimuth size has no fast path).
+    pub fn kernel_name(&self) -> &'static str {
+        match (self.fast, self.kernel) {
+            (false, _) => "generic",
+            #[cfg(target_arch = "x86_64")]
+            (true, Kernel::Avx2) => "avx2",
+            #[cfg(target_arch = "x86_64")]
+            (true, Kernel::Avx512) => "avx512",
+            (true, Kernel::Portable) => "portable",
+        }
+    }
+
+    /// Forces the AVX2 kernel when the CPU has it (benchmark comparison with AVX-512).
+    pub fn use_avx2_kernel(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            self.kernel = Kernel::Avx2;
+        }
+    }
+
+    /// Forces the portable (non-AVX2) azimuth kernel, for tests and benchmarks. The
+    /// `RCMOT_FFT_PORTABLE` environment variable does the same at construction.
+    pub fn use_portable_kernel(&mut self) {
+        self.kernel = Kernel::Portable;
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &FftOptions {
+        &self.opts
+    }
+
+    /// A header with dims, resolutions, wavelength and flags filled in (frame part default).
+    pub fn header_template(&self) -> RadCubeHeader {
+        self.header
+    }
+
+    /// `C32` elements of one RAD cube (R·A·D).
+    pub fn output_len(&self) -> usize {
+        self.n * self.a * self.l
+    }
+
+    /// `CI16` elements of one ADC frame this FFT expects.
+    pub fn input_len(&self) -> usize {
+        self.tx_slots * self.l * self.rx * self.n
+    }
+
+    /// Computes the RAD cube of `adc` into `out`, writing every element of `out`.
+    pub fn process(
+        &mut self,
+        adc: &[CI16],
+        out: &mut [MaybeUninit<C32>],
+    ) -> Result<(), RadFftError> {
+        if adc.len() != self.input_len() {
+            return Err(RadFftError::InputLength {
+                got: adc.len(),
+                expected: self.input_len(),
+            });
+        }
+        if out.len() != self.output_len() {
+            return Err(RadFftError::OutputLength {
+                got: out.len(),
+                expected: self.output_len(),
+            });
+        }
+        self.range_stage(adc);
+        if self.opts.clutter_removal {
+            self.remove_clutter();
+        }
+        self.doppler_stage();
+        self.azimuth_stage(out);
+        Ok(())
+    }
+
+    /// [`process`](Self::process), returning the time of each stage (range, Doppler incl.
+    /// transpose and shift, azimuth) in nanoseconds, for profiling.
+    pub fn process_profiled(
+        &mut self,
+        adc: &[CI16],
+        out: &mut [MaybeUninit<C32>],
+    ) -> Result<[u64; 3], RadFftError> {
+        if adc.len() != self.input_len() || out.len() != self.output_len() {
+            return self.process(adc, out).map(|()| [0; 3]);
+        }
+        let t0 = std::time::Instant::now();
+        self.range_stage(adc);
+        if self.opts.clutter_removal {
+            self.remove_clutter();
+        }
+        let t1 = std::time::Instant::now();
+        self.doppler_stage();
+        let t2 = std::time::Instant::now();
+        self.azimuth_stage(out);
+        let t3 = std::time::Instant::now();
+        let ns = |a: std::time::Instant, b: std::time::Instant| (b - a).as_nanos() as u64;
+        Ok([ns(t0, t1), ns(t1, t2), ns(t2, t3)])
+    }
+
+    /// [`process`](Self::process) into an initialised slice.
+    pub fn process_into(&mut self, adc: &[CI16], out: &mut [C32]) -> Result<(), RadFftError> {
+        // SAFETY: `MaybeUninit<C32>` has the same layout as `C32`; `process` only writes
+        // initialised values, so the slice stays initialised.
+        let out = unsafe {
+            std::slice::from_raw_parts_mut(out.as_mut_ptr().cast::<MaybeUninit<C32>>(), out.len())
+        };
+        self.process(adc, out)
+    }
+
+    fn range_stage(&mut self, adc: &[CI16]) {
+        let (n, l) = (self.n, self.l);
+        for (ai, &(slot, rx)) in self.ant.iter().enumerate() {
+            for c in 0..l {
+                let chirp = c * self.tx_slots + slot;
+                let src_at = (chirp * self.rx + rx) * n;
+                let dst_at = (ai * l + c) * n;
+                let (Some(src), Some(dst)) = (
+                    adc.get(src_at..src_at + n),
+                    self.x1.get_mut(dst_at..dst_at + n),
+                ) else {
+                    continue; // unreachable: lengths checked in `process`
+                };
+                for ((d, s), &w) in dst.iter_mut().zip(src).zip(&self.w_range) {
+                    *d = Complex32::new(f32::from(s.re) * w, f32::from(s.im) * w);
+                }
+            }
+        }
+        self.range_fft
+            .process_with_scratch(&mut self.x1, &mut self.scratch);
+    }
+
+    fn remove_clutter(&mut self) {
+        let (n, l) = (self.n, self.l);
+        let inv = 1.0 / l as f32;
+        for block in self.x1.chunks_exact_mut(l * n) {
+            for k in 0..n {
+                let mut mean = Complex32::default();
+                for c in 0..l {
+                    mean += block[c * n + k];
+                }
+                mean *= inv;
+                for c in 0..l {
+                    block[c * n + k] -= mean;
+                }
+            }
+        }
+    }
+
+    fn doppler_stage(&mut self) {
+        let (n, l, lp) = (self.n, self.l, self.l_pad);
+        let m = self.ant.len();
+        // Transpose [a][c][k] → [a][k][c] with the Doppler window, in 16-range-bin blocks.
+        const BK: usize = 16;
+        for ai in 0..m {
+            let src = &self.x1[ai * l * n..(ai + 1) * l * n];
+            let dst = &mut self.x2[ai * l * n..(ai + 1) * l * n];
+            for k0 in (0..n).step_by(BK) {
+                let k1 = (k0 + BK).min(n);
+                for c in 0..l {
+                    let w = self.w_doppler[c];
+                    let row = &src[c * n + k0..c * n + k1];
+                    for (j, v) in row.iter().enumerate() {
+                        dst[(k0 + j) * l + c] = v * w;
+                    }
+                }
+            }
+        }
+        self.doppler_fft
+            .process_with_scratch(&mut self.x2, &mut self.scratch);
+        // fftshift over d and split into [k][a][d]: shifted[d] = X[(d − L/2) mod L].
+        let half = l / 2;
+        for ai in 0..m {
+            for k in 0..n {
+                let src = &self.x2[(ai * n + k) * l..(ai * n + k + 1) * l];
+                let at = (k * m + ai) * lp;
+                let (re, im) = (&mut self.xr[at..at + l], &mut self.xi[at..at + l]);
+                for d in 0..l {
+                    let s = src[(d + l - half) % l];
+                    re[d] = s.re;
+                    im[d] = s.im;
+                }
+            }
+        }
+    }
+
+    fn azimuth_stage(&mut self, out: &mut [MaybeUninit<C32>]) {
+        let geo = Geometry {
+            a: self.a,
+            l: self.l,
+            l_pad: self.l_pad,
+            m: self.ant.len(),
+        };
+        let scratch = AzScratch {
+            sr: &mut self.sr,
+            si: &mut self.si,
+        };
+        if !self.fast {
+            azimuth_generic(&geo, &self.xr, &self.xi, &self.twiddle, scratch, out);
+            return;
+        }
+        let (xr, xi, tw, rows) = (&self.xr, &self.xi, &self.twiddle, &self.rows);
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernel::Avx2` is only selected when the CPU reports AVX2 and FMA.
+            Kernel::Avx2 => unsafe { azimuth_fast_avx2(&geo, xr, xi, tw, rows, scratch, out) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernel::Avx512` is only selected when the CPU reports AVX-512F/VL and FMA.
+            Kernel::Avx512 => unsafe { azimuth_fast_avx512(&geo, xr, xi, tw, rows, scratch, out) },
+            Kernel::Portable => azimuth_fast_portable(&geo, xr, xi, tw, rows, scratch, out),
+        }
+    }
+}
+
+fn detect_kernel() -> Kernel {
+    #[cfg(target_arch = "x86_64")]
+    if std::env::var_os("RCMOT_FFT_PORTABLE").is_none()
+        && std::env::var_os("RCMOT_FFT_NO_AVX512").is_none()
+        && std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        return Kernel::Avx512;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::env::var_os("RCMOT_FFT_PORTABLE").is_none()
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        return Kernel::Avx2;
+    }
+    Kernel::Portable
+}
+
+struct Geometry {
+    a: usize,
+    l: usize,
+    l_pad: usize,
+    m: usize,
+}
+
+/// Scratch of the azimuth kernels: 8 complex rows of `l_pad` (split re/im).
+struct AzScratch<'a> {
+    sr: &'a mut [f32],
+    si: &'a mut [f32],
+}
+
+/// Writes `(re[d], im[d])` for `d < l` into output row `row` of the cube slice.
+#[inline(always)]
+fn write_row(out: &mut [MaybeUninit<C32>], row: usize, l: usize, re: &[f32], im: &[f32]) {
+    let Some(dst) = out.get_mut(row * l..(row + 1) * l) else {
+        return; // unreachable: rows < A and out holds A·L per range bin
+    };
+    let (re, im) = (&re[..l], &im[..l]);
+    for d in 0..l {
+        dst[d].write(C32 {
+            re: re[d],
+            im: im[d],
+        });
+    }
+}
+
+/// Stage 1 of the 8-point DIF with the `W_A` twiddles folded in, over one pair of rows:
+/// `p = x_j·t0`, `q = x_{j+4}·t1`, `out0 = p + q`, `out1 = (p − q)·w8`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stage1(
+    (ar, ai): (&[f32], &[f32]),
+    (br, bi): (&[f32], &[f32]),
+    (or0, oi0): (&mut [f32], &mut [f32]),
+    (or1, oi1): (&mut [f32], &mut [f32]),
+    (t0r, t0i): (f32, f32),
+    (t1r, t1i): (f32, f32),
+    (w8r, w8i): (f32, f32),
+) {
+    let n = or0.len();
+    let (ar, ai, br, bi) = (&ar[..n], &ai[..n], &br[..n], &bi[..n]);
+    let (oi0, or1, oi1) = (&mut oi0[..n], &mut or1[..n], &mut oi1[..n]);
+    for d in 0..n {
+        let pr = ar[d] * t0r - ai[d] * t0i;
+        let pi = ar[d] * t0i + ai[d] * t0r;
+        let qr = br[d] * t1r - bi[d] * t1i;
+        let qi = br[d] * t1i + bi[d] * t1r;
+        or0[d] = pr + qr;
+        oi0[d] = pi + qi;
+        let (dr, di) = (pr - qr, pi - qi);
+        or1[d] = dr * w8r - di * w8i;
+        oi1[d] = dr * w8i + di * w8r;
+    }
+}
+
+/// Radix-2 butterfly in place: `u, v = u + v, (u − v)` or, with `mul_mj`, `(u − v)·(−j)`.
+#[inline(always)]
+fn butterfly(ur: &mut [f32], ui: &mut [f32], vr: &mut [f32], vi: &mut [f32], mul_mj: bool) {
+    let n = ur.len();
+    let (ui, vr, vi) = (&mut ui[..n], &mut vr[..n], &mut vi[..n]);
+    if mul_mj {
+        for d in 0..n {
+            let (a, b, c, e) = (ur[d], ui[d], vr[d], vi[d]);
+            ur[d] = a + c;
+            ui[d] = b + e;
+            vr[d] = b - e;
+            vi[d] = c - a;
+        }
+    } else {
+        for d in 0..n {
+            let (a, b, c, e) = (ur[d], ui[d], vr[d], vi[d]);
+            ur[d] = a + c;
+            ui[d] = b + e;
+            vr[d] = a - c;
+            vi[d] = b - e;
+        }
+    }
+}
+
+/// Last butterfly straight into two output rows: `sum = s0 + s1`, `diff = s0 − s1`.
+#[inline(always)]
+fn stage3(
+    (r0, i0): (&[f32], &[f32]),
+    (r1, i1): (&[f32], &[f32]),
+    sum: &mut [MaybeUninit<C32>],
+    diff: &mut [MaybeUninit<C32>],
+) {
+    let n = sum.len();
+    let (r0, i0, r1, i1, diff) = (&r0[..n], &i0[..n], &r1[..n], &i1[..n], &mut diff[..n]);
+    for d in 0..n {
+        sum[d].write(C32 {
+            re: r0[d] + r1[d],
+            im: i0[d] + i1[d],
+        });
+    }
+    for d in 0..n {
+        diff[d].write(C32 {
+            re: r0[d] - r1[d],
+            im: i0[d] - i1[d],
+        });
+    }
+}
+
+/// Splits an `[8][lp]` buffer into its rows.
+#[inline(always)]
+fn rows8(b: &mut [f32], lp: usize) -> [&mut [f32]; 8] {
+    let (r0, b) = b.split_at_mut(lp);
+    let (r1, b) = b.split_at_mut(lp);
+    let (r2, b) = b.split_at_mut(lp);
+    let (r3, b) = b.split_at_mut(lp);
+    let (r4, b) = b.split_at_mut(lp);
+    let (r5, b) = b.split_at_mut(lp);
+    let (r6, b) = b.split_at_mut(lp);
+    let (r7, _) = b.split_at_mut(lp);
+    [r0, r1, r2, r3, r4, r5, r6, r7]
+}
+
+/// Pruned 8 → A azimuth DFT: for each range bin and `m1 < A/8`, twiddle by `W_A^(a·m1)` and an
+/// 8-point radix-2 DIF DFT across antennas; every step is a loop over Doppler bins.
+#[inline(always)]
+fn azimuth_fast_impl(
+    g: &Geometry,
+    xr: &[f32],
+    xi: &[f32],
+    tw: &[(f32, f32)],
+    rows: &[u32],
+    scratch: AzScratch<'_>,
+    out: &mut [MaybeUninit<C32>],
+) {
+    const R: f32 = std::f32::consts::FRAC_1_SQRT_2;
+    const W8: [(f32, f32); 4] = [(1.0, 0.0), (R, -R), (0.0, -1.0), (-R, -R)];
+    let (a, l, lp) = (g.a, g.l, g.l_pad);
+    let q = a / 8;
+    if scratch.sr.len() < 8 * lp || scratch.si.len() < 8 * lp || tw.len() < 8 * q || rows.len() < a
+    {
+        return; // unreachable: sized in `new`
+    }
+    let mut sr = rows8(scratch.sr, lp);
+    let mut si = rows8(scratch.si, lp);
+    for ((xk_r, xk_i), cube) in xr
+        .chunks_exact(8 * lp)
+        .zip(xi.chunks_exact(8 * lp))
+        .zip(out.chunks_exact_mut(a * l))
+    {
+        for m1 in 0..q {
+            let t = &tw[m1 * 8..m1 * 8 + 8];
+            for j in 0..4 {
+                let (lo_r, hi_r) = sr.split_at_mut(4);
+                let (lo_i, hi_i) = si.split_at_mut(4);
+                stage1(
+                    (&xk_r[j * lp..(j + 1) * lp], &xk_i[j * lp..(j + 1) * lp]),
+                    (
+                        &xk_r[(j + 4) * lp..(j + 5) * lp],
+                        &xk_i[(j + 4) * lp..(j + 5) * lp],
+                    ),
+                    (&mut *lo_r[j], &mut *lo_i[j]),
+                    (&mut *hi_r[j], &mut *hi_i[j]),
+                    t[j],
+                    t[j + 4],
+                    W8[j],
+                );
+            }
+            for b in [0, 4] {
+                for j in 0..2 {
+                    let (u_r, v_r) = sr[b + j..].split_at_mut(2);
+                    let (u_i, v_i) = si[b + j..].split_at_mut(2);
+                    butterfly(
+                        &mut *u_r[0],
+                        &mut *u_i[0],
+                        &mut *v_r[0],
+                        &mut *v_i[0],
+                        j == 1,
+                    );
+                }
+            }
+            // Half gi (0 = even, 1 = odd DFT indices): X[gi] = s0 + s1, X[gi+4] = s0 − s1,
+            // X[gi+2] = s2 + s3, X[gi+6] = s2 − s3 (s = the half's four rows).
+            for gi in 0..2 {
+                let b = 4 * gi;
+                for (p, f_sum, f_diff) in [(0usize, 0usize, 4usize), (2, 2, 6)] {
+                    let row_sum = rows[m1 + q * (f_sum + gi)] as usize;
+                    let row_diff = rows[m1 + q * (f_diff + gi)] as usize;
+                    // Two distinct rows (f_sum ≠ f_diff): split the cube between them.
+                    let (lo, hi, swap) = if row_sum < row_diff {
+                        (row_sum, row_diff, false)
+                    } else {
+                        (row_diff, row_sum, true)
+                    };
+                    let (first, second) = cube.split_at_mut(hi * l);
+                    let (Some(rl), Some(rh)) =
+                        (first.get_mut(lo * l..(lo + 1) * l), second.get_mut(..l))
+                    else {
+                        continue; // unreachable: rows < A
+                    };
+                    let (sum, diff) = if swap { (rh, rl) } else { (rl, rh) };
+                    stage3(
+                        (&*sr[b + p], &*si[b + p]),
+                        (&*sr[b + p + 1], &*si[b + p + 1]),
+                        sum,
+                        diff,
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn azimuth_fast_portable(
+    g: &Geometry,
+    xr: &[f32],
+    xi: &[f32],
+    tw: &[(f32, f32)],
+    rows: &[u32],
+    scratch: AzScratch<'_>,
+    out: &mut [MaybeUninit<C32>],
+) {
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+}
+
+/// The same kernel compiled for AVX2 + FMA.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn azimuth_fast_avx2(
+    g: &Geometry,
+    xr: &[f32],
+    xi: &[f32],
+    tw: &[(f32, f32)],
+    rows: &[u32],
+    scratch: AzScratch<'_>,
+    out: &mut [MaybeUninit<C32>],
+) {
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+}
+
+/// The same kernel compiled for AVX-512 (F, VL) + FMA.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX-512VL and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+unsafe fn azimuth_fast_avx512(
+    g: &Geometry,
+    xr: &[f32],
+    xi: &[f32],
+    tw: &[(f32, f32)],
+    rows: &[u32],
+    scratch: AzScratch<'_>,
+    out: &mut [MaybeUninit<C32>],
+) {
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+}
+
+/// Any antenna count / azimuth size: direct sum with the shift folded into `f[i][a]`.
+fn azimuth_generic(
+    g: &Geometry,
+    xr: &[f32],
+    xi: &[f32],
+    f: &[(f32, f32)],
+    scratch: AzScratch<'_>,
+    out: &mut [MaybeUninit<C32>],
+) {
+    let (a, l, lp, m) = (g.a, g.l, g.l_pad, g.m);
+    let ranges = xr.len() / (m * lp);
+    let (acc_r, acc_i) = (&mut scratch.sr[..lp], &mut scratch.si[..lp]);
+    for k in 0..ranges {
+        let base = k * m * lp;
+        for i in 0..a {
+            acc_r.fill(0.0);
+            acc_i.fill(0.0);
+            for ai in 0..m {
+                let (wr, wi) = f[i * m + ai];
+                let (x_r, x_i) = (
+                    &xr[base + ai * lp..base + (ai + 1) * lp],
+                    &xi[base + ai * lp..base + (ai + 1) * lp],
+                );
+                for d in 0..lp {
+                    acc_r[d] += x_r[d] * wr - x_i[d] * wi;
+                    acc_i[d] += x_r[d] * wi + x_i[d] * wr;
+                }
+            }
+            write_row(out, k * a + i, l, acc_r, acc_i);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hann_matches_numpy() {
+        // numpy.hanning(5) = [0, 0.5, 1, 0.5, 0]
+        let w = Window::Hann.coefficients(5);
+        let e = [0.0, 0.5, 1.0, 0.5, 0.0];
+        for (a, b) in w.iter().zip(e) {
+            assert!((a - b).abs() < 1e-7);
+        }
+        assert_eq!(Window::Hann.coefficients(1), vec![1.0]);
+        assert_eq!(Window::None.coefficients(3), vec![1.0; 3]);
+    }
+
+    #[test]
+    fn options_parse_with_defaults_and_reject_unknown() {
+        let o: FftOptions =
+            toml::from_str("clutter_removal = true\nrange_window = \"none\"").unwrap();
+        assert!(o.clutter_removal);
+        assert_eq!(o.range_window, Window::None);
+        assert_eq!(o.azimuth_bins, 256);
+        assert!(toml::from_str::<FftOptions>("azimuth_binz = 4").is_err());
+    }
+}
