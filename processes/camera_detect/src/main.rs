@@ -8,13 +8,17 @@
 //!   frame by frame at `sim_epoch + t_ns` (`--pace realtime`, default) or as fast as possible;
 //!   the image size comes from the recording's `meta.json` next to the CSV, else
 //!   `--image-width/--image-height`.
-//! - `--source images`: image files through a YOLO ONNX model — not available in this build
-//!   (exits with an error naming the missing piece).
+//! - `--source images`: a directory of image files through a YOLO ONNX model
+//!   (`rcmot_camera_detect::ImageSource`; `--model`, `--onnxruntime`, `--timestamps`).
+//!
+//! Every detection gets the library's built-in 128-d camera feature
+//! (`rcmot_camera_detect::builtin_feature`) unless the source computed one.
 //!
 //! Latency histograms: `produce` (generate / parse into the loan), `age` (capture → published),
 //! `late` (published − scheduled time).
 //!
-//! The sources are local to this binary until `rcmot_camera_detect` provides them.
+//! `sim` and `csv` are implemented here (epoch-synchronised with the radar's sources, looping
+//! with the scenario, gap-free `seq`); `images` is the library's source.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -81,6 +85,12 @@ struct Args {
     /// images: YOLO ONNX model.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// images: `file,t_ns` timestamp list (default: files by name at 30 fps).
+    #[arg(long)]
+    timestamps: Option<PathBuf>,
+    /// images: ONNX Runtime library (default: the usual search, see rcmot_onnx).
+    #[arg(long)]
+    onnxruntime: Option<PathBuf>,
     /// Exit after this many published frames.
     #[arg(long)]
     max_frames: Option<u64>,
@@ -230,16 +240,60 @@ fn make_source(args: &Args) -> Result<Box<dyn CameraSource>> {
             })
         }
         SourceKind::Images => {
-            bail!(
-                "--source images (YOLO ONNX on image files{}) is not available in this build of \
-                 rcmot-camera-detect yet; use --source sim or --source csv",
-                args.model
-                    .as_ref()
-                    .map(|m| format!(", model {}", m.display()))
-                    .unwrap_or_default()
-            );
+            let (Some(dir), Some(model)) = (args.images.clone(), args.model.clone()) else {
+                bail!("--source images needs --images <dir> and --model <yolo.onnx>");
+            };
+            let cfg = rcmot_camera_detect::ImageSourceConfig {
+                dir,
+                timestamps: args.timestamps.clone(),
+                period_ms: 1000.0 / 30.0,
+                model,
+                class_names: None,
+                feature_model: None,
+                onnxruntime: args.onnxruntime.clone(),
+                provider: Default::default(),
+                layout: Default::default(),
+                conf_threshold: 0.25,
+                iou_threshold: 0.45,
+                pacing: match args.pace {
+                    Pace::Realtime => rcmot_camera_detect::Pacing::Realtime,
+                    Pace::Fast => rcmot_camera_detect::Pacing::AsFastAsPossible,
+                },
+            };
+            let src =
+                rcmot_camera_detect::ImageSource::open(&cfg).context("opening the image source")?;
+            Box::new(LibSource(src))
         }
     })
+}
+
+/// Adapts a library source (`rcmot_camera_detect::CameraSource`, paced by itself).
+struct LibSource<S>(S);
+
+impl<S: rcmot_camera_detect::CameraSource> CameraSource for LibSource<S> {
+    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
+        let Some(info) = self.0.next(out)? else {
+            return Ok(None);
+        };
+        Ok(Some(SourceFrame {
+            t_capture_ns: info.t_capture_ns,
+            publish_at_ns: 0,
+            flags: out.frame.flags,
+            skipped: 0,
+            outage: false,
+        }))
+    }
+}
+
+/// Gives every detection without a feature the built-in one.
+fn fill_features(d: &mut CameraDetections) {
+    let (w, h) = (d.image_width, d.image_height);
+    let n = d.as_slice().len();
+    for det in d.detections.iter_mut().take(n) {
+        if det.feature.iter().all(|&x| x == 0.0) {
+            det.feature = rcmot_camera_detect::builtin_feature(det, w, h);
+        }
+    }
 }
 
 /// Sleeps until `t_ns` (monotonic), waking for shutdown; true if shutdown was requested.
@@ -300,6 +354,7 @@ fn main() -> Result<()> {
             }
             continue;
         }
+        fill_features(loan.payload_mut());
         ctx.telemetry
             .latency
             .record(h_produce, monotonic_ns().saturating_sub(t0));
