@@ -56,6 +56,8 @@ pub struct ScoreMatrix {
     /// Number of radar detections (columns).
     pub n_radar: usize,
     data: Box<[f32]>,
+    /// Optional refined radar point per radar column: (x m, y m, range m, azimuth rad).
+    points: Box<[Option<[f32; 4]>]>,
 }
 
 impl Default for ScoreMatrix {
@@ -71,6 +73,7 @@ impl ScoreMatrix {
             n_camera: 0,
             n_radar: 0,
             data: vec![0.0; MAX_CAMERA_DETECTIONS * MAX_RADAR_DETECTIONS].into_boxed_slice(),
+            points: vec![None; MAX_RADAR_DETECTIONS].into_boxed_slice(),
         }
     }
 
@@ -79,6 +82,20 @@ impl ScoreMatrix {
         self.n_camera = n_camera.min(MAX_CAMERA_DETECTIONS);
         self.n_radar = n_radar.min(MAX_RADAR_DETECTIONS);
         self.data.fill(0.0);
+        self.points.fill(None);
+    }
+
+    /// Sets the refined radar-plane point of radar column `j` (e.g. the centroid of a fragmented
+    /// object): (x m, y m, range m, azimuth rad). Pairs then use it instead of the detection's.
+    pub fn set_radar_point(&mut self, j: usize, p: [f32; 4]) {
+        if let Some(slot) = self.points.get_mut(j) {
+            *slot = Some(p);
+        }
+    }
+
+    /// The refined radar point of column `j`, if the discriminator set one.
+    pub fn radar_point(&self, j: usize) -> Option<[f32; 4]> {
+        self.points.get(j).copied().flatten()
     }
 
     /// Score of camera `i` with radar `j` (0 outside the matrix).
@@ -201,6 +218,24 @@ pub struct BuiltinCfdConfig {
     pub motion_sigma_rel: f32,
     /// Use the lateral (du/dt ↔ dθ/dt) sign cue.
     pub lateral_motion: bool,
+    /// Radar detections below this SNR (dB) are ignored (sidelobes, multipath ghosts).
+    pub min_snr_db: f32,
+    /// Radial speed (m/s) below which a radar detection counts as static.
+    pub static_speed_mps: f32,
+    /// Static clutter map: time constant of the occupancy (s).
+    pub clutter_time_s: f32,
+    /// Static clutter map: occupancy (3×3 cells of 0.5 m) above which a static detection is
+    /// clutter (0 disables the map).
+    pub clutter_occupancy: f32,
+    /// Moving radar detections with similar Doppler closer than this (m) are fragments of one
+    /// object and are merged (SNR-weighted centroid).
+    pub merge_moving_m: f32,
+    /// Static radar detections closer than this (m) are merged.
+    pub merge_static_m: f32,
+    /// Camera boxes closer than this to the image border (px) are truncated and not used.
+    pub border_px: f32,
+    /// Camera detections below this confidence are not used.
+    pub min_confidence: f32,
 }
 
 impl Default for BuiltinCfdConfig {
@@ -219,6 +254,14 @@ impl Default for BuiltinCfdConfig {
             motion_sigma_abs: 0.05,
             motion_sigma_rel: 0.25,
             lateral_motion: true,
+            min_snr_db: 8.0,
+            static_speed_mps: 0.3,
+            clutter_time_s: 3.0,
+            clutter_occupancy: 0.6,
+            merge_moving_m: 3.0,
+            merge_static_m: 1.0,
+            border_px: 3.0,
+            min_confidence: 0.3,
         }
     }
 }
@@ -418,7 +461,15 @@ impl TrackletSet {
 ///    sign of the lateral image motion `du/dt` matches that of `d tan θ / dt`. Pairs whose rates
 ///    disagree get a low compatibility and are excluded from the assignments.
 /// 3. **Class plausibility** of the radar return: a camera "person" paired with a radar return
-///    more than 2 m across or 2.5 m deep is unlikely (compatibility 0.5).
+///    more than 2.5 m deep in range is unlikely (compatibility 0.5). (The cross-range extent is
+///    not used: with 8 virtual antennas the azimuth resolution smears every object over metres.)
+///
+/// Before scoring, both sides are cleaned without any calibration: radar detections under
+/// `min_snr_db` (sidelobes, ghosts) and static detections in a persistent-occupancy clutter map
+/// (poles, walls, parked cars) are dropped, fragments of one object (moving with the same Doppler
+/// within `merge_moving_m`) are merged into their SNR-weighted centroid (reported through
+/// [`ScoreMatrix::set_radar_point`]); camera boxes truncated by the image border (their bottom
+/// centre is not the object's) and low-confidence boxes are dropped.
 ///
 /// None of this uses the calibration being estimated.
 #[derive(Debug)]
@@ -431,6 +482,26 @@ pub struct BuiltinCfd {
     compat: [[f32; MAX_FRAME]; MAX_FRAME],
     weights: [[f64; MAX_FRAME]; MAX_FRAME],
     stats: BuiltinCfdStats,
+    clutter: Box<[f32]>,
+    last_clutter_t_ns: u64,
+    cam_buf: [CameraDetection; MAX_FRAME],
+    cam_idx: [usize; MAX_FRAME],
+    rad_buf: [RadarDetection; MAX_FRAME],
+    rad_idx: [usize; MAX_FRAME],
+}
+
+const CLUTTER_CELL_M: f32 = 0.5;
+const CLUTTER_NX: usize = 160; // x ∈ [−40, 40) m
+const CLUTTER_NY: usize = 160; // y ∈ [0, 80) m
+
+fn clutter_cell(x: f32, y: f32) -> Option<(usize, usize)> {
+    let cx = ((x + 40.0) / CLUTTER_CELL_M).floor();
+    let cy = (y / CLUTTER_CELL_M).floor();
+    if cx >= 0.0 && cy >= 0.0 && (cx as usize) < CLUTTER_NX && (cy as usize) < CLUTTER_NY {
+        Some((cx as usize, cy as usize))
+    } else {
+        None
+    }
 }
 
 /// Counters of [`BuiltinCfd`].
@@ -462,6 +533,12 @@ impl BuiltinCfd {
             compat: [[0.0; MAX_FRAME]; MAX_FRAME],
             weights: [[0.0; MAX_FRAME]; MAX_FRAME],
             stats: BuiltinCfdStats::default(),
+            clutter: vec![0.0; CLUTTER_NX * CLUTTER_NY].into_boxed_slice(),
+            last_clutter_t_ns: 0,
+            cam_buf: [CameraDetection::ZERO; MAX_FRAME],
+            cam_idx: [0; MAX_FRAME],
+            rad_buf: [RadarDetection::ZERO; MAX_FRAME],
+            rad_idx: [0; MAX_FRAME],
         }
     }
 
@@ -470,27 +547,169 @@ impl BuiltinCfd {
         self.stats
     }
 
+    /// Updates the static-clutter occupancy map with this radar frame.
+    fn update_clutter(&mut self, t_ns: u64, radar: &[RadarDetection]) {
+        if self.cfg.clutter_occupancy <= 0.0 {
+            return;
+        }
+        let dt = if self.last_clutter_t_ns == 0 || t_ns <= self.last_clutter_t_ns {
+            1.0 / 30.0
+        } else {
+            ((t_ns - self.last_clutter_t_ns) as f32 * 1e-9).min(1.0)
+        };
+        self.last_clutter_t_ns = t_ns;
+        let alpha = 1.0 - (-dt / self.cfg.clutter_time_s.max(1e-3)).exp();
+        for c in self.clutter.iter_mut() {
+            *c *= 1.0 - alpha;
+        }
+        for r in radar {
+            if r.snr_db >= self.cfg.min_snr_db && r.velocity_mps.abs() < self.cfg.static_speed_mps {
+                if let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m) {
+                    if let Some(c) = self.clutter.get_mut(cy * CLUTTER_NX + cx) {
+                        *c = (*c + alpha).min(1.0);
+                    }
+                }
+            }
+        }
+    }
+
+    fn is_clutter(&self, r: &RadarDetection) -> bool {
+        if self.cfg.clutter_occupancy <= 0.0 || r.velocity_mps.abs() >= self.cfg.static_speed_mps {
+            return false;
+        }
+        let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m) else {
+            return false;
+        };
+        let mut sum = 0.0;
+        for dy in [-1i64, 0, 1] {
+            for dx in [-1i64, 0, 1] {
+                let (x, y) = (cx as i64 + dx, cy as i64 + dy);
+                if x >= 0 && y >= 0 && (x as usize) < CLUTTER_NX && (y as usize) < CLUTTER_NY {
+                    sum += self.clutter.get(y as usize * CLUTTER_NX + x as usize).copied().unwrap_or(0.0);
+                }
+            }
+        }
+        sum > self.cfg.clutter_occupancy
+    }
+
+    /// Usable camera boxes into `cam_buf`; `None` when more than `max`.
+    fn select_camera(&mut self, frame: &FrameView<'_>, max: usize) -> Option<usize> {
+        let b = self.cfg.border_px;
+        let (w, h) = (frame.image_width as f32, frame.image_height as f32);
+        let mut n = 0;
+        for (i, c) in frame.camera.iter().enumerate() {
+            let truncated = c.u0 < b || c.v0 < b || c.u1 > w - b || c.v1 > h - b;
+            if truncated || c.confidence < self.cfg.min_confidence || !(c.v1 > c.v0) {
+                continue;
+            }
+            if n >= max {
+                return None;
+            }
+            self.cam_buf[n] = *c;
+            self.cam_idx[n] = i;
+            n += 1;
+        }
+        Some(n)
+    }
+
+    /// Radar objects into `rad_buf`: SNR filter, clutter removal, fragment merging (greedy in
+    /// SNR order, SNR-weighted centroid). `None` when more than `max` objects remain.
+    fn select_radar(&mut self, radar: &[RadarDetection], max: usize) -> Option<usize> {
+        let mut order = [0usize; MAX_RADAR_DETECTIONS];
+        let mut m = 0;
+        for (i, r) in radar.iter().enumerate().take(MAX_RADAR_DETECTIONS) {
+            if r.snr_db >= self.cfg.min_snr_db && r.range_m > 0.3 && !self.is_clutter(r) {
+                order[m] = i;
+                m += 1;
+            }
+        }
+        order[..m].sort_by(|&a, &b| {
+            let (sa, sb) = (radar.get(a).map_or(0.0, |r| r.snr_db), radar.get(b).map_or(0.0, |r| r.snr_db));
+            sb.total_cmp(&sa)
+        });
+        // Group accumulators: weight, Σw·x, Σw·y, Σw·v.
+        let mut acc = [[0.0f32; 4]; MAX_FRAME];
+        let mut n = 0;
+        for &i in &order[..m] {
+            let Some(r) = radar.get(i) else { continue };
+            let moving = r.velocity_mps.abs() >= self.cfg.static_speed_mps;
+            let mut joined = false;
+            for g in 0..n {
+                let rep = &self.rad_buf[g];
+                let rep_moving = rep.velocity_mps.abs() >= self.cfg.static_speed_mps;
+                if moving != rep_moving {
+                    continue;
+                }
+                let d = (r.x_m - rep.x_m).hypot(r.y_m - rep.y_m);
+                let (gate, dv) = if moving {
+                    (self.cfg.merge_moving_m, 0.6)
+                } else {
+                    (self.cfg.merge_static_m, self.cfg.static_speed_mps)
+                };
+                if d <= gate && (r.velocity_mps - rep.velocity_mps).abs() <= dv {
+                    let w = 10f32.powf(r.snr_db / 10.0);
+                    acc[g][0] += w;
+                    acc[g][1] += w * r.x_m;
+                    acc[g][2] += w * r.y_m;
+                    acc[g][3] += w * r.velocity_mps;
+                    joined = true;
+                    break;
+                }
+            }
+            if joined {
+                continue;
+            }
+            if n >= max {
+                return None;
+            }
+            let w = 10f32.powf(r.snr_db / 10.0);
+            acc[n] = [w, w * r.x_m, w * r.y_m, w * r.velocity_mps];
+            self.rad_buf[n] = *r;
+            self.rad_idx[n] = i;
+            n += 1;
+        }
+        for g in 0..n {
+            let [w, sx, sy, sv] = acc[g];
+            if w > 0.0 {
+                let r = &mut self.rad_buf[g];
+                r.x_m = sx / w;
+                r.y_m = sy / w;
+                r.velocity_mps = sv / w;
+                r.range_m = r.x_m.hypot(r.y_m);
+                r.azimuth_rad = r.x_m.atan2(r.y_m);
+            }
+        }
+        Some(n)
+    }
+
     fn class_plausibility(r: &RadarDetection, c: &CameraDetection) -> f32 {
         match ObjectClass::from_u8(c.class) {
-            ObjectClass::Person if r.extent_cross_m > 2.0 || r.extent_range_m > 2.5 => 0.5,
+            ObjectClass::Person if r.extent_range_m > 2.5 => 0.5,
             _ => 1.0,
         }
     }
 
     /// Motion compatibility of camera tracklet `ci` and radar tracklet `ri` (1 when unknown).
-    fn motion_compat(&self, ci: usize, ri: usize) -> f32 {
-        let (Some(ct), Some(rt)) = (self.camera_tracks.get(ci), self.radar_tracks.get(ri)) else {
+    fn motion_compat(&self, ci: usize, ri: usize, det: &RadarDetection) -> f32 {
+        let Some(ct) = self.camera_tracks.get(ci) else {
             return 1.0;
         };
         let w = self.cfg.motion_window_s as f64;
         let m = self.cfg.motion_min_samples;
-        let (Some((dlnh, du, _)), Some((dr, dtan, r))) = (ct.slopes(w, m), rt.slopes(w, m)) else {
+        let Some((dlnh, du, _)) = ct.slopes(w, m) else {
             return 1.0;
         };
+        let r = det.range_m as f64;
         if r <= 0.5 {
             return 1.0;
         }
-        let expected = -dr / r;
+        // Doppler is the radial velocity (positive receding): d ln h / dt ≈ −ṙ / r.
+        let expected = -(det.velocity_mps as f64) / r;
+        let dtan = self
+            .radar_tracks
+            .get(ri)
+            .and_then(|t| t.slopes(w, m))
+            .map_or(0.0, |s| s.1);
         let sigma = self.cfg.motion_sigma_abs as f64
             + self.cfg.motion_sigma_rel as f64 * dlnh.abs().max(expected.abs());
         let z = (dlnh - expected) / sigma;
@@ -622,30 +841,26 @@ impl CommonFeatureDiscriminator for BuiltinCfd {
     fn score_frame(&mut self, frame: &FrameView<'_>, out: &mut ScoreMatrix) {
         out.reset(frame.camera.len(), frame.radar.len());
         self.stats.frames += 1;
-        let nc = frame.camera.len();
-        let nr = frame.radar.len();
+        self.update_clutter(frame.t_radar_ns, frame.radar);
         let max = self.cfg.max_objects.min(MAX_FRAME);
-        if nc == 0 || nr == 0 {
-            return;
-        }
-        if nc > max || nr > max {
+        let Some(nc) = self.select_camera(frame, max) else {
             self.stats.skipped_crowded += 1;
+            return;
+        };
+        let Some(nr) = self.select_radar(frame.radar, max) else {
+            self.stats.skipped_crowded += 1;
+            return;
+        };
+        if nc == 0 || nr == 0 {
             return;
         }
         // Tracklet updates (both sensors), allocation-free.
         let mut items = [([0.0f32; 2], 0.0f32, 0.0f32, 0.0f32, 0.0f32); MAX_FRAME];
-        for (k, r) in frame.radar.iter().enumerate().take(nr) {
-            items[k] = (
-                [r.x_m, r.y_m],
-                self.cfg.radar_gate_m,
-                0.0,
-                r.range_m,
-                tan_az(r),
-            );
+        for (k, r) in self.rad_buf.iter().enumerate().take(nr) {
+            items[k] = ([r.x_m, r.y_m], self.cfg.radar_gate_m, 0.0, r.range_m, tan_az(r));
         }
-        self.radar_tracks
-            .update(frame.t_radar_ns, &items[..nr], &mut self.radar_of);
-        for (k, c) in frame.camera.iter().enumerate().take(nc) {
+        self.radar_tracks.update(frame.t_radar_ns, &items[..nr], &mut self.radar_of);
+        for (k, c) in self.cam_buf.iter().enumerate().take(nc) {
             let h = (c.v1 - c.v0).max(1.0);
             items[k] = (
                 [c.ground_u, c.ground_v],
@@ -655,20 +870,21 @@ impl CommonFeatureDiscriminator for BuiltinCfd {
                 c.ground_u,
             );
         }
-        self.camera_tracks
-            .update(frame.t_camera_ns, &items[..nc], &mut self.camera_of);
+        self.camera_tracks.update(frame.t_camera_ns, &items[..nc], &mut self.camera_of);
 
-        for (i, c) in frame.camera.iter().enumerate().take(nc) {
-            for (j, r) in frame.radar.iter().enumerate().take(nr) {
-                let m = self.motion_compat(self.camera_of[i], self.radar_of[j]);
+        for i in 0..nc {
+            for j in 0..nr {
+                let (c, r) = (&self.cam_buf[i], &self.rad_buf[j]);
+                let m = self.motion_compat(self.camera_of[i], self.radar_of[j], r);
                 self.compat[i][j] = Self::class_plausibility(r, c) * m;
             }
         }
         let rows_are_camera = nc <= nr;
+        let (cam_buf, rad_buf) = (self.cam_buf, self.rad_buf);
         let mut e = Enumerator {
             cfd: self,
-            radar: frame.radar,
-            camera: frame.camera,
+            radar: &rad_buf[..nr],
+            camera: &cam_buf[..nc],
             rows_are_camera,
             n_rows: nc.min(nr),
             n_cols: nc.max(nr),
@@ -688,8 +904,12 @@ impl CommonFeatureDiscriminator for BuiltinCfd {
         for i in 0..nc {
             for j in 0..nr {
                 let share = (self.weights[i][j] / total) as f32;
-                out.set(i, j, share * self.compat[i][j]);
+                out.set(self.cam_idx[i], self.rad_idx[j], share * self.compat[i][j]);
             }
+        }
+        for j in 0..nr {
+            let r = &self.rad_buf[j];
+            out.set_radar_point(self.rad_idx[j], [r.x_m, r.y_m, r.range_m, r.azimuth_rad]);
         }
     }
 
@@ -708,6 +928,7 @@ mod tests {
             azimuth_rad: x.atan2(y),
             x_m: x,
             y_m: y,
+            snr_db: 20.0,
             ..RadarDetection::ZERO
         }
     }
@@ -776,7 +997,11 @@ mod tests {
         for k in 0..60u64 {
             let t = k * 33_333_333;
             let y = 8.0 + 1.5 * (t as f32 * 1e-9);
-            let r = [radar(6.0, 20.0), radar(0.0, y)];
+            let walker = RadarDetection {
+                velocity_mps: 1.5,
+                ..radar(0.0, y)
+            };
+            let r = [radar(6.0, 20.0), walker];
             let c = [camera(0.0, y, ObjectClass::Person)];
             cfd.score_frame(&frame(t, &r, &c), &mut s);
             match_unique(&s, 0.8, &mut m);

@@ -29,6 +29,8 @@
 
 pub mod cfd;
 pub mod homography;
+#[cfg(feature = "offline")]
+pub mod offline;
 pub mod online;
 pub mod persist;
 pub mod sampling;

@@ -575,14 +575,18 @@ impl OnlineCalibrator {
                 continue;
             };
             if let Some(slot) = new.get_mut(n_new) {
+                let [x_m, y_m, range_m, azimuth_rad] = self
+                    .scores
+                    .radar_point(m.radar)
+                    .unwrap_or([r.x_m, r.y_m, r.range_m, r.azimuth_rad]);
                 *slot = PairSample {
                     t_ns: t,
                     u: c.ground_u,
                     v: c.ground_v,
-                    x_m: r.x_m,
-                    y_m: r.y_m,
-                    range_m: r.range_m,
-                    azimuth_rad: r.azimuth_rad,
+                    x_m,
+                    y_m,
+                    range_m,
+                    azimuth_rad,
                     score: m.score,
                 };
                 n_new += 1;

@@ -1,10 +1,548 @@
-//! `rcmot calibrate`.
+//! `rcmot calibrate`: fit radar–camera homographies from a pairs CSV, or run the online
+//! calibration over a recording and print a Table VI style report (RadToCam px, CamToRad m and
+//! RA bins; both target planes, with and without Up/Down).
+//!
+//! The scoring of `--recording` is evaluator-side: it reads `gt.csv` and `scenario.toml` (true
+//! camera pose, via `rcmot_sim`) only to decide which ground-truth object a camera detection shows;
+//! the calibrators themselves never see truth.
+
+use anyhow::{Context, bail};
+use rcmot_calibrate::offline::{Event, error_of, run_recording};
+use rcmot_calibrate::{CalibConfig, OnlineCalibrator, PairSample, TargetPlane};
+use serde_json::json;
+use shm_types::{Calibration, CameraDetections};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `rcmot calibrate`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// CSV of point pairs `u,v,x,y` (or `u,v,range_m,azimuth_rad` in polar mode); a header line
+    /// naming the columns is optional.
+    #[arg(long, conflicts_with = "recording")]
+    pub pairs: Option<PathBuf>,
+    /// Recording directory: run the whole online calibration offline and report its errors.
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Target plane for `--pairs` (`--recording` always reports both).
+    #[arg(long, value_enum, default_value = "cartesian")]
+    pub mode: Mode,
+    /// Fit a single matrix instead of the Up/Down pair (`--pairs`).
+    #[arg(long)]
+    pub no_updown: bool,
+    /// Use every pair, no block sampling (`--pairs`).
+    #[arg(long)]
+    pub no_sampling: bool,
+    /// Image height in pixels (`--pairs`; default: from the data, max v + 1).
+    #[arg(long)]
+    pub image_height: Option<u32>,
+    /// Image width in pixels (`--pairs`; default: from the data, max u + 1).
+    #[arg(long)]
+    pub image_width: Option<u32>,
+    /// Calibration config TOML (`CalibConfig`); command-line flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// RANSAC threshold in pixels (overrides the config).
+    #[arg(long)]
+    pub threshold_px: Option<f64>,
+    /// Write the final calibration of the default setup (cartesian, Up/Down) to this file
+    /// (`--recording`), or the fit (`--pairs`).
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+    /// Print the report as JSON (`--recording`; `--pairs` always prints JSON).
+    #[arg(long)]
+    pub json: bool,
+    /// Also write every radar detection of the run to this CSV (`--recording`, for analysis):
+    /// `frame,t_ns,range_m,azimuth_rad,x_m,y_m,velocity_mps,snr_db,extent_range_m,extent_cross_m`.
+    #[arg(long)]
+    pub dump_radar: Option<PathBuf>,
+}
+
+/// Target plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Image → radar ground (x, y) m.
+    Cartesian,
+    /// Image → (range m, azimuth rad).
+    Polar,
+}
 
 /// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`rcmot calibrate` is not available in this build yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut base = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            CalibConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?
+        }
+        None => CalibConfig::default(),
+    };
+    if let Some(t) = args.threshold_px {
+        base.ransac.threshold = t;
+    }
+    match (&args.pairs, &args.recording) {
+        (Some(p), None) => run_pairs(&args, base, p),
+        (None, Some(d)) => run_rec(&args, base, d),
+        _ => bail!("give --pairs <pairs.csv> or --recording <dir>"),
+    }
+}
+
+fn parse_pairs(path: &Path, polar: bool) -> anyhow::Result<Vec<PairSample>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    let mut polar = polar;
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if f.len() < 4 {
+            bail!("{}:{}: expected 4 columns u,v,x,y, got {}", path.display(), i + 1, f.len());
+        }
+        let nums: Result<Vec<f64>, _> = f[..4].iter().map(|s| s.parse::<f64>()).collect();
+        let Ok(n) = nums else {
+            if out.is_empty() {
+                // Header: column names decide the plane.
+                if f.iter().any(|c| c.starts_with("range")) {
+                    polar = true;
+                } else if f.contains(&"x") {
+                    polar = false;
+                }
+                continue;
+            }
+            bail!("{}:{}: not a number in `{line}`", path.display(), i + 1);
+        };
+        if n.iter().any(|x| !x.is_finite()) {
+            bail!("{}:{}: non-finite value", path.display(), i + 1);
+        }
+        let (x, y, r, az) = if polar {
+            (n[2] * n[3].sin(), n[2] * n[3].cos(), n[2], n[3])
+        } else {
+            (n[2], n[3], n[2].hypot(n[3]), n[2].atan2(n[3]))
+        };
+        out.push(PairSample {
+            t_ns: 0,
+            u: n[0] as f32,
+            v: n[1] as f32,
+            x_m: x as f32,
+            y_m: y as f32,
+            range_m: r as f32,
+            azimuth_rad: az as f32,
+            score: 1.0,
+        });
+    }
+    if out.is_empty() {
+        bail!("{}: no pairs", path.display());
+    }
+    Ok(out)
+}
+
+fn cal_json(c: &Calibration) -> serde_json::Value {
+    json!({
+        "mode": c.calib_mode().name(),
+        "split": c.split != 0,
+        "split_v_px": c.split_v_px,
+        "image_height_px": c.image_height_px,
+        "upper": c.upper,
+        "lower": c.lower,
+        "inliers_upper": c.inliers_upper,
+        "inliers_lower": c.inliers_lower,
+        "reproj_error_px": c.reproj_error_px,
+        "reproj_error_m": c.reproj_error_m,
+        "window_pairs": c.window_pairs,
+        "epoch": c.epoch,
+        "flags": c.flags,
+    })
+}
+
+fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<()> {
+    let polar = args.mode == Mode::Polar;
+    let pairs = parse_pairs(path, polar)?;
+    cfg.mode = if polar { TargetPlane::Polar } else { TargetPlane::Cartesian };
+    if args.no_updown {
+        cfg.sampling.updown = false;
+    }
+    if args.no_sampling {
+        cfg.sampling.block_px = 1;
+        cfg.sampling.stride = 1;
+    }
+    let max_u = pairs.iter().map(|p| p.u).fold(0.0f32, f32::max);
+    let max_v = pairs.iter().map(|p| p.v).fold(0.0f32, f32::max);
+    let w = args.image_width.unwrap_or(max_u.max(0.0).ceil() as u32 + 1);
+    let h = args.image_height.unwrap_or(max_v.max(0.0).ceil() as u32 + 1);
+    cfg.min_spread_fraction = 0.0;
+    let mut cal = OnlineCalibrator::new(cfg).context("calibration config")?;
+    let fit = cal
+        .fit_pairs(&pairs, w, h)
+        .with_context(|| format!("fitting {} pairs from {}", pairs.len(), path.display()))?;
+    let mut c = fit.calibration;
+    c.epoch = 1;
+    if let Some(p) = &args.save {
+        rcmot_calibrate::save(p, &c).with_context(|| format!("saving {}", p.display()))?;
+    }
+    let mut v = cal_json(&c);
+    v["pairs"] = json!(pairs.len());
+    v["sampled_upper"] = json!(fit.sampled.0);
+    v["sampled_lower"] = json!(fit.sampled.1);
+    v["image_width_px"] = json!(w);
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(())
+}
+
+/// One scored camera detection.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    t_ns: u64,
+    u: f32,
+    v: f32,
+    x: f32,
+    y: f32,
+}
+
+/// The four setups of the report.
+const SETUPS: [(TargetPlane, bool, &str); 4] = [
+    (TargetPlane::Cartesian, true, "cartesian + Up/Down"),
+    (TargetPlane::Cartesian, false, "cartesian single"),
+    (TargetPlane::Polar, true, "polar + Up/Down"),
+    (TargetPlane::Polar, false, "polar single"),
+];
+
+fn median(v: &mut [f32]) -> f32 {
+    if v.is_empty() {
+        return f32::NAN;
+    }
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+fn mean(v: &[f32]) -> f32 {
+    if v.is_empty() {
+        f32::NAN
+    } else {
+        v.iter().sum::<f32>() / v.len() as f32
+    }
+}
+
+fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    let ua = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
+    if ua > 0.0 { inter / ua } else { 0.0 }
+}
+
+/// Evaluator-side truth: which GT object each camera detection shows.
+struct Truth {
+    scenario: rcmot_sim::Scenario,
+    world: rcmot_sim::world::World,
+    gt: HashMap<u64, Vec<rcmot_recording::GtRow>>,
+    period_ns: u64,
+    states: Vec<rcmot_sim::world::ObjectState>,
+}
+
+impl Truth {
+    fn load(dir: &Path) -> anyhow::Result<Self> {
+        let rec = rcmot_recording::Recording::open(dir)?;
+        let scenario = rcmot_sim::Scenario::from_file(&rec.scenario)
+            .with_context(|| format!("scoring needs the scenario truth {}", rec.scenario.display()))?;
+        let meta = rec.read_meta()?;
+        let mut gt: HashMap<u64, Vec<_>> = HashMap::new();
+        for r in rcmot_recording::read_gt_csv(&rec.gt_csv)? {
+            gt.entry(r.frame).or_default().push(r);
+        }
+        Ok(Self {
+            world: rcmot_sim::world::World::new(&scenario),
+            scenario,
+            gt,
+            period_ns: meta.radar_period_ns.max(1),
+            states: Vec::new(),
+        })
+    }
+
+    /// Appends (detection ground point, true radar-frame position) for the camera frame.
+    fn score_frame(&mut self, d: &CameraDetections, out: &mut Vec<Scored>) {
+        let t = d.frame.t_capture_ns;
+        let t_s = t as f64 * 1e-9;
+        self.world.states_at(t_s, &mut self.states);
+        let cam = rcmot_sim::PinholeCamera::from_scenario(&self.scenario, t_s);
+        let k = ((t as f64) / self.period_ns as f64).round() as u64;
+        let Some(rows) = self.gt.get(&k) else { return };
+        let dt = (t as f64 - (k * self.period_ns) as f64) * 1e-9;
+        let mut used = vec![false; d.as_slice().len()];
+        for st in &self.states {
+            let Some(b) = cam.object_box(st) else { continue };
+            let b = [b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32];
+            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else { continue };
+            let mut best = (0.3f32, usize::MAX);
+            for (i, det) in d.as_slice().iter().enumerate() {
+                let o = iou(b, [det.u0, det.v0, det.u1, det.v1]);
+                if !used[i] && o > best.0 {
+                    best = (o, i);
+                }
+            }
+            if let Some(det) = d.as_slice().get(best.1) {
+                used[best.1] = true;
+                out.push(Scored {
+                    t_ns: t,
+                    u: det.ground_u,
+                    v: det.ground_v,
+                    x: g.x + g.vx * dt as f32,
+                    y: g.y + g.vy * dt as f32,
+                });
+            }
+        }
+    }
+
+    fn decal_times_s(&self) -> Vec<f64> {
+        self.scenario.decalibrations.iter().map(|e| e.t_s).collect()
+    }
+}
+
+#[derive(Debug, Default, Clone)]
+struct Series {
+    /// (t_ns, CamToRad m) of each scored detection under the online calibration current then.
+    online: Vec<(u64, f32)>,
+    first_estimate_ns: Option<u64>,
+    estimates: u32,
+    reestimated: u32,
+}
+
+fn errors(c: &Calibration, scored: &[Scored], rres: f32, abins: u32) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (mut px, mut m, mut bins) = (Vec::new(), Vec::new(), Vec::new());
+    for s in scored {
+        if let Some(e) = error_of(c, s.u, s.v, s.x, s.y, rres, abins) {
+            px.push(e.rad_to_cam_px);
+            m.push(e.cam_to_rad_m);
+            bins.push(e.cam_to_rad_bins);
+        }
+    }
+    (px, m, bins)
+}
+
+/// Median CamToRad over 1 s bins of the online series.
+fn per_second(series: &[(u64, f32)]) -> Vec<(f64, f32)> {
+    let mut bins: std::collections::BTreeMap<u64, Vec<f32>> = Default::default();
+    for (t, e) in series {
+        bins.entry(t / 1_000_000_000).or_default().push(*e);
+    }
+    bins.into_iter().map(|(s, mut v)| (s as f64, median(&mut v))).collect()
+}
+
+/// Recovery after a decalibration at `t_e`: (pre-event median, peak, seconds until the 1 s
+/// median is back within max(1.5 × pre, pre + 0.3 m) and stays there).
+fn recovery(series: &[(u64, f32)], t_e: f64) -> Option<(f32, f32, Option<f64>)> {
+    let secs = per_second(series);
+    let mut pre: Vec<f32> = series
+        .iter()
+        .filter(|(t, _)| (*t as f64 * 1e-9) < t_e && (*t as f64 * 1e-9) >= t_e - 3.0)
+        .map(|x| x.1)
+        .collect();
+    let pre = median(&mut pre);
+    if !pre.is_finite() {
+        return None;
+    }
+    let after: Vec<_> = secs.iter().filter(|(s, _)| *s >= t_e.floor()).collect();
+    let peak = after.iter().map(|x| x.1).fold(0.0f32, f32::max);
+    let ok = |e: f32| e <= (1.5 * pre).max(pre + 0.3);
+    let mut rec = None;
+    for (i, (s, _)) in after.iter().enumerate() {
+        if *s > t_e && after[i..].iter().all(|x| ok(x.1)) {
+            rec = Some(*s + 1.0 - t_e);
+            break;
+        }
+    }
+    Some((pre, peak, rec))
+}
+
+fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
+    let cfgs: Vec<CalibConfig> = SETUPS
+        .iter()
+        .map(|(plane, updown, _)| {
+            let mut c = base.clone();
+            c.mode = *plane;
+            c.sampling.updown = *updown;
+            c
+        })
+        .collect();
+    let mut truth = match Truth::load(dir) {
+        Ok(t) => Some(t),
+        Err(e) => {
+            tracing::warn!("no truth scoring: {e:#}");
+            None
+        }
+    };
+    let mut scored: Vec<Scored> = Vec::new();
+    let mut series = vec![Series::default(); cfgs.len()];
+    let mut frame_scored = Vec::new();
+    let mut rres = 0.195f32;
+    let mut abins = 256u32;
+    let mut dump = String::from("frame,t_ns,range_m,azimuth_rad,x_m,y_m,velocity_mps,snr_db,extent_range_m,extent_cross_m\n");
+    let summary = run_recording(dir, &Default::default(), &cfgs, |ev| match ev {
+        Event::Camera {
+            detections,
+            calibrations,
+        } => {
+            if let Some(t) = truth.as_mut() {
+                frame_scored.clear();
+                t.score_frame(detections, &mut frame_scored);
+                for (i, c) in calibrations.iter().enumerate() {
+                    if let (Some(c), Some(s)) = (c, series.get_mut(i)) {
+                        for f in &frame_scored {
+                            if let Some(e) = error_of(c, f.u, f.v, f.x, f.y, rres, abins) {
+                                s.online.push((f.t_ns, e.cam_to_rad_m));
+                            }
+                        }
+                    }
+                }
+                scored.extend_from_slice(&frame_scored);
+            }
+        }
+        Event::Estimate { index, calibration } => {
+            if let Some(s) = series.get_mut(index) {
+                s.estimates += 1;
+                s.first_estimate_ns.get_or_insert(calibration.frame.t_capture_ns);
+                if calibration.flags & Calibration::FLAG_REESTIMATED != 0 {
+                    s.reestimated += 1;
+                }
+            }
+        }
+        Event::Radar(r) => {
+            if args.dump_radar.is_some() {
+                use std::fmt::Write as _;
+                for d in r.as_slice() {
+                    let _ = writeln!(
+                        dump,
+                        "{},{},{:.3},{:.4},{:.3},{:.3},{:.3},{:.1},{:.2},{:.2}",
+                        r.frame.seq,
+                        r.frame.t_capture_ns,
+                        d.range_m,
+                        d.azimuth_rad,
+                        d.x_m,
+                        d.y_m,
+                        d.velocity_mps,
+                        d.snr_db,
+                        d.extent_range_m,
+                        d.extent_cross_m
+                    );
+                }
+            }
+        }
+    })
+    .with_context(|| format!("running the online calibration on {}", dir.display()))?;
+    if let Some(p) = &args.dump_radar {
+        std::fs::write(p, dump).with_context(|| format!("writing {}", p.display()))?;
+    }
+    rres = summary.range_resolution_m;
+    abins = summary.azimuth_bins;
+
+    let decal = truth.as_ref().map(|t| t.decal_times_s()).unwrap_or_default();
+    let mut rows = Vec::new();
+    for (i, (_, _, name)) in SETUPS.iter().enumerate() {
+        let st = summary.stats.get(i).copied().unwrap_or_default();
+        let fin = summary.final_calibrations.get(i).copied().flatten();
+        let s = &series[i];
+        let mut row = json!({
+            "setup": name,
+            "pairs": st.pairs,
+            "estimates": s.estimates,
+            "decalibrations_detected": st.decalibrations,
+            "first_estimate_s": s.first_estimate_ns.map(|t| t as f64 * 1e-9),
+        });
+        if let Some(c) = fin {
+            row["calibration"] = cal_json(&c);
+            if truth.is_some() {
+                // Final calibration scored on the detections after the last decalibration
+                // event (the pose it was estimated for).
+                let t_last = decal.iter().copied().fold(0.0f64, f64::max);
+                let sel: Vec<Scored> = scored
+                    .iter()
+                    .copied()
+                    .filter(|s| s.t_ns as f64 * 1e-9 >= t_last)
+                    .collect();
+                let (mut px, mut m, mut bins) = errors(&c, &sel, rres, abins);
+                row["final"] = json!({
+                    "detections": px.len(),
+                    "rad_to_cam_px_median": median(&mut px),
+                    "rad_to_cam_px_mean": mean(&px),
+                    "cam_to_rad_m_median": median(&mut m),
+                    "cam_to_rad_m_mean": mean(&m),
+                    "cam_to_rad_bins_median": median(&mut bins),
+                });
+            }
+        }
+        if truth.is_some() {
+            let mut on: Vec<f32> = s.online.iter().map(|x| x.1).collect();
+            let n_scored = scored.len();
+            row["online"] = json!({
+                "scored_detections": on.len(),
+                "all_detections": n_scored,
+                "cam_to_rad_m_median": median(&mut on),
+            });
+            let rec: Vec<_> = decal
+                .iter()
+                .map(|&t_e| match recovery(&s.online, t_e) {
+                    Some((pre, peak, r)) => json!({"event_s": t_e, "pre_m": pre, "peak_m": peak, "reconverged_after_s": r}),
+                    None => json!({"event_s": t_e, "pre_m": null}),
+                })
+                .collect();
+            if !rec.is_empty() {
+                row["decalibration"] = json!(rec);
+                row["online_per_second_m"] = json!(per_second(&s.online));
+            }
+        }
+        rows.push(row);
+    }
+    if let (Some(p), Some(Some(c))) = (&args.save, summary.final_calibrations.first()) {
+        rcmot_calibrate::save(p, c).with_context(|| format!("saving {}", p.display()))?;
+    }
+    let report = json!({
+        "recording": dir.display().to_string(),
+        "radar_frames": summary.radar_frames,
+        "camera_frames": summary.camera_frames,
+        "radar_detections": summary.radar_detections,
+        "image_size": [summary.image_size.0, summary.image_size.1],
+        "setups": rows,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "online calibration of {}: {} radar frames ({} detections), {} camera frames",
+        dir.display(),
+        summary.radar_frames,
+        summary.radar_detections,
+        summary.camera_frames
+    );
+    println!(
+        "{:<22} {:>7} {:>6} {:>9} {:>12} {:>12} {:>12} {:>12}",
+        "setup", "pairs", "est.", "first s", "RadToCam px", "CamToRad m", "CamToRad bin", "online m"
+    );
+    let f = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+    for r in &rows {
+        println!(
+            "{:<22} {:>7} {:>6} {:>9} {:>12} {:>12} {:>12} {:>12}",
+            r["setup"].as_str().unwrap_or(""),
+            r["pairs"].as_u64().unwrap_or(0),
+            r["estimates"].as_u64().unwrap_or(0),
+            f(&r["first_estimate_s"]),
+            f(&r["final"]["rad_to_cam_px_median"]),
+            f(&r["final"]["cam_to_rad_m_median"]),
+            f(&r["final"]["cam_to_rad_bins_median"]),
+            f(&r["online"]["cam_to_rad_m_median"]),
+        );
+        if let Some(d) = r["decalibration"].as_array() {
+            for e in d {
+                println!(
+                    "    decalibration at {} s: error {} m before, peak {} m, re-converged after {} s",
+                    f(&e["event_s"]),
+                    f(&e["pre_m"]),
+                    f(&e["peak_m"]),
+                    f(&e["reconverged_after_s"])
+                );
+            }
+        }
+    }
+    println!("(medians; RadToCam/CamToRad of the final calibration vs ground truth, online = calibration current at each frame)");
+    Ok(())
 }
