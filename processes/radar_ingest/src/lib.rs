@@ -1,1 +1,483 @@
-//! Radar ingest: DCA1000 UDP, .bin file or simulated ADC frames published as AdcFrame
+//! Radar ingest sources: ADC frames from a DCA1000 `.bin` capture ([`FileSource`]), the live
+//! DCA1000 UDP stream ([`UdpSource`]) or the simulator ([`SimSource`]), each decoding straight
+//! into a caller slice (the loaned shared-memory sample) through one trait, [`AdcSource`].
+//!
+//! Pacing uses absolute due times on `CLOCK_MONOTONIC` (`start + i·period`), so sleeping never
+//! accumulates drift. With [`Pacing::Sleep`] a source sleeps until the frame is due and stamps
+//! `t_capture_ns` then; with [`Pacing::Ahead`] it returns at once with `due_ns` set, so the
+//! caller can prepare the sample ahead and publish it at `due_ns` itself; [`Pacing::Fast`]
+//! ignores time (offline, benchmarks).
+//!
+//! ```no_run
+//! use rcmot_radar_ingest::{AdcSource, FileSource, Pacing};
+//! let cfg = rcmot_radar::RadarConfig::from_file("configs/radar/awr1843_rad256.cfg").unwrap();
+//! let mut src = FileSource::open("capture.bin", &cfg, Pacing::Sleep, false).unwrap();
+//! let mut frame = vec![shm_types::CI16::default(); cfg.adc_frame_len()];
+//! while let Some(f) = src.next_frame(&mut frame).unwrap() {
+//!     println!("frame {} complete at {} ns", f.seq, f.t_capture_ns);
+//! }
+//! ```
+
+#![warn(missing_docs)]
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use rcmot_radar::RadarConfig;
+use rcmot_radar::dca1000::{BinReadError, BinReader, FrameRead};
+use rcmot_radar::udp::{
+    Reassembler, ReassemblerConfig, ReassemblerStats, ReceiverError, UdpReceiver,
+};
+use shm_types::{CI16, FrameHeader, monotonic_ns, wall_ns};
+
+/// Errors of the sources.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// Reading the capture file failed.
+    #[error(transparent)]
+    File(#[from] BinReadError),
+    /// The capture holds no data.
+    #[error("{path}: capture holds no frame")]
+    EmptyCapture {
+        /// The capture.
+        path: PathBuf,
+    },
+    /// The UDP socket failed.
+    #[error(transparent)]
+    Udp(#[from] ReceiverError),
+    /// A reassembled frame could not be decoded.
+    #[error("decoding a reassembled DCA1000 frame: {0}")]
+    Decode(#[from] rcmot_radar::dca1000::CodecError),
+    /// The simulator failed.
+    #[error("simulated radar: {0}")]
+    Sim(String),
+    /// The caller's buffer is not one ADC frame.
+    #[error("output buffer has {got} samples, an ADC frame has {expected}")]
+    BufferSize {
+        /// Samples given.
+        got: usize,
+        /// Samples per frame.
+        expected: usize,
+    },
+}
+
+/// What a source reports about the frame it wrote into the caller's buffer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SourceFrame {
+    /// Frame sequence number (file frame index, UDP stream frame index, simulator frame index).
+    pub seq: u64,
+    /// Monotonic time the frame was complete (with [`Pacing::Ahead`]: the due time).
+    pub t_capture_ns: u64,
+    /// Wall clock of the frame.
+    pub t_wall_ns: u64,
+    /// UDP packets lost inside this frame.
+    pub lost_packets: u32,
+    /// Bytes zero-filled (lost packets, truncated capture).
+    pub zero_filled_bytes: u64,
+    /// `FrameHeader::FLAG_*` bits (incomplete, simulated, replayed).
+    pub flags: u32,
+    /// When the frame is due (monotonic); 0 = not paced.
+    pub due_ns: u64,
+    /// Frames skipped before this one (outage, fell behind, lost in the network).
+    pub skipped_frames: u64,
+}
+
+/// How a source relates frames to time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pacing {
+    /// Sleep until each frame is due, then return it.
+    #[default]
+    Sleep,
+    /// Return at once with `due_ns` set; the caller waits and publishes.
+    Ahead,
+    /// As fast as possible, no time stamps from a schedule (`t_capture_ns` = read time).
+    Fast,
+}
+
+/// A source of ADC frames decoding into caller memory.
+pub trait AdcSource {
+    /// Writes the next frame into `out` (`adc_frame_len()` samples). `Ok(None)`: nothing now
+    /// (receive timeout, outage) or end of input — see [`finished`](Self::finished).
+    fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError>;
+    /// The nominal frame period.
+    fn period_ns(&self) -> u64;
+    /// True when no frame will ever come again.
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+/// Sleeps until monotonic time `t_ns` (absolute, so repeated sleeps do not drift).
+pub fn sleep_until_ns(t_ns: u64) {
+    loop {
+        let now = monotonic_ns();
+        if now >= t_ns {
+            return;
+        }
+        std::thread::sleep(Duration::from_nanos((t_ns - now).min(50_000_000)));
+    }
+}
+
+/// Frames of a DCA1000 `.bin` capture, paced at the frame period or as fast as possible.
+#[derive(Debug)]
+pub struct FileSource {
+    reader: BinReader,
+    pacing: Pacing,
+    looping: bool,
+    period_ns: u64,
+    start_ns: u64,
+    seq: u64,
+    done: bool,
+    wall_start_ns: u64,
+}
+
+impl FileSource {
+    /// Opens `path` for frames of `cfg`; `looping` restarts at the end of the file.
+    pub fn open(
+        path: impl AsRef<Path>,
+        cfg: &RadarConfig,
+        pacing: Pacing,
+        looping: bool,
+    ) -> Result<Self, IngestError> {
+        let reader = BinReader::open(path.as_ref(), cfg.adc_frame_bytes)?;
+        if reader.file_bytes() == 0 {
+            return Err(IngestError::EmptyCapture {
+                path: path.as_ref().to_path_buf(),
+            });
+        }
+        Ok(Self {
+            reader,
+            pacing,
+            looping,
+            period_ns: cfg.frame_period_ns().max(1),
+            start_ns: monotonic_ns(),
+            seq: 0,
+            done: false,
+            wall_start_ns: wall_ns(),
+        })
+    }
+
+    /// Schedules frame `i` at `start_ns + (i + 1)·period` instead of from the open time.
+    pub fn with_start_ns(mut self, start_ns: u64) -> Self {
+        self.start_ns = start_ns;
+        self
+    }
+
+    /// Moves to frame `index` of the file.
+    pub fn seek_frame(&mut self, index: u64) -> Result<(), IngestError> {
+        self.reader.seek_frame(index)?;
+        Ok(())
+    }
+
+    /// Complete frames in the file.
+    pub fn complete_frames(&self) -> u64 {
+        self.reader.complete_frames()
+    }
+}
+
+impl AdcSource for FileSource {
+    fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError> {
+        if self.done {
+            return Ok(None);
+        }
+        let mut read = self.reader.read_frame(out)?;
+        if read == FrameRead::End && self.looping && self.seq > 0 {
+            self.reader.seek_frame(0)?;
+            read = self.reader.read_frame(out)?;
+        }
+        let (mut flags, zero_filled) = match read {
+            FrameRead::End => {
+                self.done = true;
+                return Ok(None);
+            }
+            FrameRead::Truncated { bytes_missing, .. } => {
+                (FrameHeader::FLAG_INCOMPLETE, bytes_missing as u64)
+            }
+            FrameRead::Complete { .. } => (0, 0),
+        };
+        flags |= FrameHeader::FLAG_REPLAYED;
+        let seq = self.seq;
+        self.seq += 1;
+        let due = self.start_ns + (seq + 1) * self.period_ns;
+        let t_capture_ns = match self.pacing {
+            Pacing::Sleep => {
+                sleep_until_ns(due);
+                monotonic_ns()
+            }
+            Pacing::Ahead => due,
+            Pacing::Fast => monotonic_ns(),
+        };
+        tracing::trace!(seq, "file frame");
+        Ok(Some(SourceFrame {
+            seq,
+            t_capture_ns,
+            t_wall_ns: self.wall_start_ns + (seq + 1) * self.period_ns,
+            zero_filled_bytes: zero_filled,
+            flags,
+            due_ns: if self.pacing == Pacing::Fast { 0 } else { due },
+            ..SourceFrame::default()
+        }))
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    fn finished(&self) -> bool {
+        self.done
+    }
+}
+
+/// Settings of a [`UdpSource`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UdpSourceConfig {
+    /// Where to listen (DCA1000 data port 4098).
+    pub bind: SocketAddr,
+    /// Kernel receive buffer to ask for.
+    pub rcvbuf_bytes: usize,
+    /// Receive timeout; after a silent timeout partial frames are flushed (zero-filled).
+    pub timeout: Duration,
+    /// Tolerated reordering distance in bytes.
+    pub reorder_window_bytes: usize,
+}
+
+impl Default for UdpSourceConfig {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([0, 0, 0, 0], rcmot_radar::udp::DEFAULT_DATA_PORT)),
+            rcvbuf_bytes: 8 << 20,
+            timeout: Duration::from_millis(50),
+            reorder_window_bytes: 64 * 1024,
+        }
+    }
+}
+
+/// Live DCA1000 frames from UDP, reassembled by byte count.
+#[derive(Debug)]
+pub struct UdpSource {
+    receiver: UdpReceiver,
+    reassembler: Reassembler,
+    period_ns: u64,
+    seen_missing: u64,
+}
+
+impl UdpSource {
+    /// Binds the socket for frames of `cfg`.
+    pub fn bind(cfg: &RadarConfig, udp: UdpSourceConfig) -> Result<Self, IngestError> {
+        let receiver = UdpReceiver::bind(udp.bind, udp.rcvbuf_bytes, udp.timeout)?;
+        Ok(Self {
+            receiver,
+            reassembler: Reassembler::new(ReassemblerConfig {
+                frame_bytes: cfg.adc_frame_bytes,
+                reorder_window_bytes: udp.reorder_window_bytes,
+                max_ready_frames: 2,
+            }),
+            period_ns: cfg.frame_period_ns().max(1),
+            seen_missing: 0,
+        })
+    }
+
+    /// The bound address (actual port when bound to port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.receiver.local_addr()
+    }
+
+    /// Reassembly totals (packets, lost, duplicates, frames ...).
+    pub fn stats(&self) -> ReassemblerStats {
+        self.reassembler.stats()
+    }
+}
+
+impl AdcSource for UdpSource {
+    fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError> {
+        let expected = self.reassembler.config().frame_bytes / 4;
+        if out.len() != expected {
+            return Err(IngestError::BufferSize {
+                got: out.len(),
+                expected,
+            });
+        }
+        loop {
+            if let Some(r) = self.reassembler.pop_frame(out) {
+                let info = r?;
+                let missing = self.reassembler.stats().missing_frames;
+                let skipped_frames = missing.saturating_sub(self.seen_missing);
+                self.seen_missing = missing;
+                return Ok(Some(SourceFrame {
+                    seq: info.index,
+                    t_capture_ns: info.t_complete_ns,
+                    t_wall_ns: wall_ns(),
+                    lost_packets: info.lost_packets,
+                    zero_filled_bytes: info.zero_filled_bytes,
+                    flags: if info.zero_filled_bytes > 0 {
+                        FrameHeader::FLAG_INCOMPLETE
+                    } else {
+                        0
+                    },
+                    due_ns: 0,
+                    skipped_frames,
+                }));
+            }
+            match self.receiver.recv()? {
+                Some(packet) => {
+                    if let Err(e) = self.reassembler.push(packet, monotonic_ns()) {
+                        tracing::debug!("malformed DCA1000 packet ignored: {e}");
+                    }
+                }
+                None => {
+                    if self.reassembler.flush(monotonic_ns()) == 0 {
+                        return Ok(None);
+                    }
+                }
+            }
+        }
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+}
+
+/// Simulated frames from `rcmot_sim::live::LiveRadar`, on the shared simulation clock: frame `i`
+/// is due at `epoch + (i + 1)·period` (the end of its interval), rendered then; during a radar
+/// outage it is skipped (counted in `skipped_frames` of the next frame, nothing returned).
+#[derive(Debug)]
+pub struct SimSource {
+    radar: rcmot_sim::live::LiveRadar,
+    epoch_ns: u64,
+    period_ns: u64,
+    next_index: u64,
+    pacing: Pacing,
+    skipped: u64,
+}
+
+impl SimSource {
+    /// `scenario` = preset name or TOML path; `epoch_ns` = the run's simulation epoch
+    /// (monotonic; the camera gets the same). Starts at the first frame not yet due.
+    pub fn new(
+        scenario: &str,
+        cfg: &RadarConfig,
+        seed: u64,
+        epoch_ns: u64,
+    ) -> Result<Self, IngestError> {
+        let radar = rcmot_sim::live::LiveRadar::new(scenario, cfg, seed)
+            .map_err(|e| IngestError::Sim(format!("scenario {scenario:?}: {e}")))?;
+        let period_ns = radar.period_ns().max(1);
+        let now = monotonic_ns();
+        let next_index = now.saturating_sub(epoch_ns) / period_ns;
+        Ok(Self {
+            radar,
+            epoch_ns,
+            period_ns,
+            next_index,
+            pacing: Pacing::Sleep,
+            skipped: 0,
+        })
+    }
+
+    /// Chooses the pacing (default [`Pacing::Sleep`]).
+    pub fn with_pacing(mut self, pacing: Pacing) -> Self {
+        self.pacing = pacing;
+        self
+    }
+
+    /// Starts at frame `index` instead of the current one.
+    pub fn with_first_frame(mut self, index: u64) -> Self {
+        self.next_index = index;
+        self
+    }
+}
+
+impl AdcSource for SimSource {
+    fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError> {
+        let i = self.next_index;
+        self.next_index += 1;
+        let due = self.epoch_ns + (i + 1) * self.period_ns;
+        if self.pacing == Pacing::Sleep {
+            sleep_until_ns(due);
+        }
+        let up = self
+            .radar
+            .try_frame(i, out)
+            .map_err(|e| IngestError::Sim(e.to_string()))?;
+        if !up {
+            self.skipped += 1;
+            tracing::trace!(frame = i, "radar outage: frame skipped");
+            return Ok(None);
+        }
+        let t_capture_ns = match self.pacing {
+            Pacing::Sleep => monotonic_ns(),
+            Pacing::Ahead => due,
+            Pacing::Fast => monotonic_ns(),
+        };
+        let skipped_frames = std::mem::take(&mut self.skipped);
+        Ok(Some(SourceFrame {
+            seq: i,
+            t_capture_ns,
+            t_wall_ns: wall_ns(),
+            flags: FrameHeader::FLAG_SIMULATED,
+            due_ns: due,
+            skipped_frames,
+            ..SourceFrame::default()
+        }))
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rcmot_radar::dca1000::BinWriter;
+
+    const TINY: &str = "channelCfg 15 5 0\nadcCfg 2 1\nprofileCfg 0 77 7 6 35 0 0 30 1 16 10000 0 0 30\n\
+         chirpCfg 0 0 0 0 0 0 0 1\nchirpCfg 1 1 0 0 0 0 0 4\nframeCfg 0 1 4 0 5 1 0\n";
+
+    #[test]
+    fn file_source_paces_without_drift_and_loops() {
+        let cfg = RadarConfig::parse(TINY, "tiny.cfg").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("adc.bin");
+        let mut w = BinWriter::create(&p, cfg.adc_frame_len()).unwrap();
+        for k in 0..3i16 {
+            w.write_frame(&vec![CI16 { re: k, im: -k }; cfg.adc_frame_len()])
+                .unwrap();
+        }
+        w.finish().unwrap();
+        let start = monotonic_ns();
+        let mut src = FileSource::open(&p, &cfg, Pacing::Sleep, true)
+            .unwrap()
+            .with_start_ns(start);
+        let mut buf = vec![CI16::default(); cfg.adc_frame_len()];
+        let period = src.period_ns();
+        assert_eq!(period, 5_000_000);
+        for i in 0..5u64 {
+            let f = src.next_frame(&mut buf).unwrap().unwrap();
+            assert_eq!(f.seq, i);
+            assert_eq!(f.due_ns, start + (i + 1) * period);
+            assert!(f.t_capture_ns >= f.due_ns, "never early");
+            assert_eq!(buf[0].re, (i % 3) as i16, "looped content");
+            assert!(f.flags & FrameHeader::FLAG_REPLAYED != 0);
+        }
+        let mut once = FileSource::open(&p, &cfg, Pacing::Fast, false).unwrap();
+        let mut n = 0;
+        while once.next_frame(&mut buf).unwrap().is_some() {
+            n += 1;
+        }
+        assert_eq!(n, 3);
+        assert!(once.finished());
+    }
+
+    #[test]
+    fn empty_capture_is_an_error() {
+        let cfg = RadarConfig::parse(TINY, "tiny.cfg").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("empty.bin");
+        std::fs::write(&p, b"").unwrap();
+        let e = FileSource::open(&p, &cfg, Pacing::Fast, false).unwrap_err();
+        assert!(e.to_string().contains("empty.bin"), "{e}");
+    }
+}
