@@ -3,7 +3,7 @@
 //! loaned shared-memory sample; the header carries `seq` (gap-free per run unless frames were
 //! lost), `t_capture_ns` (frame complete), the wall clock and the `radar_ingest` stamp.
 //!
-//! - `--source sim`: frame `k` is complete at `sim_epoch + k·period` (CLOCK_MONOTONIC; the
+//! - `--source sim`: frame `k` is due at `sim_epoch + (k+1)·period` (CLOCK_MONOTONIC; the
 //!   supervisor passes the same epoch to the camera), rendered into the loan ahead of time and
 //!   sent at that instant; a radar outage of the scenario publishes nothing.
 //! - `--source file`: paced at the frame period (`--pace realtime`) or as fast as possible;
@@ -14,8 +14,11 @@
 //! Latency histograms: `produce` (render / read / reassemble into the loan), `age` (capture →
 //! published), `late` (published − scheduled time, sim and realtime file).
 //!
-//! The sources are local to this binary until `rcmot_radar_ingest` provides them (same shape:
-//! `next_frame(&mut self, out) -> Result<Option<SourceFrame>>`).
+//! The sources are `rcmot_radar_ingest`'s, used with `Pacing::Ahead` (sim, realtime file): the
+//! frame is produced into the loan first, then this loop waits (interruptibly) until it is due
+//! and publishes. Frames a source skipped (scenario outage, frames lost on the network) are
+//! counted as this stage's `dropped_overflow`, so a downstream stage's own loss is its count
+//! minus this one.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -25,12 +28,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
 use rcmot_ipc::{CommonArgs, IpcNode, ProcessContext, SlicePublisher};
 use rcmot_radar::RadarConfig;
-use rcmot_radar::dca1000::{BinReader, FrameRead};
-use rcmot_radar::udp::{Reassembler, ReassemblerConfig, UdpReceiver};
-use rcmot_sim::live::LiveRadar;
+use rcmot_radar_ingest::{AdcSource, FileSource, Pacing, SimSource, UdpSource, UdpSourceConfig};
 use shm_types::{
-    AdcHeader, CI16, FrameHeader, ServiceSizing, Stage, monotonic_ns, service_names as names,
-    wall_ns,
+    AdcHeader, CI16, ServiceSizing, Stage, monotonic_ns, service_names as names, wall_ns,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -93,251 +93,41 @@ struct Args {
     common: CommonArgs,
 }
 
-/// What a source reports about the frame it wrote.
-#[derive(Debug, Clone, Copy, Default)]
-struct SourceFrame {
-    seq: u64,
-    t_capture_ns: u64,
-    t_wall_ns: u64,
-    lost_packets: u32,
-    zero_filled_bytes: u64,
-    flags: u32,
-    /// When the frame should be published (0 = at once).
-    publish_at_ns: u64,
-    /// Frames the source skipped because it fell behind.
-    skipped: u64,
-}
-
-/// An ADC frame source writing into caller memory (the loaned sample).
-trait AdcSource {
-    /// Writes the next frame into `out`; `Ok(None)` = nothing right now (timeout, outage) or
-    /// end of input (see [`AdcSource::finished`]).
-    fn next_frame(&mut self, node: &IpcNode, out: &mut [CI16]) -> Result<Option<SourceFrame>>;
-    /// True when no frame will ever come again.
-    fn finished(&self) -> bool {
-        false
-    }
-}
-
-struct SimSource {
-    radar: LiveRadar,
-    epoch_ns: u64,
-    period_ns: u64,
-    next_index: u64,
-    published: u64,
-}
-
-impl AdcSource for SimSource {
-    fn next_frame(&mut self, _node: &IpcNode, out: &mut [CI16]) -> Result<Option<SourceFrame>> {
-        let now = monotonic_ns();
-        // Frame k is complete at epoch + k·period; never publish one that is more than a period
-        // in the past (the renderer fell behind): skip to the current frame and count it.
-        let current = now.saturating_sub(self.epoch_ns) / self.period_ns;
-        let mut skipped = 0;
-        if now > self.epoch_ns && current > self.next_index + 1 {
-            skipped = current - self.next_index - 1;
-            self.next_index = current - 1;
-        }
-        let k = self.next_index;
-        self.next_index += 1;
-        let due = self.epoch_ns + k * self.period_ns;
-        if !self
-            .radar
-            .try_frame(k, out)
-            .context("rendering the simulated ADC frame")?
-        {
-            return Ok(Some(SourceFrame {
-                skipped,
-                publish_at_ns: u64::MAX, // outage: nothing to publish
-                ..Default::default()
-            }));
-        }
-        let seq = self.published;
-        self.published += 1;
-        Ok(Some(SourceFrame {
-            seq,
-            t_capture_ns: due,
-            flags: FrameHeader::FLAG_SIMULATED,
-            publish_at_ns: due,
-            skipped,
-            ..Default::default()
-        }))
-    }
-}
-
-struct FileSource {
-    reader: BinReader,
-    path: PathBuf,
-    pace: Pace,
-    looping: bool,
-    period_ns: u64,
-    start_ns: u64,
-    seq: u64,
-    done: bool,
-}
-
-impl AdcSource for FileSource {
-    fn next_frame(&mut self, _node: &IpcNode, out: &mut [CI16]) -> Result<Option<SourceFrame>> {
-        if self.done {
-            return Ok(None);
-        }
-        let mut read = self
-            .reader
-            .read_frame(out)
-            .with_context(|| format!("reading {}", self.path.display()))?;
-        if matches!(read, FrameRead::End) && self.looping && self.seq > 0 {
-            self.reader
-                .seek_frame(0)
-                .with_context(|| format!("rewinding {}", self.path.display()))?;
-            read = self
-                .reader
-                .read_frame(out)
-                .with_context(|| format!("reading {}", self.path.display()))?;
-        }
-        let (flags, zero_filled) = match read {
-            FrameRead::End => {
-                self.done = true;
-                return Ok(None);
-            }
-            FrameRead::Truncated {
-                bytes_missing,
-                index,
-                ..
-            } => {
-                tracing::warn!(index, bytes_missing, file = %self.path.display(), "truncated last frame zero-filled");
-                (
-                    FrameHeader::FLAG_REPLAYED | FrameHeader::FLAG_INCOMPLETE,
-                    bytes_missing as u64,
-                )
-            }
-            _ => (FrameHeader::FLAG_REPLAYED, 0),
-        };
-        let seq = self.seq;
-        self.seq += 1;
-        let due = match self.pace {
-            Pace::Realtime => self.start_ns + seq * self.period_ns,
-            Pace::Fast => 0,
-        };
-        Ok(Some(SourceFrame {
-            seq,
-            t_capture_ns: due,
-            zero_filled_bytes: zero_filled,
-            flags,
-            publish_at_ns: due,
-            ..Default::default()
-        }))
-    }
-
-    fn finished(&self) -> bool {
-        self.done
-    }
-}
-
-struct UdpSource {
-    receiver: UdpReceiver,
-    reassembler: Reassembler,
-    last_lost: u64,
-}
-
-impl AdcSource for UdpSource {
-    fn next_frame(&mut self, node: &IpcNode, out: &mut [CI16]) -> Result<Option<SourceFrame>> {
-        loop {
-            if let Some(r) = self.reassembler.pop_frame(out) {
-                let info = r.context("decoding a reassembled DCA1000 frame")?;
-                let mut flags = 0;
-                if info.zero_filled_bytes > 0 {
-                    flags |= FrameHeader::FLAG_INCOMPLETE;
-                }
-                let missing = self.reassembler.stats().missing_frames;
-                let skipped = missing.saturating_sub(self.last_lost);
-                self.last_lost = missing;
-                return Ok(Some(SourceFrame {
-                    seq: info.index,
-                    t_capture_ns: info.t_complete_ns,
-                    t_wall_ns: wall_ns(),
-                    lost_packets: info.lost_packets,
-                    zero_filled_bytes: info.zero_filled_bytes,
-                    flags,
-                    publish_at_ns: 0,
-                    skipped,
-                }));
-            }
-            if node.shutdown_requested() {
-                return Ok(None);
-            }
-            match self.receiver.recv().context("receiving DCA1000 packets")? {
-                Some(packet) => {
-                    if let Err(e) = self.reassembler.push(packet, monotonic_ns()) {
-                        tracing::debug!(error = %e, "malformed UDP packet ignored");
-                    }
-                }
-                None => {
-                    // Receive timeout: give incomplete frames up after the stream paused.
-                    self.reassembler.flush(monotonic_ns());
-                    if self.reassembler.ready_frames() == 0 {
-                        return Ok(None);
-                    }
-                }
-            }
-        }
-    }
-}
-
 fn make_source(args: &Args, cfg: &RadarConfig) -> Result<Box<dyn AdcSource>> {
-    let period_ns = cfg.frame_period_ns().max(1);
     Ok(match args.source {
         SourceKind::Sim => {
-            let radar = LiveRadar::new(&args.scenario, cfg, args.seed)
+            let epoch_ns = args.sim_epoch_ns.unwrap_or_else(monotonic_ns);
+            let src = SimSource::new(&args.scenario, cfg, args.seed, epoch_ns)
                 .with_context(|| format!("loading scenario {:?}", args.scenario))?;
-            let now = monotonic_ns();
-            let epoch_ns = args.sim_epoch_ns.unwrap_or(now);
-            // Start at the first frame not yet in the past.
-            let first = now.saturating_sub(epoch_ns).div_ceil(period_ns);
-            Box::new(SimSource {
-                period_ns: radar.period_ns().max(1),
-                radar,
-                epoch_ns,
-                next_index: first,
-                published: 0,
-            })
+            Box::new(src.with_pacing(Pacing::Ahead))
         }
         SourceKind::File => {
             let Some(path) = args.adc.clone() else {
                 bail!("--source file needs --adc <capture.bin>");
             };
-            let reader = BinReader::open(&path, cfg.adc_frame_bytes)
+            let pacing = match args.pace {
+                Pace::Realtime => Pacing::Ahead,
+                Pace::Fast => Pacing::Fast,
+            };
+            let mut src = FileSource::open(&path, cfg, pacing, args.looping)
                 .with_context(|| format!("opening ADC capture {}", path.display()))?;
-            if reader.complete_frames() == 0 && reader.trailing_bytes() == 0 {
-                bail!("ADC capture {} holds no frame", path.display());
+            if let Some(epoch) = args.sim_epoch_ns {
+                src = src.with_start_ns(epoch);
             }
-            Box::new(FileSource {
-                reader,
-                path,
-                pace: args.pace,
-                looping: args.looping,
-                period_ns,
-                start_ns: args.sim_epoch_ns.unwrap_or_else(monotonic_ns),
-                seq: 0,
-                done: false,
-            })
+            Box::new(src)
         }
         SourceKind::Udp => {
-            let receiver = UdpReceiver::bind(
-                args.udp_bind,
-                args.udp_rcvbuf_bytes,
-                Duration::from_millis(50),
+            let src = UdpSource::bind(
+                cfg,
+                UdpSourceConfig {
+                    bind: args.udp_bind,
+                    rcvbuf_bytes: args.udp_rcvbuf_bytes,
+                    ..UdpSourceConfig::default()
+                },
             )
             .with_context(|| format!("binding UDP {}", args.udp_bind))?;
-            tracing::info!(addr = %receiver.local_addr(), rcvbuf = receiver.rcvbuf_bytes(), "listening for DCA1000 packets");
-            let reassembler = Reassembler::new(ReassemblerConfig {
-                frame_bytes: cfg.adc_frame_bytes,
-                ..ReassemblerConfig::default()
-            });
-            Box::new(UdpSource {
-                receiver,
-                reassembler,
-                last_lost: 0,
-            })
+            tracing::info!(addr = %src.local_addr(), "listening for DCA1000 packets");
+            Box::new(src)
         }
     })
 }
@@ -399,29 +189,24 @@ fn main() -> Result<()> {
             }
         };
         let t0 = monotonic_ns();
-        let frame = match source.next_frame(&ctx.node, loan.payload_mut()) {
+        let frame = match source.next_frame(loan.payload_mut()) {
             Ok(Some(f)) => f,
             Ok(None) if source.finished() => {
                 tracing::info!("end of input");
                 break;
             }
-            Ok(None) => continue,
+            Ok(None) => continue, // receive timeout or simulated outage: nothing to publish
             Err(e) => {
                 // A source error (bad capture, socket failure) ends the process with the reason;
                 // the supervisor decides about a restart.
-                return Err(e);
+                return Err(e).context("radar source");
             }
         };
         let tel = &mut ctx.telemetry;
-        tel.counters.dropped_late += frame.skipped;
-        if frame.publish_at_ns == u64::MAX {
-            // simulated outage: the loan goes back unsent; wait for the next frame slot
-            drop(loan);
-            continue;
-        }
+        tel.counters.dropped_overflow += frame.skipped_frames;
         tel.latency
             .record(h_produce, monotonic_ns().saturating_sub(t0));
-        if frame.publish_at_ns > 0 && sleep_until(&ctx.node, frame.publish_at_ns) {
+        if frame.due_ns > 0 && sleep_until(&ctx.node, frame.due_ns) {
             break;
         }
         let t_pub = monotonic_ns();
@@ -452,9 +237,9 @@ fn main() -> Result<()> {
         tel.counters.produced += 1;
         tel.counters.processed += 1;
         tel.latency.record(h_age, age);
-        if frame.publish_at_ns > 0 {
+        if frame.due_ns > 0 {
             tel.latency
-                .record(h_late, t_pub.saturating_sub(frame.publish_at_ns));
+                .record(h_late, t_pub.saturating_sub(frame.due_ns));
         }
         tracing::trace!(seq = frame.seq, "ADC frame published");
         if args.max_frames.is_some_and(|m| tel.counters.produced >= m) {
