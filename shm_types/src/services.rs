@@ -117,11 +117,14 @@ impl ServiceSizing {
         max_loaned_samples: 2,
         max_nodes: 8,
     };
-    /// Telemetry: every process publishes, the supervisor subscribes.
+    /// Telemetry: every process publishes (~2 Hz), the supervisor subscribes and drains at
+    /// 50 Hz. Each publisher preallocates `2 × (4 + 2) + 1 = 13` samples of
+    /// `TELEMETRY_MAX_BYTES` (3.3 MiB); a buffer of 32 made that 17 MiB per process, ~100 MiB of
+    /// /dev/shm for the six processes.
     pub const TELEMETRY: Self = Self {
         max_publishers: 16,
         max_subscribers: 2,
-        subscriber_max_buffer_size: 32,
+        subscriber_max_buffer_size: 4,
         subscriber_max_borrowed_samples: 2,
         history_size: 0,
         max_loaned_samples: 1,
@@ -131,7 +134,8 @@ impl ServiceSizing {
     /// Samples preallocated per publisher:
     /// `max_subscribers × (buffer + borrowed) + history + loaned`.
     pub const fn samples_per_publisher(&self) -> usize {
-        self.max_subscribers * (self.subscriber_max_buffer_size + self.subscriber_max_borrowed_samples)
+        self.max_subscribers
+            * (self.subscriber_max_buffer_size + self.subscriber_max_borrowed_samples)
             + self.history_size
             + self.max_loaned_samples
     }
@@ -162,11 +166,22 @@ mod tests {
             + ServiceSizing::ADC.samples_per_publisher() * adc;
         assert_eq!(ServiceSizing::RAD.samples_per_publisher(), 5);
         assert!(total < 200 * 1024 * 1024, "{total}");
+        // Plus one telemetry publisher per process (6) and the rest: under the 256 MiB budget.
+        let telemetry =
+            6 * ServiceSizing::TELEMETRY.samples_per_publisher() * crate::TELEMETRY_MAX_BYTES;
+        assert!(
+            total + telemetry < 200 * 1024 * 1024,
+            "{}",
+            total + telemetry
+        );
     }
 
     #[test]
     fn names() {
-        assert_eq!(service_names::full("t1", service_names::RAD), "rcmot/t1/rad");
+        assert_eq!(
+            service_names::full("t1", service_names::RAD),
+            "rcmot/t1/rad"
+        );
         assert_eq!(ServiceSizing::for_service("calibration").history_size, 1);
         let mut all = service_names::ALL.to_vec();
         all.sort();
