@@ -101,11 +101,19 @@ fn main() -> Result<()> {
     let mut out = Box::new([Tracks::EMPTY; 3]);
     let mut seq_r = SeqTracker::new();
     let mut seq_c = SeqTracker::new();
+    // A deadline that already passed and did not produce a step must not make the loop spin:
+    // it is waited for only once.
+    let mut spent_deadline: Option<u64> = None;
     while ctx.running() {
         let now = monotonic_ns();
         let mut timeout = ctx.wait_timeout();
         if let Some(deadline) = tracker.next_deadline_ns() {
-            timeout = timeout.min(Duration::from_nanos(deadline.saturating_sub(now)));
+            if deadline > now || spent_deadline != Some(deadline) {
+                timeout = timeout.min(Duration::from_nanos(deadline.saturating_sub(now)));
+            }
+            if deadline <= now {
+                spent_deadline = Some(deadline);
+            }
         }
         inbox.wait(timeout.max(Duration::from_micros(50)))?;
 
