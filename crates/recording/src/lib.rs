@@ -296,7 +296,9 @@ impl Rows<'_> {
         ObjectClass::from_name(s).ok_or_else(|| {
             self.err(
                 col,
-                format!("unknown class {s:?} (person, bicycle, car, motorcycle, bus, truck, unknown)"),
+                format!(
+                    "unknown class {s:?} (person, bicycle, car, motorcycle, bus, truck, unknown)"
+                ),
             )
         })
     }
@@ -480,9 +482,16 @@ mod tests {
     fn errors_name_file_line_and_column() {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("gt.csv");
-        std::fs::write(&p, format!("{GT_HEADER}\n0,0,1,car,1,2,3,4\n1,5,2,dog,1,2,3,4\n")).unwrap();
+        std::fs::write(
+            &p,
+            format!("{GT_HEADER}\n0,0,1,car,1,2,3,4\n1,5,2,dog,1,2,3,4\n"),
+        )
+        .unwrap();
         let e = read_gt_csv(&p).unwrap_err().to_string();
-        assert!(e.contains("gt.csv:3") && e.contains("class") && e.contains("dog"), "{e}");
+        assert!(
+            e.contains("gt.csv:3") && e.contains("class") && e.contains("dog"),
+            "{e}"
+        );
 
         std::fs::write(&p, format!("{GT_HEADER}\n0,0,1,car,NaN,2,3,4\n")).unwrap();
         let e = read_gt_csv(&p).unwrap_err().to_string();
@@ -493,9 +502,15 @@ mod tests {
         assert!(e.contains("expected 8 columns, found 4"), "{e}");
 
         std::fs::write(&p, "a,b\n").unwrap();
-        assert!(matches!(read_gt_csv(&p), Err(RecordingError::Header { .. })));
+        assert!(matches!(
+            read_gt_csv(&p),
+            Err(RecordingError::Header { .. })
+        ));
         std::fs::write(&p, "").unwrap();
-        assert!(matches!(read_gt_csv(&p), Err(RecordingError::Header { .. })));
+        assert!(matches!(
+            read_gt_csv(&p),
+            Err(RecordingError::Header { .. })
+        ));
         assert!(matches!(
             read_gt_csv(&d.path().join("none.csv")),
             Err(RecordingError::Io { .. })
