@@ -136,10 +136,113 @@ pub struct RadarSynth {
     wave_im: Vec<f32>,
     chirp_phasor: Vec<[f32; 2]>,
     array_phasor: Vec<[f32; 2]>,
-    acc_re: Vec<f32>,
-    acc_im: Vec<f32>,
+    tile_re: Vec<f32>,
+    tile_im: Vec<f32>,
     coef_re: Vec<f32>,
     coef_im: Vec<f32>,
+    noise_table: Vec<f32>,
+    kernel: Kernel,
+}
+
+/// Which multiply–accumulate kernel renders the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// Portable Rust, auto-vectorised for the build target.
+    Portable,
+    /// x86-64 AVX2 + FMA (selected at run time when the CPU has them).
+    Avx2Fma,
+}
+
+/// Samples per register tile.
+const TILE: usize = 16;
+
+/// One tile of one ADC row: `Σ_j coef[j] · wave[j][tile]` (complex, split re/im). `wr`/`wi`
+/// hold the tile of every scatterer contiguously (`j·TILE + l`), so they stay in L1 while all
+/// rows are accumulated; the sums stay in registers over the scatterers.
+#[inline(always)]
+fn tile_sum<const FMA: bool>(
+    cr: &[f32],
+    ci: &[f32],
+    wr: &[f32],
+    wi: &[f32],
+    sr: &mut [f32; TILE],
+    si: &mut [f32; TILE],
+) {
+    *sr = [0.0; TILE];
+    *si = [0.0; TILE];
+    for (((&a, &b), xr), xi) in cr
+        .iter()
+        .zip(ci)
+        .zip(wr.chunks_exact(TILE))
+        .zip(wi.chunks_exact(TILE))
+    {
+        for l in 0..TILE {
+            if FMA {
+                sr[l] = a.mul_add(xr[l], (-b).mul_add(xi[l], sr[l]));
+                si[l] = a.mul_add(xi[l], b.mul_add(xr[l], si[l]));
+            } else {
+                sr[l] += a * xr[l] - b * xi[l];
+                si[l] += a * xi[l] + b * xr[l];
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn tile_sum_avx2_fma(
+    cr: &[f32],
+    ci: &[f32],
+    wr: &[f32],
+    wi: &[f32],
+    sr: &mut [f32; TILE],
+    si: &mut [f32; TILE],
+) {
+    tile_sum::<true>(cr, ci, wr, wi, sr, si);
+}
+
+#[inline(always)]
+fn tile_dispatch(
+    kernel: Kernel,
+    cr: &[f32],
+    ci: &[f32],
+    wr: &[f32],
+    wi: &[f32],
+    sr: &mut [f32; TILE],
+    si: &mut [f32; TILE],
+) {
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2Fma => {
+            // SAFETY: `Kernel::Avx2Fma` is only selected after `is_x86_feature_detected!`
+            // confirmed AVX2 and FMA on this CPU (see `detect_kernel`).
+            unsafe { tile_sum_avx2_fma(cr, ci, wr, wi, sr, si) }
+        }
+        _ => tile_sum::<false>(cr, ci, wr, wi, sr, si),
+    }
+}
+
+/// Entries of the Gaussian noise table (16-bit indices).
+const NOISE_TABLE_LEN: usize = 1 << 16;
+
+/// `NOISE_TABLE_LEN` standard-normal samples × `std`, from a fixed seed (the per-frame
+/// randomness is in which entries are drawn).
+fn noise_table(std: f32) -> Vec<f32> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x006e_6f69_7365);
+    (0..NOISE_TABLE_LEN)
+        .map(|_| std * rng.sample::<f32, _>(StandardNormal))
+        .collect()
+}
+
+fn detect_kernel() -> Kernel {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            return Kernel::Avx2Fma;
+        }
+    }
+    Kernel::Portable
 }
 
 impl RadarSynth {
@@ -177,11 +280,23 @@ impl RadarSynth {
             wave_im: Vec::new(),
             chirp_phasor: Vec::new(),
             array_phasor: Vec::new(),
-            acc_re: vec![0.0; n],
-            acc_im: vec![0.0; n],
+            tile_re: Vec::new(),
+            tile_im: Vec::new(),
             coef_re: Vec::new(),
             coef_im: Vec::new(),
+            noise_table: noise_table(noise_std_counts as f32),
+            kernel: detect_kernel(),
         }
+    }
+
+    /// The multiply–accumulate kernel in use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Forces the portable kernel (for comparisons; results agree to f32 rounding).
+    pub fn use_portable_kernel(&mut self) {
+        self.kernel = Kernel::Portable;
     }
 
     /// `CI16` samples of one frame.
@@ -196,8 +311,11 @@ impl RadarSynth {
         self.wave_im.reserve(n * self.n_samples);
         self.chirp_phasor.reserve(n * self.n_chirps);
         self.array_phasor.reserve(n * ne);
-        self.coef_re.reserve(n);
-        self.coef_im.reserve(n);
+        let rows = self.n_chirps * self.n_rx;
+        self.coef_re.reserve(n * rows);
+        self.coef_im.reserve(n * rows);
+        self.tile_re.reserve(n * TILE);
+        self.tile_im.reserve(n * TILE);
     }
 
     /// Renders one frame: the scatterers' echoes plus thermal noise drawn from `rng`, quantised
@@ -264,9 +382,22 @@ impl RadarSynth {
                 self.chirp_phasor.push([(amp * re) as f32, (amp * im) as f32]);
             }
         }
-        self.coef_re.resize(used, 0.0);
-        self.coef_im.resize(used, 0.0);
-        let noise = self.noise_std;
+        // Coefficient of every (row, scatterer): chirp phasor × array phasor.
+        let rows = self.n_chirps * self.n_rx;
+        self.coef_re.clear();
+        self.coef_im.clear();
+        for c in 0..self.n_chirps {
+            let slot = c % self.n_slots;
+            for rx in 0..self.n_rx {
+                let e = slot * self.n_rx + rx;
+                for j in 0..used {
+                    let a = self.chirp_phasor[j * self.n_chirps + c];
+                    let b = self.array_phasor[j * ne + e];
+                    self.coef_re.push(a[0] * b[0] - a[1] * b[1]);
+                    self.coef_im.push(a[0] * b[1] + a[1] * b[0]);
+                }
+            }
+        }
         let lim = self.adc_max;
         let mut saturated = 0usize;
         let quant = |v: f32, sat: &mut usize| -> i16 {
@@ -281,44 +412,50 @@ impl RadarSynth {
                 q as i16
             }
         };
-        for (c, chirp_out) in out.chunks_exact_mut(self.n_rx * n).enumerate() {
-            let slot = c % self.n_slots;
-            for (rx, row) in chirp_out.chunks_exact_mut(n).enumerate() {
-                let e = slot * self.n_rx + rx;
-                for j in 0..used {
-                    let a = self.chirp_phasor[j * self.n_chirps + c];
-                    let b = self.array_phasor[j * ne + e];
-                    self.coef_re[j] = a[0] * b[0] - a[1] * b[1];
-                    self.coef_im[j] = a[0] * b[1] + a[1] * b[0];
+        let with_noise = self.noise_std > 0.0;
+        let table = &self.noise_table;
+        let mask = NOISE_TABLE_LEN - 1;
+        let mut sr = [0f32; TILE];
+        let mut si = [0f32; TILE];
+        let tiles = n.div_ceil(TILE);
+        for t in 0..tiles {
+            let base = t * TILE;
+            let width = TILE.min(n - base);
+            // Gather this tile of every scatterer's tone, zero-padded to TILE.
+            self.tile_re.clear();
+            self.tile_im.clear();
+            for j in 0..used {
+                let row = j * n + base;
+                self.tile_re.extend_from_slice(&self.wave_re[row..row + width]);
+                self.tile_im.extend_from_slice(&self.wave_im[row..row + width]);
+                for _ in width..TILE {
+                    self.tile_re.push(0.0);
+                    self.tile_im.push(0.0);
                 }
-                self.acc_re.fill(0.0);
-                self.acc_im.fill(0.0);
-                for j in 0..used {
-                    let (cr, ci) = (self.coef_re[j], self.coef_im[j]);
-                    let wr = &self.wave_re[j * n..(j + 1) * n];
-                    let wi = &self.wave_im[j * n..(j + 1) * n];
-                    for (((ar, ai), &xr), &xi) in self
-                        .acc_re
-                        .iter_mut()
-                        .zip(self.acc_im.iter_mut())
-                        .zip(wr)
-                        .zip(wi)
-                    {
-                        *ar += cr * xr - ci * xi;
-                        *ai += cr * xi + ci * xr;
-                    }
-                }
-                if noise > 0.0 {
-                    for ((o, &ar), &ai) in row.iter_mut().zip(&self.acc_re).zip(&self.acc_im) {
-                        let nr: f32 = rng.sample(StandardNormal);
-                        let ni: f32 = rng.sample(StandardNormal);
-                        o.re = quant(ar + noise * nr, &mut saturated);
-                        o.im = quant(ai + noise * ni, &mut saturated);
+            }
+            for row in 0..rows {
+                let cr = &self.coef_re[row * used..(row + 1) * used];
+                let ci = &self.coef_im[row * used..(row + 1) * used];
+                tile_dispatch(self.kernel, cr, ci, &self.tile_re, &self.tile_im, &mut sr, &mut si);
+                let dst = &mut out[row * n + base..row * n + base + width];
+                if with_noise {
+                    // Thermal noise: i.i.d. draws from a table of Gaussian samples, four
+                    // 16-bit indices per random u64 (two complex samples).
+                    let mut bits = 0u64;
+                    for (l, o) in dst.iter_mut().enumerate() {
+                        if l % 2 == 0 {
+                            bits = rng.next_u64();
+                        }
+                        let nr = table[(bits as usize) & mask];
+                        let ni = table[((bits >> 16) as usize) & mask];
+                        bits >>= 32;
+                        o.re = quant(sr[l] + nr, &mut saturated);
+                        o.im = quant(si[l] + ni, &mut saturated);
                     }
                 } else {
-                    for ((o, &ar), &ai) in row.iter_mut().zip(&self.acc_re).zip(&self.acc_im) {
-                        o.re = quant(ar, &mut saturated);
-                        o.im = quant(ai, &mut saturated);
+                    for (l, o) in dst.iter_mut().enumerate() {
+                        o.re = quant(sr[l], &mut saturated);
+                        o.im = quant(si[l], &mut saturated);
                     }
                 }
             }
@@ -327,5 +464,44 @@ impl RadarSynth {
             scatterers: used,
             saturated,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn kernels_agree_and_noise_has_the_configured_std() {
+        let cfg = RadarConfig::parse(crate::scenario::DEFAULT_RADAR_CFG, "default").unwrap();
+        let sc: Vec<Scatterer> = (0..23)
+            .map(|i| Scatterer::point(3.0 + i as f64 * 1.1, 0.03 * i as f64 - 0.3, 0.25 * i as f64 - 3.0, 1.0))
+            .collect();
+        let mut a = vec![CI16::default(); cfg.adc_frame_len()];
+        let mut b = a.clone();
+        let mut fast = RadarSynth::new(&cfg, 60.0, 0.0);
+        let mut portable = RadarSynth::new(&cfg, 60.0, 0.0);
+        portable.use_portable_kernel();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        fast.render(&sc, &mut rng, &mut a).unwrap();
+        portable.render(&sc, &mut rng, &mut b).unwrap();
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x.re - y.re).abs().max((x.im - y.im).abs()))
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "kernels differ by {worst} counts");
+        assert!(a.iter().any(|x| x.re.abs() > 50));
+
+        // Noise only: per-component std ≈ configured.
+        let mut noisy = RadarSynth::new(&cfg, 60.0, 20.0);
+        noisy.render(&[], &mut rng, &mut a).unwrap();
+        let n = a.len() as f64;
+        let var = a.iter().map(|x| (x.re as f64).powi(2) + (x.im as f64).powi(2)).sum::<f64>() / (2.0 * n);
+        assert!((var.sqrt() - 20.0).abs() < 0.5, "noise std {}", var.sqrt());
+        let mean = a.iter().map(|x| x.re as f64).sum::<f64>() / n;
+        assert!(mean.abs() < 0.3, "noise mean {mean}");
     }
 }
