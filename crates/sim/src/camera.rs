@@ -194,6 +194,13 @@ impl CameraSynth {
         Self::default()
     }
 
+    /// A generator with room for `objects` objects (no allocation per frame up to that).
+    pub fn with_capacity(objects: usize) -> Self {
+        Self {
+            visible: Vec::with_capacity(objects),
+        }
+    }
+
     /// Detections of one camera frame seen by `cam` of the objects `states`, with the errors of
     /// `det` drawn from `rng`; appended to `out` after clearing it.
     pub fn frame<R: Rng>(
@@ -222,7 +229,8 @@ impl CameraSynth {
                 clipped,
             });
         }
-        self.visible.sort_by(|a, b| a.depth.total_cmp(&b.depth));
+        self.visible
+            .sort_unstable_by(|a, b| a.depth.total_cmp(&b.depth).then(a.state.cmp(&b.state)));
         for k in 0..self.visible.len() {
             let v = self.visible[k];
             let b = v.clipped;

@@ -155,7 +155,7 @@ impl CameraGen {
         Self {
             states: Vec::with_capacity(scene.world.len()),
             detections: Vec::with_capacity(scene.world.len() + 8),
-            synth: CameraSynth::new(),
+            synth: CameraSynth::with_capacity(scene.world.len()),
             period_ns,
             offset_ns: (scenario.camera.time_offset_ms * 1e6).round() as i64,
             scene,
