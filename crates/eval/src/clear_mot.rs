@@ -1,8 +1,9 @@
 //! CLEAR MOT metrics (Bernardin & Stiefelhagen 2008) with Euclidean distance in metres.
 //!
 //! Per frame `t`, in this order:
-//! 1. Every correspondence (object o ↔ hypothesis h) of frame `t−1` is kept when both are present
-//!    in `t` and `dist(o, h) ≤ max_dist`.
+//! 1. Every object's last correspondence (o ↔ h, from the latest earlier frame in which o was
+//!    matched — normally `t−1`) is kept when h is present in `t` and `dist(o, h) ≤ max_dist`.
+//!    (py-motmetrics keeps the correspondence across frames in which o was missed; so do we.)
 //! 2. The remaining objects and hypotheses are matched by an optimal assignment (minimum total
 //!    distance, [`crate::lsap`]) over pairs with `dist ≤ max_dist`.
 //! 3. A match (o, h) is an identity switch when o's last matched hypothesis (in any earlier frame)
@@ -191,9 +192,8 @@ pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metri
     }
 
     let mut m = Metrics::default();
-    // Last matched hypothesis of every object (any earlier frame) and the matches of frame t−1.
+    // Last matched hypothesis of every object (any earlier frame).
     let mut last_match: HashMap<u64, u64> = HashMap::new();
-    let mut prev: HashMap<u64, u64> = HashMap::new();
     let mut lsap = Lsap::with_capacity(0, 0);
     let mut cost: Vec<f32> = Vec::new();
     let big = (cfg.max_dist_m * 1.0e3 + 1.0e3) as f32;
@@ -207,10 +207,11 @@ pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metri
         let mut gt_match = vec![UNASSIGNED; gts.len()];
         let mut hyp_taken = vec![false; hyps.len()];
 
-        // 1. Keep the previous frame's correspondences within the threshold.
+        // 1. Keep the last correspondences within the threshold.
         for (gi, g) in gts.iter().enumerate() {
-            if let Some(&hid) = prev.get(&g.id)
+            if let Some(&hid) = last_match.get(&g.id)
                 && let Some(hi) = hyps.iter().position(|h| h.id == hid)
+                && !hyp_taken[hi]
                 && dist(g, &hyps[hi]) <= cfg.max_dist_m
             {
                 gt_match[gi] = hi;
@@ -248,7 +249,6 @@ pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metri
             }
         }
         // 3./4. Count.
-        prev.clear();
         for (gi, g) in gts.iter().enumerate() {
             let c = m.per_class.entry(g.class).or_default();
             c.gt += 1;
@@ -270,7 +270,6 @@ pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metri
                 c.class_correct += correct as u64;
             }
             last_match.insert(g.id, h.id);
-            prev.insert(g.id, h.id);
         }
         for (hi, h) in hyps.iter().enumerate() {
             if !hyp_taken[hi] {

@@ -87,6 +87,17 @@ pub struct TrackConfig {
     pub output_max_misses: u32,
     /// No new track is started within this distance of an existing confirmed track, m.
     pub birth_min_separation_m: f32,
+    /// The same around confirmed vehicle tracks (car, bus, truck: one vehicle often gives
+    /// several radar detections), m.
+    pub birth_min_separation_vehicle_m: f32,
+    /// Fusion: a track whose camera-matched share of updates (among those where a usable,
+    /// calibrated camera could have seen it) is below `fusion_min_camera_ratio` is not output
+    /// once the camera had this many chances — static radar clutter is not an object. Tracks
+    /// born while the camera is down or uncalibrated are output until then. 0 = output
+    /// radar-only fusion tracks always (the paper's behaviour).
+    pub fusion_hide_radar_only_after: u32,
+    /// See `fusion_hide_radar_only_after`.
+    pub fusion_min_camera_ratio: f32,
     /// Capacity of each tracker (internal, tentative included; output holds up to 64).
     pub max_tracks: u32,
     /// Process noise: white acceleration σ, m/s².
@@ -126,6 +137,9 @@ impl Default for TrackConfig {
             early_delete_hit_ratio: 0.5,
             output_max_misses: 5,
             birth_min_separation_m: 1.0,
+            birth_min_separation_vehicle_m: 2.5,
+            fusion_hide_radar_only_after: 15,
+            fusion_min_camera_ratio: 0.3,
             max_tracks: 128,
             accel_std_mps2: 2.0,
             init_velocity_std_mps: 4.0,
@@ -173,11 +187,18 @@ impl TrackConfig {
         if !(0.0..=1.0).contains(&self.early_delete_hit_ratio) {
             return bad("early_delete_hit_ratio", "must be in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.fusion_min_camera_ratio) {
+            return bad("fusion_min_camera_ratio", "must be in [0, 1]");
+        }
         if !(0.0..=1.0).contains(&self.cfd_threshold) {
             return bad("cfd_threshold", "must be in [0, 1]");
         }
         for (field, v) in [
             ("birth_min_separation_m", self.birth_min_separation_m),
+            (
+                "birth_min_separation_vehicle_m",
+                self.birth_min_separation_vehicle_m,
+            ),
             ("accel_std_mps2", self.accel_std_mps2),
             ("init_velocity_std_mps", self.init_velocity_std_mps),
             ("pair_tolerance_ms", self.pair_tolerance_ms),

@@ -130,7 +130,9 @@ impl TrackNode {
     /// `BuiltinCfd` for fusion stage 1 (replace it with [`TrackNode::set_cfd`]).
     pub fn new(cfg: TrackConfig) -> Result<Self, TrackConfigError> {
         cfg.validate()?;
-        let trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg));
+        let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg));
+        trackers[TrackerKind::Fusion as usize]
+            .set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
         let radar_slot = RadarSlot {
             dets: RadarDetections::EMPTY,
             arrival_ns: 0,
@@ -405,6 +407,8 @@ impl TrackNode {
         }
 
         // Fusion.
+        self.trackers[TrackerKind::Fusion as usize]
+            .set_camera_usable(camera.is_some() && calib.is_some());
         let cam_dets = camera.map_or(&[][..], |c| c.dets.as_slice());
         let view = FrameView {
             t_radar_ns: t_r,
@@ -466,6 +470,7 @@ impl TrackNode {
             self.trackers[TrackerKind::Camera as usize].update(t_c, &self.meas, &cfg);
         }
         // Fusion without radar: unmatched camera detections at their calibrated positions.
+        self.trackers[TrackerKind::Fusion as usize].set_camera_usable(calib.is_some());
         self.trackers[TrackerKind::Fusion as usize].update(t_c, &self.meas, &cfg);
         let mut flags = Tracks::FLAG_RADAR_MISSING;
         if calib.is_none() {

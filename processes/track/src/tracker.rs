@@ -90,6 +90,10 @@ struct Slot {
     votes: [u32; 7],
     class: ObjectClass,
     sources: u8,
+    /// Updates with a camera-sourced measurement.
+    camera_hits: u32,
+    /// Updates in which a usable camera saw nothing of this track.
+    camera_chances: u32,
 }
 
 impl Slot {
@@ -123,6 +127,8 @@ pub struct Tracker {
     cost: Vec<f32>,
     meas_taken: Vec<bool>,
     births_dropped: u64,
+    camera_usable: bool,
+    hide_radar_only_after: u32,
 }
 
 impl Tracker {
@@ -139,6 +145,8 @@ impl Tracker {
             cost: vec![0.0; capacity * MAX_MEASUREMENTS],
             meas_taken: vec![false; MAX_MEASUREMENTS],
             births_dropped: 0,
+            camera_usable: false,
+            hide_radar_only_after: 0,
         }
     }
 
@@ -160,6 +168,18 @@ impl Tracker {
     /// True when no track is held.
     pub fn is_empty(&self) -> bool {
         self.slots.is_empty()
+    }
+
+    /// Whether the camera could see the tracks in the next update (counts towards
+    /// [`Tracker::set_hide_radar_only_after`]).
+    pub fn set_camera_usable(&mut self, usable: bool) {
+        self.camera_usable = usable;
+    }
+
+    /// Hide tracks mostly unseen by the camera once a usable camera missed them `n` times
+    /// (0 = never; ratio `TrackConfig::fusion_min_camera_ratio`).
+    pub fn set_hide_radar_only_after(&mut self, n: u32) {
+        self.hide_radar_only_after = n;
     }
 
     /// New tracks not started because the tracker was full.
@@ -229,7 +249,13 @@ impl Tracker {
 
         // Misses, confirmation, deletion.
         let next_id = &mut self.next_id;
+        let camera_usable = self.camera_usable;
         self.slots.retain_mut(|s| {
+            if s.sources & Track::SRC_CAMERA != 0 {
+                s.camera_hits = s.camera_hits.saturating_add(1);
+            } else if camera_usable {
+                s.camera_chances = s.camera_chances.saturating_add(1);
+            }
             s.age = s.age.saturating_add(1);
             if s.history & 1 == 0 {
                 s.misses = s.misses.saturating_add(1);
@@ -261,13 +287,21 @@ impl Tracker {
 
         // Births from unmatched measurements.
         let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
+        let sep2_vehicle = (cfg.birth_min_separation_vehicle_m as f64)
+            .max(cfg.birth_min_separation_m as f64)
+            .powi(2);
         for (j, m) in meas.iter().enumerate() {
             if self.meas_taken[j] || !(m.x.is_finite() && m.y.is_finite()) {
                 continue;
             }
             let crowded = self.slots.iter().any(|s| {
                 let p = s.kf.position();
-                s.confirmed && (p.x - m.x).powi(2) + (p.y - m.y).powi(2) < sep2
+                let lim = if is_vehicle(s.class) {
+                    sep2_vehicle
+                } else {
+                    sep2
+                };
+                s.confirmed && (p.x - m.x).powi(2) + (p.y - m.y).powi(2) < lim
             });
             if crowded {
                 continue;
@@ -287,6 +321,8 @@ impl Tracker {
                 votes: [0; 7],
                 class: ObjectClass::Unknown,
                 sources: m.sources,
+                camera_hits: u32::from(m.sources & Track::SRC_CAMERA != 0),
+                camera_chances: 0,
             };
             s.vote(m.class);
             if cfg.confirm_hits <= 1 {
@@ -307,6 +343,13 @@ impl Tracker {
         out.t_update_ns = self.t_ns.unwrap_or(0);
         for s in &self.slots {
             if !s.confirmed || s.misses > cfg.output_max_misses {
+                continue;
+            }
+            if self.hide_radar_only_after > 0
+                && s.camera_chances >= self.hide_radar_only_after
+                && (s.camera_hits as f32)
+                    < cfg.fusion_min_camera_ratio * (s.camera_hits + s.camera_chances) as f32
+            {
                 continue;
             }
             let (p, v) = (s.kf.position(), s.kf.velocity());
@@ -333,6 +376,10 @@ impl Tracker {
         let n = (out.count as usize).min(out.tracks.len());
         out.tracks[..n].sort_unstable_by_key(|t| t.id);
     }
+}
+
+fn is_vehicle(c: ObjectClass) -> bool {
+    matches!(c, ObjectClass::Car | ObjectClass::Bus | ObjectClass::Truck)
 }
 
 #[cfg(test)]
@@ -449,6 +496,32 @@ mod tests {
         let mut out = Tracks::EMPTY;
         t.write(&mut out, &cfg);
         assert_eq!(out.as_slice()[0].class, ObjectClass::Car as u8);
+    }
+
+    #[test]
+    fn radar_only_tracks_are_hidden_once_the_camera_could_have_seen_them() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+        t.set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
+        let mut out = Tracks::EMPTY;
+        // Camera down: a radar-only track is output.
+        for i in 0..10u64 {
+            t.update(i * DT, &[radar(0.0, 10.0)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        assert_eq!(out.count, 1);
+        // Camera up but it never sees the object (clutter): hidden after 15 chances.
+        t.set_camera_usable(true);
+        let cam =
+            |x: f64| Measurement::isotropic(x, 12.0, 0.3, ObjectClass::Person, Track::SRC_CAMERA);
+        for i in 10..40u64 {
+            t.update(i * DT, &[radar(0.0, 10.0), cam(5.0)], &cfg);
+            t.write(&mut out, &cfg);
+            let clutter_visible = out.as_slice().iter().any(|tr| tr.x_m.abs() < 1.0);
+            assert_eq!(clutter_visible, i - 10 + 1 < 15, "frame {i}");
+        }
+        // The camera-seen person is output.
+        assert!(out.as_slice().iter().any(|tr| (tr.x_m - 5.0).abs() < 0.5));
     }
 
     #[test]
