@@ -577,54 +577,6 @@ fn stage1(
     }
 }
 
-/// Radix-2 butterfly in place: `u, v = u + v, (u − v)` or, with `mul_mj`, `(u − v)·(−j)`.
-#[inline(always)]
-fn butterfly(ur: &mut [f32], ui: &mut [f32], vr: &mut [f32], vi: &mut [f32], mul_mj: bool) {
-    let n = ur.len();
-    let (ui, vr, vi) = (&mut ui[..n], &mut vr[..n], &mut vi[..n]);
-    if mul_mj {
-        for d in 0..n {
-            let (a, b, c, e) = (ur[d], ui[d], vr[d], vi[d]);
-            ur[d] = a + c;
-            ui[d] = b + e;
-            vr[d] = b - e;
-            vi[d] = c - a;
-        }
-    } else {
-        for d in 0..n {
-            let (a, b, c, e) = (ur[d], ui[d], vr[d], vi[d]);
-            ur[d] = a + c;
-            ui[d] = b + e;
-            vr[d] = a - c;
-            vi[d] = b - e;
-        }
-    }
-}
-
-/// Last butterfly straight into two output rows: `sum = s0 + s1`, `diff = s0 − s1`.
-#[inline(always)]
-fn stage3(
-    (r0, i0): (&[f32], &[f32]),
-    (r1, i1): (&[f32], &[f32]),
-    sum: &mut [MaybeUninit<C32>],
-    diff: &mut [MaybeUninit<C32>],
-) {
-    let n = sum.len();
-    let (r0, i0, r1, i1, diff) = (&r0[..n], &i0[..n], &r1[..n], &i1[..n], &mut diff[..n]);
-    for d in 0..n {
-        sum[d].write(C32 {
-            re: r0[d] + r1[d],
-            im: i0[d] + i1[d],
-        });
-    }
-    for d in 0..n {
-        diff[d].write(C32 {
-            re: r0[d] - r1[d],
-            im: i0[d] - i1[d],
-        });
-    }
-}
-
 /// Splits an `[8][lp]` buffer into its rows.
 #[inline(always)]
 fn rows8(b: &mut [f32], lp: usize) -> [&mut [f32]; 8] {
@@ -684,48 +636,66 @@ fn azimuth_fast_impl(
                     W8[j],
                 );
             }
-            for b in [0, 4] {
-                for j in 0..2 {
-                    let (u_r, v_r) = sr[b + j..].split_at_mut(2);
-                    let (u_i, v_i) = si[b + j..].split_at_mut(2);
-                    butterfly(
-                        &mut *u_r[0],
-                        &mut *u_i[0],
-                        &mut *v_r[0],
-                        &mut *v_i[0],
-                        j == 1,
-                    );
-                }
-            }
-            // Half gi (0 = even, 1 = odd DFT indices): X[gi] = s0 + s1, X[gi+4] = s0 − s1,
-            // X[gi+2] = s2 + s3, X[gi+6] = s2 − s3 (s = the half's four rows).
+            // Each half (gi = 0: A rows → even DFT indices, gi = 1: B rows → odd) is a 4-point
+            // DFT straight into its 4 output rows: X[2r + gi] = DFT4(s)[r].
             for gi in 0..2 {
                 let b = 4 * gi;
-                for (p, f_sum, f_diff) in [(0usize, 0usize, 4usize), (2, 2, 6)] {
-                    let row_sum = rows[m1 + q * (f_sum + gi)] as usize;
-                    let row_diff = rows[m1 + q * (f_diff + gi)] as usize;
-                    // Two distinct rows (f_sum ≠ f_diff): split the cube between them.
-                    let (lo, hi, swap) = if row_sum < row_diff {
-                        (row_sum, row_diff, false)
-                    } else {
-                        (row_diff, row_sum, true)
-                    };
-                    let (first, second) = cube.split_at_mut(hi * l);
-                    let (Some(rl), Some(rh)) =
-                        (first.get_mut(lo * l..(lo + 1) * l), second.get_mut(..l))
-                    else {
-                        continue; // unreachable: rows < A
-                    };
-                    let (sum, diff) = if swap { (rh, rl) } else { (rl, rh) };
-                    stage3(
-                        (&*sr[b + p], &*si[b + p]),
-                        (&*sr[b + p + 1], &*si[b + p + 1]),
-                        sum,
-                        diff,
-                    );
+                let r: [usize; 4] = std::array::from_fn(|j| rows[m1 + q * (2 * j + gi)] as usize);
+                if r.iter().any(|&x| x >= a) {
+                    continue; // unreachable: rows < A
                 }
+                let base = cube.as_mut_ptr();
+                // SAFETY: the four rows are distinct (rows is a permutation of 0..A and the four
+                // DFT indices differ) and each lies inside `cube` (row < A, cube holds A·L), so
+                // these are four disjoint, in-bounds, exclusively borrowed sub-slices of `cube`.
+                let [o0, o1, o2, o3] =
+                    r.map(|row| unsafe { std::slice::from_raw_parts_mut(base.add(row * l), l) });
+                dft4_out(
+                    [
+                        (&*sr[b], &*si[b]),
+                        (&*sr[b + 1], &*si[b + 1]),
+                        (&*sr[b + 2], &*si[b + 2]),
+                        (&*sr[b + 3], &*si[b + 3]),
+                    ],
+                    [o0, o1, o2, o3],
+                );
             }
         }
+    }
+}
+
+/// Forward 4-point DFT of four rows into four output rows (interleaved complex).
+#[inline(always)]
+fn dft4_out(s: [(&[f32], &[f32]); 4], o: [&mut [MaybeUninit<C32>]; 4]) {
+    let [o0, o1, o2, o3] = o;
+    let n = o0.len();
+    let (o1, o2, o3) = (&mut o1[..n], &mut o2[..n], &mut o3[..n]);
+    let (r0, i0) = (&s[0].0[..n], &s[0].1[..n]);
+    let (r1, i1) = (&s[1].0[..n], &s[1].1[..n]);
+    let (r2, i2) = (&s[2].0[..n], &s[2].1[..n]);
+    let (r3, i3) = (&s[3].0[..n], &s[3].1[..n]);
+    for d in 0..n {
+        let (t0r, t0i) = (r0[d] + r2[d], i0[d] + i2[d]);
+        let (t1r, t1i) = (r0[d] - r2[d], i0[d] - i2[d]);
+        let (t2r, t2i) = (r1[d] + r3[d], i1[d] + i3[d]);
+        // (s1 − s3)·(−j)
+        let (t3r, t3i) = (i1[d] - i3[d], r3[d] - r1[d]);
+        o0[d].write(C32 {
+            re: t0r + t2r,
+            im: t0i + t2i,
+        });
+        o1[d].write(C32 {
+            re: t1r + t3r,
+            im: t1i + t3i,
+        });
+        o2[d].write(C32 {
+            re: t0r - t2r,
+            im: t0i - t2i,
+        });
+        o3[d].write(C32 {
+            re: t1r - t3r,
+            im: t1i - t3i,
+        });
     }
 }
 
