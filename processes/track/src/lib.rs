@@ -36,6 +36,8 @@ pub mod config;
 pub mod fusion;
 pub mod kalman;
 pub mod node;
+#[cfg(feature = "offline")]
+pub mod offline;
 pub mod synthetic;
 pub mod tracker;
 

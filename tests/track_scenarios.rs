@@ -1,0 +1,144 @@
+//! Tracking on simulated presets through the whole offline chain (`rcmot_track::offline::replay`:
+//! ADC → FFT → CFAR → online calibration → TrackNode), scored with `rcmot_eval` against gt.csv.
+//!
+//! These simulate and replay several hundred radar frames each: they are `#[ignore]`d in the
+//! default (debug) run and meant for `cargo test --release -p rcmot-workspace --test
+//! track_scenarios -- --ignored` (CI's slow job). Same checks as issue 6.
+
+use rcmot_eval::{EvalConfig, Object, evaluate};
+use rcmot_recording::{GtRow, read_gt_csv};
+use rcmot_sim::{RecordOptions, Scenario, write_recording};
+use rcmot_track::TrackConfig;
+use rcmot_track::offline::{ReplayOutput, replay};
+use std::collections::HashMap;
+use std::path::Path;
+
+fn simulate(preset: &str, seconds: f64, seed: u64, dir: &Path) {
+    let s = Scenario::load(preset).unwrap();
+    let opts = RecordOptions {
+        seconds: Some(seconds),
+        seed: Some(seed),
+    };
+    write_recording(&s, dir, &opts, &mut |_, _| {}).unwrap();
+}
+
+fn objects(rows: &[GtRow]) -> Vec<Object> {
+    rows.iter()
+        .map(|r| Object {
+            frame: r.frame,
+            id: r.id,
+            class: r.class,
+            x: r.x as f64,
+            y: r.y as f64,
+        })
+        .collect()
+}
+
+fn run(dir: &Path, initial: Option<shm_types::Calibration>) -> ReplayOutput {
+    replay(
+        dir,
+        TrackConfig::default(),
+        Default::default(),
+        true,
+        initial,
+        &mut |_, _| {},
+    )
+    .unwrap()
+}
+
+#[test]
+#[ignore = "slow: whole chain; run with --release -- --ignored"]
+fn replay_is_deterministic() {
+    let d = tempfile::tempdir().unwrap();
+    simulate("controlled-2", 4.0, 3, d.path());
+    let a = run(d.path(), None);
+    let b = run(d.path(), None);
+    assert!(!a.tracks[0].is_empty());
+    assert_eq!(a.tracks, b.tracks);
+    assert_eq!(a.detections_csv, b.detections_csv);
+    assert_eq!(a.calibration, b.calibration);
+}
+
+#[test]
+#[ignore = "slow: whole chain; run with --release -- --ignored"]
+fn fusion_misses_less_than_radar_on_controlled_1() {
+    let d = tempfile::tempdir().unwrap();
+    simulate("controlled-1", 24.0, 1, d.path());
+    let r = run(d.path(), None);
+    assert!(r.calibration.is_some(), "the online calibration converged");
+    let gt = objects(&read_gt_csv(&d.path().join("gt.csv")).unwrap());
+    let eval = |k: usize| {
+        evaluate(&gt, &objects(&r.tracks[k]), &EvalConfig::default())
+            .unwrap()
+            .total
+    };
+    let (radar, fusion) = (eval(0), eval(2));
+    assert!(
+        fusion.fnr() < radar.fnr(),
+        "fusion FNR {} vs radar FNR {}",
+        fusion.fnr(),
+        radar.fnr()
+    );
+}
+
+/// For every GT object present just before and just after the outage, the fusion track matched
+/// to it (nearest within 2 m) before and after is the same track.
+fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
+    let d = tempfile::tempdir().unwrap();
+    simulate(preset, end_s + 3.0, 1, d.path());
+    // Warm start, as the calibrate process does from its persisted calibration.json: first
+    // session estimates it, second session starts with it.
+    let first = run(d.path(), None);
+    let calib = first
+        .calibration
+        .expect("a calibration from the first session");
+    let r = run(d.path(), Some(calib));
+    let gt = read_gt_csv(&d.path().join("gt.csv")).unwrap();
+    let period_s = 1.0 / 30.0;
+    let frame_at = |t: f64| (t / period_s).round() as u64;
+    let matched = |frame: u64| -> HashMap<u64, u64> {
+        let mut m = HashMap::new();
+        for g in gt.iter().filter(|g| g.frame == frame) {
+            let best = r.tracks[2]
+                .iter()
+                .filter(|t| t.frame == frame)
+                .map(|t| (t.id, (t.x - g.x).hypot(t.y - g.y)))
+                .filter(|(_, d)| *d < 2.0)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((id, _)) = best {
+                m.insert(g.id, id);
+            }
+        }
+        m
+    };
+    let before = matched(frame_at(start_s - 0.5));
+    let during = matched(frame_at(0.5 * (start_s + end_s)));
+    let after = matched(frame_at(end_s + 1.5));
+    let mut checked = 0;
+    for (obj, id) in &before {
+        if let Some(id_after) = after.get(obj) {
+            assert_eq!(
+                id, id_after,
+                "{preset}: object {obj} changed track id across the outage"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 1, "{preset}: no object tracked before and after");
+    assert!(
+        !during.is_empty(),
+        "{preset}: fusion keeps tracking during the outage"
+    );
+}
+
+#[test]
+#[ignore = "slow: whole chain; run with --release -- --ignored"]
+fn fusion_keeps_ids_through_a_camera_outage() {
+    keeps_ids_through_outage("camera-failure", 10.0, 20.0);
+}
+
+#[test]
+#[ignore = "slow: whole chain; run with --release -- --ignored"]
+fn fusion_keeps_ids_through_a_radar_outage() {
+    keeps_ids_through_outage("radar-failure", 10.0, 20.0);
+}
