@@ -368,6 +368,32 @@ mod tests {
     }
 
     #[test]
+    fn a_correspondence_survives_a_missed_frame_but_is_never_shared() {
+        // GT 1 matched track 5 in frame 0, missed in frame 1 (track 5 elsewhere, taken by GT 2),
+        // frame 2: both GT 1 and GT 2 last matched track 5; only the first (by id) keeps it,
+        // the other is assigned anew.
+        let gt = [
+            o(0, 1, Car, 0.0, 0.0),
+            o(1, 2, Car, 10.0, 0.0),
+            o(2, 1, Car, 5.0, 0.0),
+            o(2, 2, Car, 5.5, 0.0),
+        ];
+        let hyp = [
+            o(0, 5, Car, 0.0, 0.0),
+            o(1, 5, Car, 10.0, 0.0),
+            o(2, 5, Car, 5.2, 0.0),
+            o(2, 6, Car, 5.6, 0.0),
+        ];
+        let m = evaluate(&gt, &hyp, &EvalConfig::default()).unwrap();
+        // Frame 1: GT 2 takes track 5 (new, no switch); GT 1 absent. Frame 2: GT 1 keeps track 5
+        // (its last), GT 2 gets track 6: a switch for GT 2.
+        assert_eq!(
+            (m.total.matches, m.total.fp, m.total.fn_, m.total.idsw),
+            (4, 0, 0, 1)
+        );
+    }
+
+    #[test]
     fn optimal_not_greedy_assignment() {
         // Greedy nearest-first would pair GT a with h1 (0.9) and leave GT b unmatched (h2 is
         // 2.1 from b); the optimum pairs a–h2 (1.0) and b–h1 (1.1).
