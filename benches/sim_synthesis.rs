@@ -110,16 +110,26 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
-    // Frames/s from a plain timed loop as well (what the live source needs: ≥ 30).
-    let n = 60u64;
-    let t0 = std::time::Instant::now();
-    for i in 0..n {
-        black_box(radar.frame(10_000 + i, &mut adc));
-    }
-    let s = t0.elapsed().as_secs_f64();
+    // Per-frame times of a plain loop over 300 consecutive frames (what the live source does):
+    // median and tails, and the frame rate they allow (≥ 30 needed for live use).
+    let mut times_ms: Vec<f64> = (0..300u64)
+        .map(|i| {
+            let t0 = std::time::Instant::now();
+            black_box(radar.frame(10_000 + i, &mut adc));
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times_ms.sort_by(f64::total_cmp);
+    let q = |p: f64| times_ms[((times_ms.len() - 1) as f64 * p).round() as usize];
     println!(
-        "sim_synthesis: {n} ADC frames in {s:.3} s = {:.1} frames/s (≥ 30 needed for live use)",
-        n as f64 / s
+        "sim_synthesis: ADC frame (default profile, 10 objects) median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms \
+         -> {:.0} frames/s at the median, {:.0} at p99 (>= 30 needed for live use)",
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        q(1.0),
+        1e3 / q(0.5),
+        1e3 / q(0.99)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
