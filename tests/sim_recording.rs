@@ -273,3 +273,31 @@ fn every_preset_records_ten_seconds() {
         assert_eq!(sum.saturated_values, 0, "{name}: ADC clipped");
     }
 }
+
+#[test]
+fn live_generators_loop_past_the_scenario_end() {
+    let cfg = RadarConfig::parse(DEFAULT_RADAR_CFG, "default").unwrap();
+    let mut radar = LiveRadar::new("controlled-1", &cfg, 1).unwrap();
+    assert_eq!(radar.num_frames(), 900);
+    let mut a = vec![CI16::default(); cfg.adc_frame_len()];
+    let mut b = a.clone();
+    assert!(radar.frame(3, &mut a));
+    assert!(
+        radar.frame(900 + 3, &mut b),
+        "past the end the scenario loops"
+    );
+    assert!(b.iter().any(|c| c.re != 0));
+    assert!(a != b, "noise keeps drawing fresh values after the loop");
+    let mut cam = LiveCamera::new("controlled-1", 1).unwrap();
+    let mut d = Box::new(CameraDetections::EMPTY);
+    let n = cam.num_frames();
+    let mut boxes = 0;
+    for j in n..n + 30 {
+        assert!(cam.frame(j, &mut d));
+        boxes += d.as_slice().len();
+    }
+    assert!(
+        boxes > 30,
+        "objects are still seen after the loop ({boxes} boxes)"
+    );
+}
