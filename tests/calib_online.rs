@@ -5,18 +5,35 @@
 mod calib_support;
 
 use calib_support::{SETUPS, median, run_scored, score, simulate};
+use shm_types::Calibration;
+
+/// Debug aid: with `RCMOT_CALIB_KEEP=<dir>` the recording is kept as `<dir>/<name>` for
+/// `rcmot calibrate --recording`.
+fn keep(dir: &std::path::Path, name: &str) {
+    if let Ok(keep) = std::env::var("RCMOT_CALIB_KEEP") {
+        let to = std::path::Path::new(&keep).join(name);
+        let _ = std::fs::create_dir_all(&to);
+        for f in ["radar.cfg", "adc.bin", "camera.csv", "gt.csv", "scenario.toml", "meta.json"] {
+            let _ = std::fs::copy(dir.join(f), to.join(f));
+        }
+    }
+}
+
+/// Median of the online CamToRad errors with `t0_s ≤ t < t1_s`.
+fn window_median(series: &[(u64, f32)], t0_s: f64, t1_s: f64) -> f32 {
+    let mut v: Vec<f32> = series
+        .iter()
+        .filter(|(t, _)| (*t as f64 * 1e-9) >= t0_s && (*t as f64 * 1e-9) < t1_s)
+        .map(|x| x.1)
+        .collect();
+    median(&mut v)
+}
 
 #[test]
 fn controlled_1_converges_without_truth() {
     let dir = tempfile::tempdir().unwrap();
     simulate("controlled-1", dir.path(), None);
-    if let Ok(keep) = std::env::var("RCMOT_CALIB_KEEP") {
-        // Debug aid: keep the recording for `rcmot calibrate --recording`.
-        let _ = std::fs::create_dir_all(&keep);
-        for f in ["radar.cfg", "adc.bin", "camera.csv", "gt.csv", "scenario.toml", "meta.json"] {
-            let _ = std::fs::copy(dir.path().join(f), std::path::Path::new(&keep).join(f));
-        }
-    }
+    keep(dir.path(), "controlled-1");
     let run = run_scored(dir.path());
     eprintln!(
         "controlled-1: {} radar frames, {} detections, {} camera frames, {} scored camera detections",
@@ -48,4 +65,53 @@ fn controlled_1_converges_without_truth() {
     }
     assert!(run.summary.final_calibrations[0].is_some(), "no calibration estimated");
     assert!(cart_updown <= 0.5, "median CamToRad {cart_updown} m > 0.5 m");
+}
+
+#[test]
+fn decalibration_is_detected_and_reconverges() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate("decalibration", dir.path(), None);
+    keep(dir.path(), "decalibration");
+    let run = run_scored(dir.path());
+    let events = run.truth.decal_times_s();
+    assert!(!events.is_empty(), "the preset has decalibration events");
+    let t_e = events[0];
+    let t_next = events.get(1).copied().unwrap_or(f64::INFINITY);
+    let i = 0; // cartesian + Up/Down (the default)
+    let online = &run.online[i];
+    let before = window_median(online, t_e - 4.0, t_e);
+    let just_after = window_median(online, t_e, t_e + 1.5);
+    // Per-second medians after the event: when is the error back near the pre-event level?
+    let mut recovered_at = None;
+    let mut t = t_e.floor();
+    let end = t_next.min(run.summary.camera_frames as f64 / 30.0);
+    while t + 1.0 <= end {
+        let m = window_median(online, t, t + 1.0);
+        eprintln!("  t = {t:>4.0} s: CamToRad median {m:.3} m");
+        if recovered_at.is_none() && t > t_e && m <= (1.5 * before).max(before + 0.3) {
+            recovered_at = Some(t + 1.0 - t_e);
+        }
+        t += 1.0;
+    }
+    let reest: Vec<_> = run.estimates[i]
+        .iter()
+        .filter(|(_, f)| f & Calibration::FLAG_REESTIMATED != 0)
+        .map(|(t, _)| *t as f64 * 1e-9)
+        .collect();
+    eprintln!(
+        "decalibration at {t_e} s: error {before:.3} m before, {just_after:.3} m just after; \
+         decalibrations detected {}; first re-estimate at {:?} s; back within 1.5x (or +0.3 m) of \
+         the pre-event error {recovered_at:?} s after the event",
+        run.summary.stats[i].decalibrations,
+        reest.first()
+    );
+    assert!(before.is_finite() && before < 1.0, "pre-event error {before} m");
+    assert!(just_after > before * 1.5, "the error did not rise: {before} → {just_after}");
+    assert!(run.summary.stats[i].decalibrations >= 1, "decalibration not detected");
+    assert!(reest.first().is_some_and(|t| *t > t_e), "no re-estimate after the event");
+    let end_err = window_median(online, (end - 3.0).max(t_e), end);
+    assert!(
+        end_err <= (1.5 * before).max(before + 0.3),
+        "not re-converged before the next event: {end_err} m vs {before} m"
+    );
 }

@@ -31,6 +31,8 @@ pub mod cfd;
 pub mod homography;
 #[cfg(feature = "offline")]
 pub mod offline;
+#[cfg(feature = "onnx")]
+pub mod onnx_cfd;
 pub mod online;
 pub mod persist;
 pub mod sampling;

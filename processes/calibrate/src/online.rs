@@ -61,6 +61,9 @@ pub struct CalibConfig {
     /// Decalibration: median RadToCam error (px) of the most recent fresh pairs above which the
     /// calibration is suspect.
     pub decal_error_px: f32,
+    /// Decalibration: the threshold is at least this multiple of the current calibration's own
+    /// median reprojection error (so a coarse model, e.g. polar without split, is not flagged).
+    pub decal_error_factor: f32,
     /// Decalibration: number of most recent fresh pairs in that median.
     pub decal_pairs: usize,
     /// Decalibration: the error must stay above the threshold this long (s) to trigger a
@@ -82,11 +85,12 @@ impl Default for CalibConfig {
             window_s: 300.0,
             max_window_pairs: 40_000,
             min_pairs: 16,
-            min_spread_fraction: 0.05,
+            min_spread_fraction: 0.03,
             estimate_period_s: 2.0,
             sampling: SamplingConfig::default(),
             ransac: RansacConfig::default(),
-            decal_error_px: 20.0,
+            decal_error_px: 8.0,
+            decal_error_factor: 3.0,
             decal_pairs: 30,
             decal_hold_s: 2.0,
             image_width_px: 0,
@@ -635,7 +639,11 @@ impl OnlineCalibrator {
             }
         }
         let med = median_in_place(&mut tmp[..n.min(512)]).unwrap_or(0.0) as f32;
-        if med > self.cfg.decal_error_px {
+        let limit = self
+            .cfg
+            .decal_error_px
+            .max(self.cfg.decal_error_factor * cur.reproj_error_px);
+        if med > limit {
             match self.suspect_since_ns {
                 None => {
                     // The error median crossed: roughly half of the recent pairs are bad, so the
@@ -714,7 +722,6 @@ impl OnlineCalibrator {
                     "new calibration"
                 );
                 self.set_current(c);
-                self.fresh_len = 0;
                 Some(c)
             }
             Err(e) => {
