@@ -102,6 +102,16 @@ def one_run(args, preset, seed):
     return results
 
 
+def cached(args, preset, seed):
+    d = os.path.join(args.work, preset, str(seed))
+    res = {}
+    for p in ("cold", "warm"):
+        files = [os.path.join(d, f"eval_{p}_{t}.json") for t in TRACKERS]
+        if all(os.path.exists(f) for f in files):
+            res[p] = {t: json.load(open(f)) for t, f in zip(TRACKERS, files)}
+    return res
+
+
 # ---- plotting (tiny PNG rasteriser) ----
 PALETTE = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180),
            (70, 240, 240), (240, 50, 230), (210, 245, 60), (0, 128, 128), (170, 110, 40),
@@ -174,6 +184,8 @@ def main():
     ap.add_argument("--rcmot", default="target/release/rcmot")
     ap.add_argument("--out", default="docs/results.md")
     ap.add_argument("--max-dist", type=float, default=2.0)
+    ap.add_argument("--report-only", action="store_true",
+                    help="only write the report from the runs already cached under --work")
     args = ap.parse_args()
     presets = [p for p in args.presets.split(",") if p]
     plots_dir = os.path.join(os.path.dirname(args.out) or ".", "results")
@@ -184,7 +196,7 @@ def main():
         for seed in range(1, args.seeds + 1):
             print(f"{preset} seed {seed}", file=sys.stderr, flush=True)
             try:
-                res = one_run(args, preset, seed)
+                res = cached(args, preset, seed) if args.report_only else one_run(args, preset, seed)
             except RuntimeError as e:
                 print(f"  failed: {e}", file=sys.stderr)
                 continue
@@ -196,6 +208,7 @@ def main():
         if os.path.exists(os.path.join(d1, "gt.csv")):
             plot(os.path.join(plots_dir, f"{preset}.png"), os.path.join(d1, "gt.csv"),
                  [os.path.join(outp, f"tracks_{t}.csv") for t in TRACKERS])
+    presets = [p for p in presets if (p, "cold") in table or (p, "warm") in table]
     write_md(args, presets, table, plots_dir)
 
 
