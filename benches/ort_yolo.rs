@@ -1,2 +1,78 @@
-//! placeholder, filled in shortly
-fn main() {}
+//! Latency of the YOLO path through ort on the fixture models (overhead of the plumbing, not
+//! accuracy): letterbox a 1280×720 RGB8 frame into the 64×64 input, `Session::run`, decode + NMS;
+//! and the RadarYOLO path on a 256×256 dB map. Median and tails from an own loop plus criterion.
+//!
+//! `taskset -c 1 cargo bench --bench ort_yolo` (needs .venv's ONNX Runtime, see tools/setup-python.sh)
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rcmot_onnx::{YoloModel, YoloOptions, init_default};
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+fn p(sorted: &[f64], q: f64) -> f64 {
+    sorted[(((sorted.len() - 1) as f64) * q).round() as usize]
+}
+
+fn timing(name: &str, iters: usize, mut f: impl FnMut()) {
+    for _ in 0..20 {
+        f();
+    }
+    let mut t: Vec<f64> = (0..iters)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    println!(
+        "{name}: p50 {:.1} us  p99 {:.1} us  p99.9 {:.1} us  ({iters} iters)",
+        p(&t, 0.5),
+        p(&t, 0.99),
+        p(&t, 0.999)
+    );
+}
+
+fn bench(c: &mut Criterion) {
+    let rt = match init_default(None) {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("skipping ort_yolo: {e}");
+            return;
+        }
+    };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
+    let opts = YoloOptions {
+        num_classes: Some(2),
+        ..Default::default()
+    };
+    let mut v5 = YoloModel::load(&rt, &dir.join("yolov5_const.onnx"), opts.clone()).unwrap();
+    let mut v8 = YoloModel::load(&rt, &dir.join("yolov8_const.onnx"), opts).unwrap();
+    let img = vec![128u8; 1280 * 720 * 3];
+    let db = vec![20f32; 256 * 256];
+    timing("yolov5 fixture: run+decode+nms", 2000, || {
+        black_box(v5.infer().unwrap().len());
+    });
+    timing("yolov8 fixture: run+decode+nms", 2000, || {
+        black_box(v8.infer().unwrap().len());
+    });
+    timing("letterbox 1280x720 rgb8 -> 64x64", 2000, || {
+        v5.set_input_rgb8(black_box(&img), 1280, 720).unwrap();
+    });
+    timing("letterbox 256x256 dB map -> 64x64", 2000, || {
+        v5.set_input_gray_f32(black_box(&db), 256, 256, 0.0, 60.0)
+            .unwrap();
+    });
+    let mut g = c.benchmark_group("ort_yolo");
+    g.bench_function("yolov5_fixture_infer", |b| {
+        b.iter(|| black_box(v5.infer().unwrap().len()))
+    });
+    g.bench_function("yolov8_fixture_infer", |b| {
+        b.iter(|| black_box(v8.infer().unwrap().len()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -41,9 +41,18 @@ fn timing(name: &str, iters: usize, mut f: impl FnMut()) {
 fn bench(c: &mut Criterion) {
     let h = detect_common::header(256, 256, 64);
     let mut cube = detect_common::noise_cube(&h, 42);
-    for (i, (r, a)) in [(20.0, 100.0), (40.0, 140.0), (60.0, 60.0), (80.0, 200.0), (100.0, 128.0), (130.0, 90.0), (160.0, 170.0), (200.0, 128.0)]
-        .into_iter()
-        .enumerate()
+    for (i, (r, a)) in [
+        (20.0, 100.0),
+        (40.0, 140.0),
+        (60.0, 60.0),
+        (80.0, 200.0),
+        (100.0, 128.0),
+        (130.0, 90.0),
+        (160.0, 170.0),
+        (200.0, 128.0),
+    ]
+    .into_iter()
+    .enumerate()
     {
         detect_common::add_target(&h, &mut cube, r, a, 10.0 + 5.0 * i as f64, 60.0);
     }

@@ -5,7 +5,7 @@
 //! does not: the window is clipped to the valid rows `[row_lo, row_hi)` (near-range/DC rows below
 //! `min_range_m` are neither tested nor used as training cells), and the threshold factor is
 //! recomputed for every distinct training-cell count, so the false-alarm probability holds at the
-//! edges too. CA sums come from a summed-area table (8 lookups per cell).
+//! edges too. CA sums come from running per-row band sums and their prefix sums (4 lookups per cell).
 
 use crate::stats;
 
@@ -23,7 +23,6 @@ pub enum CfarKind {
 #[derive(Debug)]
 pub struct Cfar {
     kind: CfarKind,
-    rows: usize,
     cols: usize,
     row_lo: usize,
     row_hi: usize,
@@ -36,9 +35,11 @@ pub struct Cfar {
     row_k: Vec<usize>,
     /// CA pre-screen factor per row for OS (looser Pfa).
     row_prescreen: Vec<f64>,
-    /// Summed-area table over the azimuth-extended map: (rows+1) × (cols + 2·wrap + 1).
-    sat: Vec<f64>,
-    sat_w: usize,
+    /// Per-row vertical band sums (outer and guard rows) and their azimuth-extended prefix sums.
+    band_o: Vec<f64>,
+    band_i: Vec<f64>,
+    pre_o: Vec<f64>,
+    pre_i: Vec<f64>,
     wrap: usize,
     /// OS gather buffer.
     gather: Vec<f32>,
@@ -72,7 +73,6 @@ impl Cfar {
         // The azimuth window never wraps onto itself.
         let wrap = (ga + ta).min(cols.saturating_sub(1) / 2);
         let ga = ga.min(wrap);
-        let sat_w = cols + 2 * wrap + 1;
         let mut row_alpha = vec![0.0; rows];
         let mut row_n = vec![0usize; rows];
         let mut row_k = vec![0usize; rows];
@@ -110,7 +110,6 @@ impl Cfar {
         let max_n = row_n.iter().copied().max().unwrap_or(0);
         Self {
             kind: p.kind,
-            rows,
             cols,
             row_lo,
             row_hi,
@@ -121,8 +120,10 @@ impl Cfar {
             row_n,
             row_k,
             row_prescreen,
-            sat: vec![0.0; (rows + 1) * sat_w],
-            sat_w,
+            band_o: vec![0.0; cols],
+            band_i: vec![0.0; cols],
+            pre_o: vec![0.0; cols + 2 * wrap + 1],
+            pre_i: vec![0.0; cols + 2 * wrap + 1],
             wrap,
             gather: Vec::with_capacity(max_n),
         }
@@ -138,47 +139,56 @@ impl Cfar {
         self.row_alpha.get(r).copied().unwrap_or(f64::INFINITY)
     }
 
-    fn build_sat(&mut self, power: &[f32]) {
-        let (cols, wrap, w) = (self.cols, self.wrap, self.sat_w);
-        for v in &mut self.sat[..w] {
-            *v = 0.0;
+    /// Moves the running vertical band sum `band` from rows `cur` to rows `to` (both ends
+    /// non-decreasing), then writes the prefix sums of the band over the azimuth-extended
+    /// columns (`wrap` columns wrapped in on both sides) into `pre`.
+    #[allow(clippy::too_many_arguments)]
+    fn band_prefix(
+        power: &[f32],
+        cols: usize,
+        wrap: usize,
+        cur: &mut (usize, usize),
+        to: (usize, usize),
+        band: &mut [f64],
+        pre: &mut [f64],
+    ) {
+        if to.0 >= cur.1 {
+            band.fill(0.0);
+            *cur = (to.0, to.0);
         }
-        for r in 0..self.rows {
-            let row = &power[r * cols..(r + 1) * cols];
-            let (prev, cur) = self.sat.split_at_mut((r + 1) * w);
-            let prev = &prev[r * w..];
-            let cur = &mut cur[..w];
-            cur[0] = 0.0;
-            let mut run = 0.0f64;
-            for j in 0..(w - 1) {
-                // Extended column j ↔ map column (j − wrap) mod cols.
-                let c = (j + cols - wrap) % cols;
-                let valid = r >= self.row_lo && r < self.row_hi;
-                if valid {
-                    run += row[c] as f64;
-                }
-                cur[j + 1] = prev[j + 1] + run;
+        for rr in cur.1..to.1 {
+            for (b, &p) in band.iter_mut().zip(&power[rr * cols..(rr + 1) * cols]) {
+                *b += p as f64;
             }
         }
-    }
-
-    /// Sum over rows `r0..r1` and extended columns `c0..c1`.
-    #[inline]
-    fn rect(&self, r0: usize, r1: usize, c0: usize, c1: usize) -> f64 {
-        let w = self.sat_w;
-        self.sat[r1 * w + c1] - self.sat[r0 * w + c1] - self.sat[r1 * w + c0]
-            + self.sat[r0 * w + c0]
+        for rr in cur.0..to.0 {
+            for (b, &p) in band.iter_mut().zip(&power[rr * cols..(rr + 1) * cols]) {
+                *b -= p as f64;
+            }
+        }
+        *cur = to;
+        pre[0] = 0.0;
+        let mut run = 0.0;
+        for (slot, &v) in pre[1..].iter_mut().zip(
+            band[cols - wrap..]
+                .iter()
+                .chain(band.iter())
+                .chain(band[..wrap].iter()),
+        ) {
+            run += v;
+            *slot = run;
+        }
     }
 
     /// Runs CFAR over `power` (R·A, row-major). For every detected cell, `on_hit(index, noise)`
     /// is called with the cell index and the noise level estimate. Returns the number of hits.
     pub fn run(&mut self, power: &[f32], mut on_hit: impl FnMut(usize, f32)) -> usize {
-        self.build_sat(power);
         let cols = self.cols;
-        let (gr, tr) = (self.gr, self.tr);
-        let ga = self.ga;
-        let ta_ga = self.wrap;
+        let (gr, tr, ga, wrap) = (self.gr, self.tr, self.ga, self.wrap);
         let mut hits = 0;
+        let (mut cur_o, mut cur_i) = ((self.row_lo, self.row_lo), (self.row_lo, self.row_lo));
+        self.band_o.fill(0.0);
+        self.band_i.fill(0.0);
         for r in self.row_lo..self.row_hi {
             let n = self.row_n[r];
             if n == 0 {
@@ -188,16 +198,34 @@ impl Cfar {
             let or1 = (r + gr + tr + 1).min(self.row_hi);
             let ir0 = r.saturating_sub(gr).max(self.row_lo);
             let ir1 = (r + gr + 1).min(self.row_hi);
+            Self::band_prefix(
+                power,
+                cols,
+                wrap,
+                &mut cur_o,
+                (or0, or1),
+                &mut self.band_o,
+                &mut self.pre_o,
+            );
+            Self::band_prefix(
+                power,
+                cols,
+                wrap,
+                &mut cur_i,
+                (ir0, ir1),
+                &mut self.band_i,
+                &mut self.pre_i,
+            );
             let inv_n = 1.0 / n as f64;
             let alpha = self.row_alpha[r];
             let pre = self.row_prescreen[r];
-            for a in 0..cols {
-                let x = power[r * cols + a] as f64;
+            let row = &power[r * cols..(r + 1) * cols];
+            for (a, &x) in row.iter().enumerate() {
                 // Extended column of map column a is a + wrap.
-                let ca = a + self.wrap;
-                let outer = self.rect(or0, or1, ca - ta_ga, ca + ta_ga + 1);
-                let inner = self.rect(ir0, ir1, ca - ga, ca + ga + 1);
+                let outer = self.pre_o[a + 2 * wrap + 1] - self.pre_o[a];
+                let inner = self.pre_i[a + wrap + ga + 1] - self.pre_i[a + wrap - ga];
                 let mean = (outer - inner).max(0.0) * inv_n;
+                let x = x as f64;
                 match self.kind {
                     CfarKind::Ca => {
                         if x > alpha * mean {

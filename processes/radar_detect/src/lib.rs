@@ -5,7 +5,7 @@
 //! 1. one streaming pass over the `(R, A, D)` cube: linear RA power `P = Σ_d |RAD|²` (NaN/∞ → error),
 //!    and the display heatmap `10·log10(P + 1)` ([`RadarDetector::heatmap`]);
 //! 2. CFAR on `P` (statistics in linear power; thresholds solved exactly for Gamma(L) noise cells,
-//!    see [`stats`]) with a summed-area table; range bins below `min_range_m` (DC / near-range
+//!    see [`stats`]) from running band sums and prefix sums (4 lookups per cell); range bins below `min_range_m` (DC / near-range
 //!    leakage) are neither tested nor used as training cells;
 //! 3. grouping: every CFAR cell that is the maximum of `P` in a `±peak_range_cells × ±peak_azimuth_cells`
 //!    window is an object peak; the 8-connected CFAR component of a peak gives its box (cells of
