@@ -122,7 +122,13 @@ pub fn run(args: Args) -> Result<()> {
     let p = args.out.join("calibration.json");
     match &r.calibration {
         Some(c) => {
-            rcmot_calibrate::save(&p, c).with_context(|| format!("writing {}", p.display()))?
+            // The calibrate process's file format, but stamped with the recording time of the
+            // estimate instead of the wall clock, so that replays are byte-identical.
+            let mut f = rcmot_calibrate::persist::CalibrationFile::from_calibration(c);
+            f.saved_wall_ns = c.frame.t_sensor_wall_ns;
+            std::fs::write(&p, serde_json::to_string_pretty(&f)? + "\n")
+                .with_context(|| format!("writing {}", p.display()))?;
+            rcmot_calibrate::load(&p).with_context(|| format!("re-reading {}", p.display()))?;
         }
         None => {
             // A stale file from an earlier run must not pass for this run's result.
