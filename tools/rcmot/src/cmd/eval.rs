@@ -105,6 +105,15 @@ fn row(name: &str, c: &Counts) -> String {
     )
 }
 
+/// Writes `text` to stdout; a closed pipe (`rcmot eval ... | head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.context("writing to stdout"),
+    }
+}
+
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
     let m = evaluate_files(&args.gt, &args.tracks, args.max_dist)?;
@@ -115,15 +124,14 @@ pub fn run(args: Args) -> Result<()> {
         {
             o.remove("per_class");
         }
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
+        return emit(&(serde_json::to_string_pretty(&v)? + "\n"));
     }
-    println!(
-        "CLEAR MOT, {} frames, max distance {} m",
+    let mut out = format!(
+        "CLEAR MOT, {} frames, max distance {} m\n",
         m.frames, args.max_dist
     );
-    println!(
-        "{:<9} {:>7} {:>7} {:>6} {:>6} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6}",
+    out += &format!(
+        "{:<9} {:>7} {:>7} {:>6} {:>6} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6}\n",
         "class",
         "GT",
         "matches",
@@ -137,11 +145,11 @@ pub fn run(args: Args) -> Result<()> {
         "MOTP_m",
         "cls_ok"
     );
-    println!("{}", row("all", &m.total));
+    out += &(row("all", &m.total) + "\n");
     if args.per_class {
         for (k, c) in &m.per_class {
-            println!("{}", row(k.name(), c));
+            out += &(row(k.name(), c) + "\n");
         }
     }
-    Ok(())
+    emit(&out)
 }
