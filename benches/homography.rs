@@ -37,7 +37,13 @@ fn bench(c: &mut Criterion) {
         ..Default::default()
     });
     g.bench_function("ransac_refit_lm", |b| {
-        b.iter(|| black_box(ransac.estimate(black_box(&src), black_box(&dst)).map(|f| f.inliers)))
+        b.iter(|| {
+            black_box(
+                ransac
+                    .estimate(black_box(&src), black_box(&dst))
+                    .map(|f| f.inliers),
+            )
+        })
     });
     let mut ransac_nolm = Ransac::new(RansacConfig {
         threshold: 4.0,
@@ -45,9 +51,17 @@ fn bench(c: &mut Criterion) {
         ..Default::default()
     });
     g.bench_function("ransac_refit", |b| {
-        b.iter(|| black_box(ransac_nolm.estimate(black_box(&src), black_box(&dst)).map(|f| f.inliers)))
+        b.iter(|| {
+            black_box(
+                ransac_nolm
+                    .estimate(black_box(&src), black_box(&dst))
+                    .map(|f| f.inliers),
+            )
+        })
     });
-    g.bench_function("dlt_all_pairs", |b| b.iter(|| black_box(fit_dlt(black_box(&src), black_box(&dst)))));
+    g.bench_function("dlt_all_pairs", |b| {
+        b.iter(|| black_box(fit_dlt(black_box(&src), black_box(&dst))))
+    });
     g.finish();
 }
 

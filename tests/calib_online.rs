@@ -13,7 +13,14 @@ fn keep(dir: &std::path::Path, name: &str) {
     if let Ok(keep) = std::env::var("RCMOT_CALIB_KEEP") {
         let to = std::path::Path::new(&keep).join(name);
         let _ = std::fs::create_dir_all(&to);
-        for f in ["radar.cfg", "adc.bin", "camera.csv", "gt.csv", "scenario.toml", "meta.json"] {
+        for f in [
+            "radar.cfg",
+            "adc.bin",
+            "camera.csv",
+            "gt.csv",
+            "scenario.toml",
+            "meta.json",
+        ] {
             let _ = std::fs::copy(dir.join(f), to.join(f));
         }
     }
@@ -42,7 +49,10 @@ fn controlled_1_converges_without_truth() {
         run.summary.camera_frames,
         run.scored.len()
     );
-    eprintln!("{:<22} {:>6} {:>5} {:>9} {:>12} {:>11} {:>11} {:>9}", "setup", "pairs", "est", "first_s", "RadToCam_px", "CamToRad_m", "RA_bins", "online_m");
+    eprintln!(
+        "{:<22} {:>6} {:>5} {:>9} {:>12} {:>11} {:>11} {:>9}",
+        "setup", "pairs", "est", "first_s", "RadToCam_px", "CamToRad_m", "RA_bins", "online_m"
+    );
     let mut cart_updown = f32::NAN;
     for (i, (_, _, name)) in SETUPS.iter().enumerate() {
         let st = run.summary.stats[i];
@@ -63,8 +73,14 @@ fn controlled_1_converges_without_truth() {
             cart_updown = m;
         }
     }
-    assert!(run.summary.final_calibrations[0].is_some(), "no calibration estimated");
-    assert!(cart_updown <= 0.5, "median CamToRad {cart_updown} m > 0.5 m");
+    assert!(
+        run.summary.final_calibrations[0].is_some(),
+        "no calibration estimated"
+    );
+    assert!(
+        cart_updown <= 0.5,
+        "median CamToRad {cart_updown} m > 0.5 m"
+    );
 }
 
 #[test]
@@ -105,10 +121,22 @@ fn decalibration_is_detected_and_reconverges() {
         run.summary.stats[i].decalibrations,
         reest.first()
     );
-    assert!(before.is_finite() && before < 1.0, "pre-event error {before} m");
-    assert!(just_after > before * 1.5, "the error did not rise: {before} → {just_after}");
-    assert!(run.summary.stats[i].decalibrations >= 1, "decalibration not detected");
-    assert!(reest.first().is_some_and(|t| *t > t_e), "no re-estimate after the event");
+    assert!(
+        before.is_finite() && before < 1.0,
+        "pre-event error {before} m"
+    );
+    assert!(
+        just_after > before * 1.5,
+        "the error did not rise: {before} → {just_after}"
+    );
+    assert!(
+        run.summary.stats[i].decalibrations >= 1,
+        "decalibration not detected"
+    );
+    assert!(
+        reest.first().is_some_and(|t| *t > t_e),
+        "no re-estimate after the event"
+    );
     let end_err = window_median(online, (end - 3.0).max(t_e), end);
     assert!(
         end_err <= (1.5 * before).max(before + 0.3),

@@ -29,7 +29,16 @@ fn onnx_head_scores_pairs_in_unit_range() {
     }
     let mut camera = Vec::new();
     for k in 0..2 {
-        let mut c = CameraDetection::from_box(ObjectClass::Person, 0.9, [100.0 + 50.0 * k as f32, 200.0, 130.0 + 50.0 * k as f32, 300.0]);
+        let mut c = CameraDetection::from_box(
+            ObjectClass::Person,
+            0.9,
+            [
+                100.0 + 50.0 * k as f32,
+                200.0,
+                130.0 + 50.0 * k as f32,
+                300.0,
+            ],
+        );
         for (i, f) in c.feature.iter_mut().enumerate() {
             *f = ((i + 3 * k) as f32 * 0.21).cos();
         }
@@ -46,12 +55,12 @@ fn onnx_head_scores_pairs_in_unit_range() {
     let mut s = ScoreMatrix::new();
     cfd.score_frame(&frame, &mut s);
     assert_eq!((s.n_camera, s.n_radar), (2, 3));
-    for i in 0..2 {
-        for j in 0..3 {
+    for (i, c) in camera.iter().enumerate() {
+        for (j, r) in radar.iter().enumerate() {
             let v = s.get(i, j);
             assert!((0.0..=1.0).contains(&v), "score {v}");
             // Batch and single-pair scoring agree.
-            let single = cfd.score(&radar[j], &camera[i]);
+            let single = cfd.score(r, c);
             assert!((single - v).abs() < 1e-5, "batch {v} vs single {single}");
         }
     }
@@ -77,9 +86,14 @@ fn onnx_head_scores_pairs_in_unit_range() {
 #[test]
 fn wrong_model_is_a_clear_error() {
     let rt = rcmot_onnx::init_default(None).expect("ONNX Runtime (run tools/setup-python.sh)");
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/image_feature.onnx");
-    let e = OnnxCfd::load(&rt, &p, &Default::default()).unwrap_err().to_string();
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/image_feature.onnx");
+    let e = OnnxCfd::load(&rt, &p, &Default::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("radar_feature") || e.contains("score"), "{e}");
-    let e = OnnxCfd::load(&rt, "no/such/model.onnx".as_ref(), &Default::default()).unwrap_err().to_string();
+    let e = OnnxCfd::load(&rt, "no/such/model.onnx".as_ref(), &Default::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("model.onnx"), "{e}");
 }

@@ -44,18 +44,25 @@ fn restarted_process_republishes_persisted_calibration() {
     {
         let node = IpcNode::new("calib_restart_test", &ns).expect("node");
         let sub: ValueSubscriber<Calibration> =
-            ValueSubscriber::open(&node, names::CALIBRATION, &ServiceSizing::CALIBRATION).expect("subscriber");
+            ValueSubscriber::open(&node, names::CALIBRATION, &ServiceSizing::CALIBRATION)
+                .expect("subscriber");
 
         let first = Proc::spawn("rcmot-calibrate", &ns, &["--state-file", state_arg]);
         let c = wait_for_calibration(&sub, "the persisted calibration after the first start");
-        assert_eq!((c.epoch, c.upper, c.lower), (want.epoch, want.upper, want.lower));
+        assert_eq!(
+            (c.epoch, c.upper, c.lower),
+            (want.epoch, want.upper, want.lower)
+        );
         assert!(c.flags & Calibration::FLAG_FROM_FILE != 0);
 
         // Kill it hard (no clean shutdown), start again: the same calibration comes at once.
         drop(first);
         let mut second = Proc::spawn("rcmot-calibrate", &ns, &["--state-file", state_arg]);
         let c = wait_for_calibration(&sub, "the persisted calibration after the restart");
-        assert_eq!((c.epoch, c.upper, c.lower), (want.epoch, want.upper, want.lower));
+        assert_eq!(
+            (c.epoch, c.upper, c.lower),
+            (want.epoch, want.upper, want.lower)
+        );
         assert!(c.flags & Calibration::FLAG_FROM_FILE != 0);
         // The file is still valid (a restart does not clobber it).
         assert_eq!(rcmot_calibrate::load(&state).unwrap().upper, want.upper);

@@ -80,9 +80,13 @@ impl Truth {
         let dt = (t as f64 - (k * self.period_ns) as f64) * 1e-9;
         let mut used = vec![false; d.as_slice().len()];
         for st in &self.states {
-            let Some(b) = cam.object_box(st) else { continue };
+            let Some(b) = cam.object_box(st) else {
+                continue;
+            };
             let b = [b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32];
-            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else { continue };
+            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else {
+                continue;
+            };
             let mut best = (0.3f32, usize::MAX);
             for (i, det) in d.as_slice().iter().enumerate() {
                 let o = iou(b, [det.u0, det.v0, det.u1, det.v1]);
@@ -129,8 +133,10 @@ pub fn run_scored(dir: &Path) -> Run {
     let cfgs: Vec<CalibConfig> = SETUPS
         .iter()
         .map(|(plane, updown, _)| {
-            let mut c = CalibConfig::default();
-            c.mode = *plane;
+            let mut c = CalibConfig {
+                mode: *plane,
+                ..Default::default()
+            };
             c.sampling.updown = *updown;
             c
         })

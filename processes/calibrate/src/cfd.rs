@@ -112,14 +112,15 @@ impl ScoreMatrix {
 
     /// Sets the score of camera `i` with radar `j` (ignored outside the matrix; NaN → 0).
     pub fn set(&mut self, i: usize, j: usize, s: f32) {
-        if i < self.n_camera && j < self.n_radar {
-            if let Some(x) = self.data.get_mut(i * MAX_RADAR_DETECTIONS + j) {
-                *x = if s.is_finite() {
-                    s.clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-            }
+        if i < self.n_camera
+            && j < self.n_radar
+            && let Some(x) = self.data.get_mut(i * MAX_RADAR_DETECTIONS + j)
+        {
+            *x = if s.is_finite() {
+                s.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
         }
     }
 }
@@ -563,12 +564,12 @@ impl BuiltinCfd {
             *c *= 1.0 - alpha;
         }
         for r in radar {
-            if r.snr_db >= self.cfg.min_snr_db && r.velocity_mps.abs() < self.cfg.static_speed_mps {
-                if let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m) {
-                    if let Some(c) = self.clutter.get_mut(cy * CLUTTER_NX + cx) {
-                        *c = (*c + alpha).min(1.0);
-                    }
-                }
+            if r.snr_db >= self.cfg.min_snr_db
+                && r.velocity_mps.abs() < self.cfg.static_speed_mps
+                && let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m)
+                && let Some(c) = self.clutter.get_mut(cy * CLUTTER_NX + cx)
+            {
+                *c = (*c + alpha).min(1.0);
             }
         }
     }
@@ -585,7 +586,11 @@ impl BuiltinCfd {
             for dx in [-1i64, 0, 1] {
                 let (x, y) = (cx as i64 + dx, cy as i64 + dy);
                 if x >= 0 && y >= 0 && (x as usize) < CLUTTER_NX && (y as usize) < CLUTTER_NY {
-                    sum += self.clutter.get(y as usize * CLUTTER_NX + x as usize).copied().unwrap_or(0.0);
+                    sum += self
+                        .clutter
+                        .get(y as usize * CLUTTER_NX + x as usize)
+                        .copied()
+                        .unwrap_or(0.0);
                 }
             }
         }
@@ -624,7 +629,10 @@ impl BuiltinCfd {
             }
         }
         order[..m].sort_by(|&a, &b| {
-            let (sa, sb) = (radar.get(a).map_or(0.0, |r| r.snr_db), radar.get(b).map_or(0.0, |r| r.snr_db));
+            let (sa, sb) = (
+                radar.get(a).map_or(0.0, |r| r.snr_db),
+                radar.get(b).map_or(0.0, |r| r.snr_db),
+            );
             sb.total_cmp(&sa)
         });
         // Group accumulators: weight, Σw·x, Σw·y, Σw·v.
@@ -857,9 +865,16 @@ impl CommonFeatureDiscriminator for BuiltinCfd {
         // Tracklet updates (both sensors), allocation-free.
         let mut items = [([0.0f32; 2], 0.0f32, 0.0f32, 0.0f32, 0.0f32); MAX_FRAME];
         for (k, r) in self.rad_buf.iter().enumerate().take(nr) {
-            items[k] = ([r.x_m, r.y_m], self.cfg.radar_gate_m, 0.0, r.range_m, tan_az(r));
+            items[k] = (
+                [r.x_m, r.y_m],
+                self.cfg.radar_gate_m,
+                0.0,
+                r.range_m,
+                tan_az(r),
+            );
         }
-        self.radar_tracks.update(frame.t_radar_ns, &items[..nr], &mut self.radar_of);
+        self.radar_tracks
+            .update(frame.t_radar_ns, &items[..nr], &mut self.radar_of);
         for (k, c) in self.cam_buf.iter().enumerate().take(nc) {
             let h = (c.v1 - c.v0).max(1.0);
             items[k] = (
@@ -870,7 +885,8 @@ impl CommonFeatureDiscriminator for BuiltinCfd {
                 c.ground_u,
             );
         }
-        self.camera_tracks.update(frame.t_camera_ns, &items[..nc], &mut self.camera_of);
+        self.camera_tracks
+            .update(frame.t_camera_ns, &items[..nc], &mut self.camera_of);
 
         for i in 0..nc {
             for j in 0..nr {

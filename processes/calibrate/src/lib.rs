@@ -27,13 +27,18 @@
 //! assert!((x - 1.0).abs() < 1e-3 && (y - 10.0).abs() < 1e-3);
 //! ```
 
+// `!(x > 0.0)` is used on purpose: it also rejects NaN, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The CFD works on small parallel fixed-size arrays indexed together.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cfd;
 pub mod homography;
 #[cfg(feature = "offline")]
 pub mod offline;
+pub mod online;
 #[cfg(feature = "onnx")]
 pub mod onnx_cfd;
-pub mod online;
 pub mod persist;
 pub mod sampling;
 

@@ -21,7 +21,10 @@ use rcmot_radar::dca1000::{BinReader, FrameRead};
 use rcmot_radar_detect::{DetectorConfig, RadarDetector};
 use rcmot_radar_fft::{FftOptions, RadFft};
 use rcmot_recording::{CameraRow, Recording};
-use shm_types::{C32, CI16, CalibMode, Calibration, CameraDetection, CameraDetections, FrameHeader, RadarDetections};
+use shm_types::{
+    C32, CI16, CalibMode, Calibration, CameraDetection, CameraDetections, FrameHeader,
+    RadarDetections,
+};
 use std::path::{Path, PathBuf};
 
 /// What the runner reports while it goes.
@@ -118,13 +121,16 @@ pub fn run_recording(
 ) -> Result<Summary, OfflineError> {
     let rec = Recording::open(dir)?;
     let meta = rec.read_meta().ok();
-    let cfg = RadarConfig::from_file(&rec.radar_cfg).map_err(|source| OfflineError::RadarConfig {
-        path: rec.radar_cfg.clone(),
-        source: Box::new(source),
-    })?;
-    let mut fft = RadFft::new(&cfg, FftOptions::default()).map_err(|e| OfflineError::Radar(e.to_string()))?;
+    let cfg =
+        RadarConfig::from_file(&rec.radar_cfg).map_err(|source| OfflineError::RadarConfig {
+            path: rec.radar_cfg.clone(),
+            source: Box::new(source),
+        })?;
+    let mut fft =
+        RadFft::new(&cfg, FftOptions::default()).map_err(|e| OfflineError::Radar(e.to_string()))?;
     let tmpl = fft.header_template();
-    let mut det = RadarDetector::new(detector.clone(), &tmpl).map_err(|e| OfflineError::Radar(e.to_string()))?;
+    let mut det = RadarDetector::new(detector.clone(), &tmpl)
+        .map_err(|e| OfflineError::Radar(e.to_string()))?;
     let frame_bytes = cfg.adc_frame_len() * std::mem::size_of::<CI16>();
     let adc_err = |e: &dyn std::fmt::Display| OfflineError::Adc {
         path: rec.adc.clone(),
@@ -133,7 +139,9 @@ pub fn run_recording(
     let mut reader = BinReader::open(&rec.adc, frame_bytes).map_err(|e| adc_err(&e))?;
     let rows = rcmot_recording::read_camera_csv(&rec.camera_csv)?;
     let frames = camera_frames(&rows);
-    let (w, h) = meta.as_ref().map_or((0, 0), |m| (m.image_width, m.image_height));
+    let (w, h) = meta
+        .as_ref()
+        .map_or((0, 0), |m| (m.image_width, m.image_height));
     let period = meta
         .as_ref()
         .map(|m| m.radar_period_ns)
@@ -181,7 +189,11 @@ pub fn run_recording(
             cdets.image_width = w;
             cdets.image_height = h;
             for r in rows.get(range.clone()).unwrap_or(&[]) {
-                cdets.push(CameraDetection::from_box(r.class, r.conf, [r.u0, r.v0, r.u1, r.v1]));
+                cdets.push(CameraDetection::from_box(
+                    r.class,
+                    r.conf,
+                    [r.u0, r.v0, r.u1, r.v1],
+                ));
             }
             summary.camera_frames += 1;
             on_event(Event::Camera {
@@ -210,13 +222,21 @@ pub fn run_recording(
         let t = t0 + k * period;
         // Camera frames up to this radar time first (they wait inside the calibrator for the
         // radar frame that settles them).
-        feed_camera(Some(t), &mut next_cam, &mut cals, &mut current, &mut summary, &mut on_event);
+        feed_camera(
+            Some(t),
+            &mut next_cam,
+            &mut cals,
+            &mut current,
+            &mut summary,
+            &mut on_event,
+        );
         let outage = adc.iter().all(|s| s.re == 0 && s.im == 0);
         k += 1;
         if outage {
             continue;
         }
-        fft.process_into(&adc, &mut cube).map_err(|e| OfflineError::Radar(e.to_string()))?;
+        fft.process_into(&adc, &mut cube)
+            .map_err(|e| OfflineError::Radar(e.to_string()))?;
         let mut hdr = tmpl;
         hdr.frame = FrameHeader {
             seq: k - 1,
@@ -225,7 +245,8 @@ pub fn run_recording(
             flags: FrameHeader::FLAG_REPLAYED,
             ..Default::default()
         };
-        det.detect(&hdr, &cube, &mut rdets).map_err(|e| OfflineError::Radar(e.to_string()))?;
+        det.detect(&hdr, &cube, &mut rdets)
+            .map_err(|e| OfflineError::Radar(e.to_string()))?;
         summary.radar_frames += 1;
         summary.radar_detections += rdets.count as u64;
         on_event(Event::Radar(&rdets));
@@ -241,7 +262,14 @@ pub fn run_recording(
             }
         }
     }
-    feed_camera(None, &mut next_cam, &mut cals, &mut current, &mut summary, &mut on_event);
+    feed_camera(
+        None,
+        &mut next_cam,
+        &mut cals,
+        &mut current,
+        &mut summary,
+        &mut on_event,
+    );
     for (i, cal) in cals.iter_mut().enumerate() {
         if let Some(c) = cal.flush() {
             on_event(Event::Estimate {
@@ -269,12 +297,21 @@ pub struct ErrorSample {
 
 /// Errors of `c` for the image ground point `(u, v)` whose true radar-plane position is `(x, y)`.
 /// `None` if the calibration cannot map the point.
-pub fn error_of(c: &Calibration, u: f32, v: f32, x: f32, y: f32, range_res_m: f32, azimuth_bins: u32) -> Option<ErrorSample> {
+pub fn error_of(
+    c: &Calibration,
+    u: f32,
+    v: f32,
+    x: f32,
+    y: f32,
+    range_res_m: f32,
+    azimuth_bins: u32,
+) -> Option<ErrorSample> {
     let (xe, ye) = c.radar_from_image(u, v)?;
     let cam_to_rad_m = (xe - x).hypot(ye - y);
     let (re, se) = (xe.hypot(ye), xe / xe.hypot(ye).max(1e-6));
     let (rt, st) = (x.hypot(y), x / x.hypot(y).max(1e-6));
-    let cam_to_rad_bins = ((re - rt) / range_res_m.max(1e-6)).hypot((se - st) * azimuth_bins as f32 / 2.0);
+    let cam_to_rad_bins =
+        ((re - rt) / range_res_m.max(1e-6)).hypot((se - st) * azimuth_bins as f32 / 2.0);
     let target = match c.calib_mode() {
         CalibMode::Cartesian => [x as f64, y as f64],
         CalibMode::Polar => [x.hypot(y) as f64, x.atan2(y) as f64],

@@ -89,10 +89,10 @@ impl Default for CalibConfig {
             estimate_period_s: 2.0,
             sampling: SamplingConfig::default(),
             ransac: RansacConfig::default(),
-            decal_error_px: 8.0,
+            decal_error_px: 12.0,
             decal_error_factor: 3.0,
             decal_pairs: 30,
-            decal_hold_s: 2.0,
+            decal_hold_s: 3.0,
             image_width_px: 0,
             image_height_px: 0,
         }
@@ -845,11 +845,11 @@ impl OnlineCalibrator {
         self.src.clear();
         self.dst.clear();
         for &i in &self.idx {
-            if let Some(p) = self.sel.get(i) {
-                if part.is_none_or(|pt| part_of(p.v, split_v) == pt) {
-                    self.src.push(p.target(mode));
-                    self.dst.push([p.u as f64, p.v as f64]);
-                }
+            if let Some(p) = self.sel.get(i)
+                && part.is_none_or(|pt| part_of(p.v, split_v) == pt)
+            {
+                self.src.push(p.target(mode));
+                self.dst.push([p.u as f64, p.v as f64]);
             }
         }
         let err = |source| FitError::Homography { part: name, source };

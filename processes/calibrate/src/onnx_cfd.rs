@@ -17,7 +17,9 @@
 
 use crate::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use rcmot_onnx::{Model, ModelError, ModelOptions, Runtime};
-use shm_types::{CameraDetection, FEATURE_DIM, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, RadarDetection};
+use shm_types::{
+    CameraDetection, FEATURE_DIM, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, RadarDetection,
+};
 use std::path::Path;
 
 /// Input name of the radar features.
@@ -69,7 +71,10 @@ impl OnnxCfd {
     fn run(&mut self, n: usize) -> bool {
         let shape = [n, FEATURE_DIM];
         let res = self.model.run_f32(
-            &[(RADAR_INPUT, &shape, &self.radar), (CAMERA_INPUT, &shape, &self.camera)],
+            &[
+                (RADAR_INPUT, &shape, &self.radar),
+                (CAMERA_INPUT, &shape, &self.camera),
+            ],
             SCORE_OUTPUT,
             &mut self.out,
         );
@@ -96,7 +101,11 @@ impl CommonFeatureDiscriminator for OnnxCfd {
         self.radar.extend_from_slice(&r.feature);
         self.camera.extend_from_slice(&c.feature);
         if self.run(1) {
-            self.out.first().copied().filter(|s| s.is_finite()).unwrap_or(0.0)
+            self.out
+                .first()
+                .copied()
+                .filter(|s| s.is_finite())
+                .unwrap_or(0.0)
         } else {
             0.0
         }

@@ -129,7 +129,7 @@ impl BlockSampler {
             }
             let bu = (u as u32) / b;
             let bv = (v as u32) / b;
-            if bu % s != 0 || bv % s != 0 {
+            if !bu.is_multiple_of(s) || !bv.is_multiple_of(s) {
                 continue;
             }
             let cu = (bu * b) as f32 + 0.5 * b as f32;

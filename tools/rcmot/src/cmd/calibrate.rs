@@ -71,7 +71,8 @@ pub enum Mode {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut base = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             CalibConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?
         }
         None => CalibConfig::default(),
@@ -87,7 +88,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn parse_pairs(path: &Path, polar: bool) -> anyhow::Result<Vec<PairSample>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     let mut polar = polar;
     for (i, line) in text.lines().enumerate() {
@@ -97,7 +99,12 @@ fn parse_pairs(path: &Path, polar: bool) -> anyhow::Result<Vec<PairSample>> {
         }
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         if f.len() < 4 {
-            bail!("{}:{}: expected 4 columns u,v,x,y, got {}", path.display(), i + 1, f.len());
+            bail!(
+                "{}:{}: expected 4 columns u,v,x,y, got {}",
+                path.display(),
+                i + 1,
+                f.len()
+            );
         }
         let nums: Result<Vec<f64>, _> = f[..4].iter().map(|s| s.parse::<f64>()).collect();
         let Ok(n) = nums else {
@@ -158,7 +165,11 @@ fn cal_json(c: &Calibration) -> serde_json::Value {
 fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<()> {
     let polar = args.mode == Mode::Polar;
     let pairs = parse_pairs(path, polar)?;
-    cfg.mode = if polar { TargetPlane::Polar } else { TargetPlane::Cartesian };
+    cfg.mode = if polar {
+        TargetPlane::Polar
+    } else {
+        TargetPlane::Cartesian
+    };
     if args.no_updown {
         cfg.sampling.updown = false;
     }
@@ -169,7 +180,9 @@ fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<(
     let max_u = pairs.iter().map(|p| p.u).fold(0.0f32, f32::max);
     let max_v = pairs.iter().map(|p| p.v).fold(0.0f32, f32::max);
     let w = args.image_width.unwrap_or(max_u.max(0.0).ceil() as u32 + 1);
-    let h = args.image_height.unwrap_or(max_v.max(0.0).ceil() as u32 + 1);
+    let h = args
+        .image_height
+        .unwrap_or(max_v.max(0.0).ceil() as u32 + 1);
     cfg.min_spread_fraction = 0.0;
     let mut cal = OnlineCalibrator::new(cfg).context("calibration config")?;
     let fit = cal
@@ -243,8 +256,12 @@ struct Truth {
 impl Truth {
     fn load(dir: &Path) -> anyhow::Result<Self> {
         let rec = rcmot_recording::Recording::open(dir)?;
-        let scenario = rcmot_sim::Scenario::from_file(&rec.scenario)
-            .with_context(|| format!("scoring needs the scenario truth {}", rec.scenario.display()))?;
+        let scenario = rcmot_sim::Scenario::from_file(&rec.scenario).with_context(|| {
+            format!(
+                "scoring needs the scenario truth {}",
+                rec.scenario.display()
+            )
+        })?;
         let meta = rec.read_meta()?;
         let mut gt: HashMap<u64, Vec<_>> = HashMap::new();
         for r in rcmot_recording::read_gt_csv(&rec.gt_csv)? {
@@ -270,9 +287,13 @@ impl Truth {
         let dt = (t as f64 - (k * self.period_ns) as f64) * 1e-9;
         let mut used = vec![false; d.as_slice().len()];
         for st in &self.states {
-            let Some(b) = cam.object_box(st) else { continue };
+            let Some(b) = cam.object_box(st) else {
+                continue;
+            };
             let b = [b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32];
-            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else { continue };
+            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else {
+                continue;
+            };
             let mut best = (0.3f32, usize::MAX);
             for (i, det) in d.as_slice().iter().enumerate() {
                 let o = iou(b, [det.u0, det.v0, det.u1, det.v1]);
@@ -307,7 +328,12 @@ struct Series {
     reestimated: u32,
 }
 
-fn errors(c: &Calibration, scored: &[Scored], rres: f32, abins: u32) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+fn errors(
+    c: &Calibration,
+    scored: &[Scored],
+    rres: f32,
+    abins: u32,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let (mut px, mut m, mut bins) = (Vec::new(), Vec::new(), Vec::new());
     for s in scored {
         if let Some(e) = error_of(c, s.u, s.v, s.x, s.y, rres, abins) {
@@ -325,7 +351,9 @@ fn per_second(series: &[(u64, f32)]) -> Vec<(f64, f32)> {
     for (t, e) in series {
         bins.entry(t / 1_000_000_000).or_default().push(*e);
     }
-    bins.into_iter().map(|(s, mut v)| (s as f64, median(&mut v))).collect()
+    bins.into_iter()
+        .map(|(s, mut v)| (s as f64, median(&mut v)))
+        .collect()
 }
 
 /// Recovery after a decalibration at `t_e`: (pre-event median, peak, seconds until the 1 s
@@ -376,7 +404,9 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
     let mut frame_scored = Vec::new();
     let mut rres = 0.195f32;
     let mut abins = 256u32;
-    let mut dump = String::from("frame,t_ns,range_m,azimuth_rad,x_m,y_m,velocity_mps,snr_db,extent_range_m,extent_cross_m\n");
+    let mut dump = String::from(
+        "frame,t_ns,range_m,azimuth_rad,x_m,y_m,velocity_mps,snr_db,extent_range_m,extent_cross_m\n",
+    );
     let summary = run_recording(dir, &Default::default(), &cfgs, |ev| match ev {
         Event::Camera {
             detections,
@@ -400,7 +430,8 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
         Event::Estimate { index, calibration } => {
             if let Some(s) = series.get_mut(index) {
                 s.estimates += 1;
-                s.first_estimate_ns.get_or_insert(calibration.frame.t_capture_ns);
+                s.first_estimate_ns
+                    .get_or_insert(calibration.frame.t_capture_ns);
                 if calibration.flags & Calibration::FLAG_REESTIMATED != 0 {
                     s.reestimated += 1;
                 }
@@ -435,7 +466,10 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
     rres = summary.range_resolution_m;
     abins = summary.azimuth_bins;
 
-    let decal = truth.as_ref().map(|t| t.decal_times_s()).unwrap_or_default();
+    let decal = truth
+        .as_ref()
+        .map(|t| t.decal_times_s())
+        .unwrap_or_default();
     let mut rows = Vec::new();
     for (i, (_, _, name)) in SETUPS.iter().enumerate() {
         let st = summary.stats.get(i).copied().unwrap_or_default();
@@ -516,7 +550,14 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
     );
     println!(
         "{:<22} {:>7} {:>6} {:>9} {:>12} {:>12} {:>12} {:>12}",
-        "setup", "pairs", "est.", "first s", "RadToCam px", "CamToRad m", "CamToRad bin", "online m"
+        "setup",
+        "pairs",
+        "est.",
+        "first s",
+        "RadToCam px",
+        "CamToRad m",
+        "CamToRad bin",
+        "online m"
     );
     let f = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
     for r in &rows {
@@ -543,6 +584,8 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
             }
         }
     }
-    println!("(medians; RadToCam/CamToRad of the final calibration vs ground truth, online = calibration current at each frame)");
+    println!(
+        "(medians; RadToCam/CamToRad of the final calibration vs ground truth, online = calibration current at each frame)"
+    );
     Ok(())
 }
