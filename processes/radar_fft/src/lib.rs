@@ -160,6 +160,10 @@ pub struct RadFft {
     /// Azimuth kernel scratch, `[8 or 1][l_pad]`.
     sr: Vec<f32>,
     si: Vec<f32>,
+    /// Four staged output rows, streamed to the cube with non-temporal stores (x86-64).
+    ob: Vec<f32>,
+    /// Non-temporal output stores (x86-64; `RCMOT_FFT_NO_STREAM=1` disables).
+    stream: bool,
     fast: bool,
     kernel: Kernel,
 }
@@ -280,6 +284,8 @@ impl RadFft {
             rows: (0..a).map(|i| ((i + a / 2) % a) as u32).collect(),
             sr: vec![0.0; 8 * l_pad],
             si: vec![0.0; 8 * l_pad],
+            ob: vec![0.0; 8 * l],
+            stream: std::env::var_os("RCMOT_FFT_NO_STREAM").is_none(),
             fast,
             kernel: detect_kernel(),
             ant,
@@ -482,6 +488,8 @@ impl RadFft {
         let scratch = AzScratch {
             sr: &mut self.sr,
             si: &mut self.si,
+            ob: &mut self.ob,
+            stream: self.stream,
         };
         if !self.fast {
             azimuth_generic(&geo, &self.xr, &self.xi, &self.twiddle, scratch, out);
@@ -496,6 +504,12 @@ impl RadFft {
             // SAFETY: `Kernel::Avx512` is only selected when the CPU reports AVX-512F/VL and FMA.
             Kernel::Avx512 => unsafe { azimuth_fast_avx512(&geo, xr, xi, tw, rows, scratch, out) },
             Kernel::Portable => azimuth_fast_portable(&geo, xr, xi, tw, rows, scratch, out),
+        }
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `sfence` has no memory-safety preconditions (SSE is baseline on x86-64); it
+        // orders the kernel's non-temporal stores before anything published after this call.
+        unsafe {
+            std::arch::x86_64::_mm_sfence();
         }
     }
 }
@@ -531,6 +545,49 @@ struct Geometry {
 struct AzScratch<'a> {
     sr: &'a mut [f32],
     si: &'a mut [f32],
+    /// `[4][l]` staged output rows, real parts then `[4][l]` imaginary parts.
+    ob: &'a mut [f32],
+    /// Use non-temporal stores for the output rows.
+    stream: bool,
+}
+
+/// Interleaves a staged split row (`re`, `im`, `n` each) into `dst` — with SSE unpacks and
+/// non-temporal stores on x86-64 when `stream` is set and `dst` is 16-byte aligned (the cube is
+/// written once and not read back by this core: streaming avoids reading every destination line
+/// first), with plain stores otherwise.
+///
+/// # Safety
+/// `dst` must be valid for writes of `n = re.len()` elements; `im.len() ≥ n`.
+#[inline(always)]
+unsafe fn stream_row(dst: *mut MaybeUninit<C32>, re: &[f32], im: &[f32], stream: bool) {
+    let n = re.len();
+    let im = &im[..n];
+    #[cfg(target_arch = "x86_64")]
+    if stream && (dst as usize).is_multiple_of(16) && n.is_multiple_of(4) {
+        use std::arch::x86_64::{_mm_loadu_ps, _mm_stream_ps, _mm_unpackhi_ps, _mm_unpacklo_ps};
+        let d = dst.cast::<f32>();
+        for i in (0..n).step_by(4) {
+            // SAFETY: i + 4 ≤ n so the loads stay inside `re`/`im` and the stores inside the
+            // 2n floats of `dst` (caller contract); `d + 2i` is 16-byte aligned (dst aligned,
+            // 2i multiple of 8 floats). SSE is baseline on x86-64.
+            unsafe {
+                let r = _mm_loadu_ps(re.as_ptr().add(i));
+                let m = _mm_loadu_ps(im.as_ptr().add(i));
+                _mm_stream_ps(d.add(2 * i), _mm_unpacklo_ps(r, m));
+                _mm_stream_ps(d.add(2 * i + 4), _mm_unpackhi_ps(r, m));
+            }
+        }
+        return;
+    }
+    // SAFETY: caller contract: `dst` valid for `n` writes.
+    let out = unsafe { std::slice::from_raw_parts_mut(dst, n) };
+    let _ = stream;
+    for d in 0..n {
+        out[d].write(C32 {
+            re: re[d],
+            im: im[d],
+        });
+    }
 }
 
 /// Writes `(re[d], im[d])` for `d < l` into output row `row` of the cube slice.
@@ -611,8 +668,13 @@ fn azimuth_fast_impl(
     {
         return; // unreachable: sized in `new`
     }
+    if scratch.ob.len() < 8 * l {
+        return; // unreachable: sized in `new`
+    }
     let mut sr = rows8(scratch.sr, lp);
     let mut si = rows8(scratch.si, lp);
+    let ob = scratch.ob;
+    let stream = scratch.stream;
     for ((xk_r, xk_i), cube) in xr
         .chunks_exact(8 * lp)
         .zip(xi.chunks_exact(8 * lp))
@@ -644,32 +706,46 @@ fn azimuth_fast_impl(
                 if r.iter().any(|&x| x >= a) {
                     continue; // unreachable: rows < A
                 }
-                let base = cube.as_mut_ptr();
-                // SAFETY: the four rows are distinct (rows is a permutation of 0..A and the four
-                // DFT indices differ) and each lies inside `cube` (row < A, cube holds A·L), so
-                // these are four disjoint, in-bounds, exclusively borrowed sub-slices of `cube`.
-                let [o0, o1, o2, o3] =
-                    r.map(|row| unsafe { std::slice::from_raw_parts_mut(base.add(row * l), l) });
-                dft4_out(
+                let (ob_r, ob_i) = ob.split_at_mut(4 * l);
+                dft4_split(
                     [
                         (&*sr[b], &*si[b]),
                         (&*sr[b + 1], &*si[b + 1]),
                         (&*sr[b + 2], &*si[b + 2]),
                         (&*sr[b + 3], &*si[b + 3]),
                     ],
-                    [o0, o1, o2, o3],
+                    ob_r,
+                    ob_i,
+                    l,
                 );
+                let base = cube.as_mut_ptr();
+                for (j, &row) in r.iter().enumerate() {
+                    // SAFETY: row < A (checked above) so `row·l .. row·l + l` lies inside `cube`
+                    // (A·L elements); the staged rows are a separate buffer.
+                    unsafe {
+                        stream_row(
+                            base.add(row * l),
+                            &ob[j * l..(j + 1) * l],
+                            &ob[(4 + j) * l..(5 + j) * l],
+                            stream,
+                        )
+                    };
+                }
             }
         }
     }
 }
 
-/// Forward 4-point DFT of four rows into four output rows (interleaved complex).
+/// Forward 4-point DFT of four split rows into four split output rows.
 #[inline(always)]
-fn dft4_out(s: [(&[f32], &[f32]); 4], o: [&mut [MaybeUninit<C32>]; 4]) {
-    let [o0, o1, o2, o3] = o;
-    let n = o0.len();
-    let (o1, o2, o3) = (&mut o1[..n], &mut o2[..n], &mut o3[..n]);
+fn dft4_split(s: [(&[f32], &[f32]); 4], o_re: &mut [f32], o_im: &mut [f32], n: usize) {
+    let (o0r, rest) = o_re.split_at_mut(n);
+    let (o1r, rest) = rest.split_at_mut(n);
+    let (o2r, o3r) = rest.split_at_mut(n);
+    let (o0i, rest) = o_im.split_at_mut(n);
+    let (o1i, rest) = rest.split_at_mut(n);
+    let (o2i, o3i) = rest.split_at_mut(n);
+    let (o3r, o3i) = (&mut o3r[..n], &mut o3i[..n]);
     let (r0, i0) = (&s[0].0[..n], &s[0].1[..n]);
     let (r1, i1) = (&s[1].0[..n], &s[1].1[..n]);
     let (r2, i2) = (&s[2].0[..n], &s[2].1[..n]);
@@ -680,22 +756,14 @@ fn dft4_out(s: [(&[f32], &[f32]); 4], o: [&mut [MaybeUninit<C32>]; 4]) {
         let (t2r, t2i) = (r1[d] + r3[d], i1[d] + i3[d]);
         // (s1 − s3)·(−j)
         let (t3r, t3i) = (i1[d] - i3[d], r3[d] - r1[d]);
-        o0[d].write(C32 {
-            re: t0r + t2r,
-            im: t0i + t2i,
-        });
-        o1[d].write(C32 {
-            re: t1r + t3r,
-            im: t1i + t3i,
-        });
-        o2[d].write(C32 {
-            re: t0r - t2r,
-            im: t0i - t2i,
-        });
-        o3[d].write(C32 {
-            re: t1r - t3r,
-            im: t1i - t3i,
-        });
+        o0r[d] = t0r + t2r;
+        o0i[d] = t0i + t2i;
+        o1r[d] = t1r + t3r;
+        o1i[d] = t1i + t3i;
+        o2r[d] = t0r - t2r;
+        o2i[d] = t0i - t2i;
+        o3r[d] = t1r - t3r;
+        o3i[d] = t1i - t3i;
     }
 }
 
