@@ -356,7 +356,9 @@ impl CameraSource for SimSource {
             None => 0,
         };
         loop {
-            if i >= self.cam.num_frames() {
+            // Unpaced (offline) use gives one pass of the scenario; a paced live source follows
+            // the live generator, which loops the scenario, for as long as the pipeline runs.
+            if !self.paced && i >= self.cam.num_frames() {
                 self.next_index = Some(i);
                 return Ok(None);
             }
