@@ -162,7 +162,8 @@ pub struct RadFft {
     si: Vec<f32>,
     /// Four staged output rows, streamed to the cube with non-temporal stores (x86-64).
     ob: Vec<f32>,
-    /// Non-temporal output stores (x86-64; `RCMOT_FFT_NO_STREAM=1` disables).
+    /// Non-temporal output stores (x86-64, opt-in with `RCMOT_FFT_STREAM=1`: measured 2× slower
+    /// on the shared 2-core VM, may pay off on bare metal).
     stream: bool,
     fast: bool,
     kernel: Kernel,
@@ -285,7 +286,7 @@ impl RadFft {
             sr: vec![0.0; 8 * l_pad],
             si: vec![0.0; 8 * l_pad],
             ob: vec![0.0; 8 * l],
-            stream: std::env::var_os("RCMOT_FFT_NO_STREAM").is_none(),
+            stream: std::env::var_os("RCMOT_FFT_STREAM").is_some(),
             fast,
             kernel: detect_kernel(),
             ant,
@@ -551,10 +552,9 @@ struct AzScratch<'a> {
     stream: bool,
 }
 
-/// Interleaves a staged split row (`re`, `im`, `n` each) into `dst` — with SSE unpacks and
-/// non-temporal stores on x86-64 when `stream` is set and `dst` is 16-byte aligned (the cube is
-/// written once and not read back by this core: streaming avoids reading every destination line
-/// first), with plain stores otherwise.
+/// Interleaves a staged split row (`re`, `im`, `n` each) into `dst` — with SSE unpacks on
+/// x86-64, as non-temporal stores when `stream` is set and `dst` is 16-byte aligned (avoids
+/// reading destination lines first), plain stores otherwise; a scalar loop elsewhere.
 ///
 /// # Safety
 /// `dst` must be valid for writes of `n = re.len()` elements; `im.len() ≥ n`.
@@ -563,18 +563,27 @@ unsafe fn stream_row(dst: *mut MaybeUninit<C32>, re: &[f32], im: &[f32], stream:
     let n = re.len();
     let im = &im[..n];
     #[cfg(target_arch = "x86_64")]
-    if stream && (dst as usize).is_multiple_of(16) && n.is_multiple_of(4) {
-        use std::arch::x86_64::{_mm_loadu_ps, _mm_stream_ps, _mm_unpackhi_ps, _mm_unpacklo_ps};
+    if n.is_multiple_of(4) {
+        use std::arch::x86_64::{
+            _mm_loadu_ps, _mm_storeu_ps, _mm_stream_ps, _mm_unpackhi_ps, _mm_unpacklo_ps,
+        };
         let d = dst.cast::<f32>();
+        let nt = stream && (dst as usize).is_multiple_of(16);
         for i in (0..n).step_by(4) {
             // SAFETY: i + 4 ≤ n so the loads stay inside `re`/`im` and the stores inside the
-            // 2n floats of `dst` (caller contract); `d + 2i` is 16-byte aligned (dst aligned,
-            // 2i multiple of 8 floats). SSE is baseline on x86-64.
+            // 2n floats of `dst` (caller contract); for streaming `d + 2i` is 16-byte aligned
+            // (dst aligned, 2i multiple of 8 floats). SSE is baseline on x86-64.
             unsafe {
                 let r = _mm_loadu_ps(re.as_ptr().add(i));
                 let m = _mm_loadu_ps(im.as_ptr().add(i));
-                _mm_stream_ps(d.add(2 * i), _mm_unpacklo_ps(r, m));
-                _mm_stream_ps(d.add(2 * i + 4), _mm_unpackhi_ps(r, m));
+                let (lo, hi) = (_mm_unpacklo_ps(r, m), _mm_unpackhi_ps(r, m));
+                if nt {
+                    _mm_stream_ps(d.add(2 * i), lo);
+                    _mm_stream_ps(d.add(2 * i + 4), hi);
+                } else {
+                    _mm_storeu_ps(d.add(2 * i), lo);
+                    _mm_storeu_ps(d.add(2 * i + 4), hi);
+                }
             }
         }
         return;
