@@ -472,6 +472,33 @@ mod tests {
     }
 
     #[test]
+    fn sim_source_follows_the_shared_epoch() {
+        let cfg = RadarConfig::parse(
+            include_str!("../../../configs/radar/awr1843_rad256.cfg"),
+            "default",
+        )
+        .unwrap();
+        let period = cfg.frame_period_ns();
+        let epoch = monotonic_ns().saturating_sub(20 * period);
+        let src = SimSource::new("controlled-1", &cfg, 7, epoch).unwrap();
+        assert_eq!(src.next_index, 20, "starts at the current frame");
+        let mut src = src.with_first_frame(0).with_pacing(Pacing::Ahead);
+        let mut buf = vec![CI16::default(); cfg.adc_frame_len()];
+        let mut seqs = Vec::new();
+        while seqs.len() < 3 {
+            if let Some(f) = src.next_frame(&mut buf).unwrap() {
+                assert_eq!(f.due_ns, epoch + (f.seq + 1) * period);
+                assert_eq!(f.t_capture_ns, f.due_ns);
+                assert!(f.flags & FrameHeader::FLAG_SIMULATED != 0);
+                seqs.push(f.seq);
+            }
+            assert!(src.next_index < 1000, "no frames at all");
+        }
+        assert!(buf.iter().any(|s| s.re != 0), "rendered something");
+        assert!(SimSource::new("no-such-preset", &cfg, 7, epoch).is_err());
+    }
+
+    #[test]
     fn empty_capture_is_an_error() {
         let cfg = RadarConfig::parse(TINY, "tiny.cfg").unwrap();
         let dir = tempfile::tempdir().unwrap();
