@@ -16,7 +16,7 @@
 //! ```
 //! use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView, ScoreMatrix, match_unique};
 //! use shm_types::{CameraDetection, ObjectClass, RadarDetection};
-//! let r = RadarDetection { range_m: 10.0, x_m: 0.0, y_m: 10.0, ..RadarDetection::ZERO };
+//! let r = RadarDetection { range_m: 10.0, x_m: 0.0, y_m: 10.0, snr_db: 20.0, ..RadarDetection::ZERO };
 //! let c = CameraDetection::from_box(ObjectClass::Person, 0.9, [300.0, 200.0, 330.0, 300.0]);
 //! let mut cfd = BuiltinCfd::default();
 //! let mut scores = ScoreMatrix::new();

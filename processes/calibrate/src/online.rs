@@ -291,6 +291,8 @@ pub struct OnlineCalibrator {
     fresh_len: usize,
     suspect_since_ns: Option<u64>,
     suspect_cut_ns: u64,
+    /// Hold time expired: (cut time, error limit px) to confirm with a full-window refit.
+    confirm_decal: Option<(u64, f32)>,
     latest_t_ns: u64,
     last_camera_frame: shm_types::FrameHeader,
     // Estimation buffers.
@@ -394,6 +396,7 @@ impl OnlineCalibrator {
             fresh_len: 0,
             suspect_since_ns: None,
             suspect_cut_ns: 0,
+            confirm_decal: None,
             latest_t_ns: 0,
             last_camera_frame: shm_types::FrameHeader::default(),
             sel: Vec::with_capacity(n_window),
@@ -656,19 +659,16 @@ impl OnlineCalibrator {
                 Some(since)
                     if p.t_ns.saturating_sub(since) as f64 >= self.cfg.decal_hold_s * 1e9 =>
                 {
-                    info!(
+                    debug!(
                         median_px = med,
                         cut_ns = self.suspect_cut_ns,
-                        "decalibration detected: re-estimating from fresh pairs only"
+                        "calibration suspect for the hold time: checking with a full-window refit"
                     );
-                    self.stats.decalibrations += 1;
-                    self.window_start_ns = self.suspect_cut_ns;
-                    self.reestimated = true;
+                    self.confirm_decal = Some((self.suspect_cut_ns, limit));
                     self.suspect_since_ns = None;
                     self.fresh_len = 0;
-                    // Estimate again as soon as the fresh pairs allow.
+                    // Estimate again at once.
                     self.last_attempt_t_ns = None;
-                    self.current_inv = None;
                 }
                 Some(_) => {}
             }
@@ -677,7 +677,65 @@ impl OnlineCalibrator {
         }
     }
 
+    /// True when a fit of the whole window explains the pairs since `cut_ns` within `limit` px:
+    /// then the earlier estimate was merely immature (extrapolated), not decalibrated.
+    fn full_window_explains_fresh(
+        &mut self,
+        t: u64,
+        size: (u32, u32),
+        cut_ns: u64,
+        limit: f32,
+    ) -> bool {
+        let t_min = self
+            .window_start_ns
+            .max(t.saturating_sub((self.cfg.window_s * 1e9) as u64));
+        self.sel.clear();
+        let sel = &mut self.sel;
+        sel.extend(self.window.iter().filter(|p| p.t_ns >= t_min).copied());
+        let Ok(rep) = self.fit_selected(size) else {
+            return false;
+        };
+        let c = rep.calibration;
+        let inv = |m: &[f64; 9]| {
+            crate::homography::Homography::from_array(*m)
+                .inverse()
+                .map(|h| h.to_array())
+        };
+        let (Some(iu), Some(il)) = (inv(&c.upper), inv(&c.lower)) else {
+            return false;
+        };
+        self.errs.clear();
+        for p in self.sel.iter().filter(|p| p.t_ns >= cut_ns) {
+            let m = if c.split != 0 && part_of(p.v, c.split_v_px) == Part::Lower {
+                &il
+            } else {
+                &iu
+            };
+            let e = crate::homography::apply_array(m, p.target(c.calib_mode()))
+                .map_or(f64::INFINITY, |q| {
+                    (q[0] - p.u as f64).hypot(q[1] - p.v as f64)
+                });
+            self.errs.push(e);
+        }
+        median_in_place(&mut self.errs).is_some_and(|m| m <= limit as f64)
+    }
+
     fn maybe_estimate(&mut self, t: u64, size: (u32, u32)) -> Option<Calibration> {
+        if let Some((cut, limit)) = self.confirm_decal.take() {
+            if self.full_window_explains_fresh(t, size, cut, limit) {
+                debug!("suspicion cleared: the whole window fits the fresh pairs");
+            } else {
+                info!(
+                    cut_ns = cut,
+                    "decalibration detected: re-estimating from fresh pairs only"
+                );
+                self.stats.decalibrations += 1;
+                self.window_start_ns = cut;
+                self.reestimated = true;
+                self.current_inv = None;
+            }
+            self.last_attempt_t_ns = None;
+        }
         if self.new_pairs == 0 || self.suspect_since_ns.is_some() {
             return None;
         }
