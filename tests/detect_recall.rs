@@ -51,11 +51,11 @@ fn evaluate(preset: &str, seconds: f64) -> (f64, f64, usize, usize) {
                     .filter(|(i, _)| !used[*i])
                     .map(|(i, &(x, y))| (i, ((x - gx).powi(2) + (y - gy).powi(2)).sqrt()))
                     .min_by(|a, b| a.1.total_cmp(&b.1));
-                if let Some((i, d)) = best {
-                    if d <= GATE_M {
-                        used[i] = true;
-                        hit_gt += 1;
-                    }
+                if let Some((i, d)) = best
+                    && d <= GATE_M
+                {
+                    used[i] = true;
+                    hit_gt += 1;
                 }
             }
             n_gt += truth.len();

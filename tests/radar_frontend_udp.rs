@@ -229,8 +229,8 @@ fn fft_cli_writes_the_same_tensors_as_the_library() {
     .expect("fft");
     let mut want = vec![C32::default(); fft.output_len()];
     let header = rcmot_radar_fft::npy::header_c64(&[16, 32, 8]);
-    for k in 1..3 {
-        fft.process_into(&data[k], &mut want).expect("process");
+    for (k, frame) in data.iter().enumerate().take(3).skip(1) {
+        fft.process_into(frame, &mut want).expect("process");
         let bytes = std::fs::read(out.join(format!("RAD/{k:06}.npy"))).expect("npy written");
         assert_eq!(&bytes[..header.len()], &header[..]);
         let body = &bytes[header.len()..];

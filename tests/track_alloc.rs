@@ -103,7 +103,7 @@ fn check(cfd: Option<Box<dyn CommonFeatureDiscriminator + Send>>) {
             }
             let t = scene.t_ns();
             // Every 10th frame the camera is missing (unpaired radar step after the wait).
-            if scene.frame % 10 != 0 {
+            if !scene.frame.is_multiple_of(10) {
                 node.on_camera(&camera, t + 2_000_000);
             }
             node.on_radar(&radar, t + 3_000_000);

@@ -52,6 +52,7 @@ mod tests {
         assert_eq!(offset_of!(TelemetryHeader, received), 136);
         assert_eq!(offset_of!(TelemetryHeader, produced), 176);
         // SAFETY: type_name only reads a static string.
-        assert_eq!(unsafe { TelemetryHeader::type_name() }, "rcmot.TelemetryHeader.v1");
+        let name = unsafe { TelemetryHeader::type_name() };
+        assert_eq!(name, "rcmot.TelemetryHeader.v1");
     }
 }

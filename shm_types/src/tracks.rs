@@ -21,7 +21,8 @@ pub enum TrackerKind {
 
 impl TrackerKind {
     /// All kinds.
-    pub const ALL: [TrackerKind; 3] = [TrackerKind::Radar, TrackerKind::Camera, TrackerKind::Fusion];
+    pub const ALL: [TrackerKind; 3] =
+        [TrackerKind::Radar, TrackerKind::Camera, TrackerKind::Fusion];
 
     /// Lowercase name (`radar` | `camera` | `fusion`).
     pub fn name(self) -> &'static str {

@@ -67,7 +67,7 @@ pub fn add_target(h: &RadCubeHeader, cube: &mut [C32], r0: f64, a0: f64, d0: f64
     );
     // The range FFT has N = R samples, no padding.
     let rr = response(&hann(rb), rb, r0, false);
-    let ra = response(&vec![1.0; 8], ab, a0 - ab as f64 / 2.0, true);
+    let ra = response(&[1.0; 8], ab, a0 - ab as f64 / 2.0, true);
     let rd = response(&hann(db), db, d0 - db as f64 / 2.0, true);
     let norm = |v: &[(f64, f64)]| {
         v.iter()

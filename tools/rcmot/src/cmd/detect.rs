@@ -31,11 +31,17 @@ pub fn parse_frames(s: &str) -> Result<(u64, u64)> {
         Some((a, b)) => (a, b),
         None => (s, ""),
     };
-    let a: u64 = if a.is_empty() { 0 } else { a.parse().with_context(|| format!("--frames `{s}`: start `{a}`"))? };
+    let a: u64 = if a.is_empty() {
+        0
+    } else {
+        a.parse()
+            .with_context(|| format!("--frames `{s}`: start `{a}`"))?
+    };
     let b: u64 = if b.is_empty() {
         if s.contains("..") { u64::MAX } else { a + 1 }
     } else {
-        b.parse().with_context(|| format!("--frames `{s}`: end `{b}`"))?
+        b.parse()
+            .with_context(|| format!("--frames `{s}`: end `{b}`"))?
     };
     anyhow::ensure!(b > a, "--frames `{s}`: empty range");
     Ok((a, b))
@@ -44,7 +50,8 @@ pub fn parse_frames(s: &str) -> Result<(u64, u64)> {
 /// Loads the detector config (default when `None`).
 pub fn load_config(p: Option<&PathBuf>) -> Result<DetectorConfig> {
     Ok(match p {
-        Some(p) => DetectorConfig::from_file(p).with_context(|| format!("loading detector config {}", p.display()))?,
+        Some(p) => DetectorConfig::from_file(p)
+            .with_context(|| format!("loading detector config {}", p.display()))?,
         None => DetectorConfig::default(),
     })
 }
@@ -65,8 +72,10 @@ pub fn run(args: Args) -> Result<()> {
         true
     })
     .with_context(|| format!("detecting on recording {}", args.recording.display()))?;
-    let mut file = std::fs::File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    file.write_all(text.as_bytes()).with_context(|| format!("writing {}", args.out.display()))?;
+    let mut file = std::fs::File::create(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    file.write_all(text.as_bytes())
+        .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!(
         "{n} frames, {rows} detections ({overflow} over capacity) in {:.2} s -> {}",
         started.elapsed().as_secs_f64(),

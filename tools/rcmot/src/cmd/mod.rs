@@ -1,13 +1,13 @@
 //! One module per subcommand: each has `Args` and `run(Args) -> anyhow::Result<()>`.
-pub mod run;
-pub mod validate;
-pub mod latency;
 pub mod bench;
-pub mod sim;
-pub mod fft;
+pub mod calibrate;
 pub mod dca1000_replay;
 pub mod detect;
-pub mod render;
-pub mod calibrate;
-pub mod replay;
 pub mod eval;
+pub mod fft;
+pub mod latency;
+pub mod render;
+pub mod replay;
+pub mod run;
+pub mod sim;
+pub mod validate;
