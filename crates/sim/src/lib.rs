@@ -69,6 +69,8 @@ truth_mod!(
 );
 #[cfg(feature = "truth")]
 pub mod record;
+#[cfg(feature = "truth")]
+pub mod truth_score;
 
 #[cfg(feature = "truth")]
 pub use camera::{CameraSynth, PinholeCamera};

@@ -10,8 +10,7 @@ use anyhow::{Context, bail};
 use rcmot_calibrate::offline::{Event, error_of, run_recording};
 use rcmot_calibrate::{CalibConfig, OnlineCalibrator, PairSample, TargetPlane};
 use serde_json::json;
-use shm_types::{Calibration, CameraDetections};
-use std::collections::HashMap;
+use shm_types::Calibration;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `rcmot calibrate`.
@@ -203,14 +202,7 @@ fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<(
 }
 
 /// One scored camera detection.
-#[derive(Debug, Clone, Copy)]
-struct Scored {
-    t_ns: u64,
-    u: f32,
-    v: f32,
-    x: f32,
-    y: f32,
-}
+type Scored = rcmot_sim::truth_score::ScoredDetection;
 
 /// The four setups of the report.
 const SETUPS: [(TargetPlane, bool, &str); 4] = [
@@ -236,88 +228,8 @@ fn mean(v: &[f32]) -> f32 {
     }
 }
 
-fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
-    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let inter = iw * ih;
-    let ua = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
-    if ua > 0.0 { inter / ua } else { 0.0 }
-}
-
 /// Evaluator-side truth: which GT object each camera detection shows.
-struct Truth {
-    scenario: rcmot_sim::Scenario,
-    world: rcmot_sim::world::World,
-    gt: HashMap<u64, Vec<rcmot_recording::GtRow>>,
-    period_ns: u64,
-    states: Vec<rcmot_sim::world::ObjectState>,
-}
-
-impl Truth {
-    fn load(dir: &Path) -> anyhow::Result<Self> {
-        let rec = rcmot_recording::Recording::open(dir)?;
-        let scenario = rcmot_sim::Scenario::from_file(&rec.scenario).with_context(|| {
-            format!(
-                "scoring needs the scenario truth {}",
-                rec.scenario.display()
-            )
-        })?;
-        let meta = rec.read_meta()?;
-        let mut gt: HashMap<u64, Vec<_>> = HashMap::new();
-        for r in rcmot_recording::read_gt_csv(&rec.gt_csv)? {
-            gt.entry(r.frame).or_default().push(r);
-        }
-        Ok(Self {
-            world: rcmot_sim::world::World::new(&scenario),
-            scenario,
-            gt,
-            period_ns: meta.radar_period_ns.max(1),
-            states: Vec::new(),
-        })
-    }
-
-    /// Appends (detection ground point, true radar-frame position) for the camera frame.
-    fn score_frame(&mut self, d: &CameraDetections, out: &mut Vec<Scored>) {
-        let t = d.frame.t_capture_ns;
-        let t_s = t as f64 * 1e-9;
-        self.world.states_at(t_s, &mut self.states);
-        let cam = rcmot_sim::PinholeCamera::from_scenario(&self.scenario, t_s);
-        let k = ((t as f64) / self.period_ns as f64).round() as u64;
-        let Some(rows) = self.gt.get(&k) else { return };
-        let dt = (t as f64 - (k * self.period_ns) as f64) * 1e-9;
-        let mut used = vec![false; d.as_slice().len()];
-        for st in &self.states {
-            let Some(b) = cam.object_box(st) else {
-                continue;
-            };
-            let b = [b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32];
-            let Some(g) = rows.iter().find(|r| r.id == st.id as u64) else {
-                continue;
-            };
-            let mut best = (0.3f32, usize::MAX);
-            for (i, det) in d.as_slice().iter().enumerate() {
-                let o = iou(b, [det.u0, det.v0, det.u1, det.v1]);
-                if !used[i] && o > best.0 {
-                    best = (o, i);
-                }
-            }
-            if let Some(det) = d.as_slice().get(best.1) {
-                used[best.1] = true;
-                out.push(Scored {
-                    t_ns: t,
-                    u: det.ground_u,
-                    v: det.ground_v,
-                    x: g.x + g.vx * dt as f32,
-                    y: g.y + g.vy * dt as f32,
-                });
-            }
-        }
-    }
-
-    fn decal_times_s(&self) -> Vec<f64> {
-        self.scenario.decalibrations.iter().map(|e| e.t_s).collect()
-    }
-}
+type Truth = rcmot_sim::truth_score::CameraTruth;
 
 #[derive(Debug, Default, Clone)]
 struct Series {
