@@ -12,6 +12,9 @@
 //! - [`StageCounters`], [`SeqTracker`], [`LatencySet`] and [`TelemetryPublisher`] /
 //!   [`TelemetrySubscriber`] / [`decode_telemetry`] for the supervisor.
 //! - [`CommonArgs`], [`init_tracing`], [`ProcessContext`] for the process mains.
+//! - [`SizingOverrides`] (`RCMOT_SERVICE_SIZING`: a pipeline file's `[services.*]` sizing, applied
+//!   by every node to every service it opens) and [`lock_memory`] (`RCMOT_MLOCKALL=1`, done by
+//!   [`ProcessContext::start`]).
 //!
 //! ```no_run
 //! use rcmot_ipc::{IpcNode, Inbox, SlicePublisher, SliceSubscriber};
@@ -43,6 +46,7 @@ pub mod latency;
 pub mod node;
 pub mod process;
 pub mod service;
+pub mod sizing;
 pub mod stats;
 pub mod telemetry;
 
@@ -56,6 +60,10 @@ pub use service::{
     Inbox, OpenError, Pod, PublishError, ReceiveError, SliceLoan, SlicePublisher, SliceSample,
     SliceSubscriber, ValueLoan, ValuePublisher, ValueSample, ValueSubscriber, WaitError, Waker,
     Woken, event_id_of, wake_service,
+};
+pub use sizing::{
+    MLOCKALL_ENV, SERVICE_SIZING_ENV, SizingEnvError, SizingOverrides, SizingPatch, lock_memory,
+    mlockall_requested,
 };
 pub use stats::{SeqTracker, StageCounters};
 pub use telemetry::{TelemetryPublisher, TelemetryReport, TelemetrySubscriber, decode_telemetry};

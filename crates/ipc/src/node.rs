@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
-use shm_types::service_names;
+use shm_types::{ServiceSizing, service_names};
+
+use crate::sizing::{SizingEnvError, SizingOverrides};
 
 /// Errors of [`IpcNode::new`].
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +26,9 @@ pub enum NodeError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// `RCMOT_SERVICE_SIZING` is malformed.
+    #[error(transparent)]
+    Sizing(#[from] SizingEnvError),
     /// iceoryx2 could not create the node.
     #[error("creating iceoryx2 node {name:?} in namespace {namespace:?}: {reason}")]
     Create {
@@ -129,11 +134,26 @@ pub struct IpcNode {
     namespace: String,
     name: String,
     shutdown: Cell<bool>,
+    sizing: SizingOverrides,
 }
 
 impl IpcNode {
-    /// Creates the node `name` in `namespace` (see [`iceoryx_config`]).
+    /// Creates the node `name` in `namespace` (see [`iceoryx_config`]) with the run's service
+    /// sizing overrides from `RCMOT_SERVICE_SIZING` (see [`crate::sizing`]; malformed → error).
     pub fn new(name: &str, namespace: &str) -> Result<Self, NodeError> {
+        Self::with_sizing(name, namespace, SizingOverrides::from_env()?)
+    }
+
+    /// Like [`IpcNode::new`] with explicit sizing overrides instead of the environment's (the
+    /// supervisor, which computes them from the pipeline file; tests).
+    pub fn with_sizing(
+        name: &str,
+        namespace: &str,
+        sizing: SizingOverrides,
+    ) -> Result<Self, NodeError> {
+        if !sizing.is_empty() {
+            tracing::info!(node = %name, overrides = %sizing.to_env(), "service sizing overrides");
+        }
         let config = iceoryx_config(namespace)?;
         let node_name = NodeName::new(name).map_err(|e| NodeError::InvalidName {
             name: name.to_owned(),
@@ -154,6 +174,7 @@ impl IpcNode {
             namespace: namespace.to_owned(),
             name: name.to_owned(),
             shutdown: Cell::new(false),
+            sizing,
         };
         // Installs iceoryx2's signal handler now, before the first frame (it is lazy).
         let _ = me.shutdown_requested();
@@ -173,6 +194,17 @@ impl IpcNode {
     /// The node (process) name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The sizing this node opens `service` with: `base` (the caller's) with the run's
+    /// overrides applied.
+    pub fn sizing(&self, service: &str, base: &ServiceSizing) -> ServiceSizing {
+        self.sizing.apply(service, *base)
+    }
+
+    /// The run's sizing overrides.
+    pub fn sizing_overrides(&self) -> &SizingOverrides {
+        &self.sizing
     }
 
     /// Full service name `rcmot/<namespace>/<name>`.

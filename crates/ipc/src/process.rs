@@ -28,6 +28,7 @@ use shm_types::service_names;
 
 use crate::node::{IpcNode, NodeError};
 use crate::service::{Inbox, OpenError, WaitError, Woken};
+use crate::sizing::{lock_memory, mlockall_requested};
 use crate::telemetry::{FLAG_FINAL, TelemetryPublisher};
 
 /// Flags every rcmot process accepts (flatten into the process's clap struct).
@@ -49,6 +50,10 @@ pub struct CommonArgs {
     /// Instance name used as node and telemetry name (default: the process's stage name).
     #[arg(long)]
     pub name: Option<String>,
+    /// Lock all memory (mlockall; also env RCMOT_MLOCKALL=1, set by `rcmot run` in real-time
+    /// mode). Warns and continues when not permitted.
+    #[arg(long)]
+    pub mlockall: bool,
 }
 
 impl CommonArgs {
@@ -155,11 +160,21 @@ pub struct ProcessContext {
 }
 
 impl ProcessContext {
-    /// Pins (if `--core`), creates the node `args.name` or `default_name` in the namespace,
-    /// cleans up dead nodes of the namespace (a crashed predecessor) and opens telemetry.
+    /// Pins (if `--core`), locks memory (if `--mlockall` or `RCMOT_MLOCKALL=1`: see
+    /// [`lock_memory`]; a refusal is a warning, not an error), creates the node `args.name` or
+    /// `default_name` in the namespace with the run's `RCMOT_SERVICE_SIZING` overrides, cleans
+    /// up dead nodes of the namespace (a crashed predecessor) and opens telemetry.
     pub fn start(default_name: &str, args: &CommonArgs) -> Result<Self, StartError> {
         if let Some(core) = args.core {
             pin_to_core(core)?;
+        }
+        if args.mlockall || mlockall_requested() {
+            // Before the node opens its services: with MCL_FUTURE their shared memory is
+            // locked (and populated) when mapped, not faulted in on the first frames.
+            match lock_memory() {
+                Ok(()) => tracing::info!("memory locked (mlockall MCL_CURRENT | MCL_FUTURE)"),
+                Err(warning) => tracing::warn!("{warning}"),
+            }
         }
         let name = args.name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace();

@@ -212,11 +212,12 @@ fn retry_open<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> 
 }
 
 /// Opens (or creates) the pub/sub service `$service` with payload `$p`, header `$h` and every
-/// sizing field set explicitly; evaluates to `Result<(String, PortFactory), OpenError>`.
+/// sizing field set explicitly (the caller's `$sizing` with the node's run overrides, see
+/// [`IpcNode::sizing`]); evaluates to `Result<(String, PortFactory, ServiceSizing), OpenError>`.
 macro_rules! open_pubsub {
     ($node:expr, $service:expr, $sizing:expr, $p:ty, $h:ty) => {{
         let node: &IpcNode = $node;
-        let sizing: &ServiceSizing = $sizing;
+        let sizing: ServiceSizing = node.sizing($service, $sizing);
         let full = node.full_name($service);
         match service_name(&full) {
             Err(e) => Err(e),
@@ -234,7 +235,7 @@ macro_rules! open_pubsub {
                     .enable_safe_overflow(true)
                     .open_or_create()
             })
-            .map(|factory| (full.clone(), factory))
+            .map(|factory| (full.clone(), factory, sizing))
             .map_err(|e| OpenError::Service {
                 service: full.clone(),
                 reason: format!("{e:?} (sizing {sizing:?})"),
@@ -421,7 +422,7 @@ impl<T: Pod, H: Pod> SlicePublisher<T, H> {
         sizing: &ServiceSizing,
         max_len: usize,
     ) -> Result<Self, OpenError> {
-        let (full, factory) = open_pubsub!(node, service, sizing, [T], H)?;
+        let (full, factory, sizing) = open_pubsub!(node, service, sizing, [T], H)?;
         let publisher = retry_open(|| {
             factory
                 .publisher_builder()
@@ -571,7 +572,7 @@ impl<T: Pod, H: Pod> SliceSample<T, H> {
 impl<T: Pod, H: Pod> SliceSubscriber<T, H> {
     /// Opens `service` with `sizing` and a subscriber on it.
     pub fn open(node: &IpcNode, service: &str, sizing: &ServiceSizing) -> Result<Self, OpenError> {
-        let (full, factory) = open_pubsub!(node, service, sizing, [T], H)?;
+        let (full, factory, sizing) = open_pubsub!(node, service, sizing, [T], H)?;
         let subscriber = retry_open(|| {
             factory
                 .subscriber_builder()
@@ -623,7 +624,7 @@ pub struct ValueLoan<'p, T: Pod> {
 impl<T: Pod> ValuePublisher<T> {
     /// Opens `service` with `sizing` and a publisher on it.
     pub fn open(node: &IpcNode, service: &str, sizing: &ServiceSizing) -> Result<Self, OpenError> {
-        let (full, factory) = open_pubsub!(node, service, sizing, T, ())?;
+        let (full, factory, sizing) = open_pubsub!(node, service, sizing, T, ())?;
         let publisher = retry_open(|| {
             factory
                 .publisher_builder()
@@ -735,7 +736,7 @@ impl<T: Pod> ValueSubscriber<T> {
     /// Opens `service` with `sizing` and a subscriber on it; with a history size > 0 the
     /// subscriber receives the latest published values at once.
     pub fn open(node: &IpcNode, service: &str, sizing: &ServiceSizing) -> Result<Self, OpenError> {
-        let (full, factory) = open_pubsub!(node, service, sizing, T, ())?;
+        let (full, factory, sizing) = open_pubsub!(node, service, sizing, T, ())?;
         let subscriber = retry_open(|| {
             factory
                 .subscriber_builder()

@@ -418,20 +418,23 @@ impl PipelineConfig {
         self.services.get(name).map_or(base, |o| o.apply(base))
     }
 
+    /// The `[services.*]` overrides as `rcmot_ipc` applies them: the supervisor opens its own
+    /// services with these and hands [`PipelineConfig::sizing_env`] to every child, so every
+    /// node of the run agrees on each service's sizing.
+    pub fn sizing_overrides(&self) -> rcmot_ipc::SizingOverrides {
+        let mut o = rcmot_ipc::SizingOverrides::none();
+        for (name, patch) in &self.services {
+            for (field, value) in patch.pairs() {
+                o.set(name, field, value);
+            }
+        }
+        o
+    }
+
     /// Value of the `RCMOT_SERVICE_SIZING` variable given to every child
     /// (`rad:subscriber_max_buffer_size=1,max_loaned_samples=1;adc:...`), empty when no overrides.
     pub fn sizing_env(&self) -> String {
-        self.services
-            .iter()
-            .filter_map(|(name, o)| {
-                let pairs = o.pairs();
-                (!pairs.is_empty()).then(|| {
-                    let kv: Vec<String> = pairs.iter().map(|(k, v)| format!("{k}={v}")).collect();
-                    format!("{name}:{}", kv.join(","))
-                })
-            })
-            .collect::<Vec<_>>()
-            .join(";")
+        self.sizing_overrides().to_env()
     }
 
     /// The enabled processes.
@@ -588,6 +591,30 @@ mod tests {
         );
         assert_eq!(c.sizing("adc"), ServiceSizing::ADC);
         assert_eq!(c.sizing_env(), "rad:subscriber_max_buffer_size=2");
+    }
+
+    #[test]
+    fn children_read_back_the_pipeline_sizing() {
+        // What a child parses from RCMOT_SERVICE_SIZING equals the supervisor's view, for every
+        // field and service.
+        let text = format!(
+            "{MIN}[services.rad]\nsubscriber_max_buffer_size = 2\nmax_loaned_samples = 2\n\
+             [services.\"tracks/fusion\"]\nmax_subscribers = 6\nhistory_size = 3\n\
+             [services.telemetry]\nmax_publishers = 20\nmax_nodes = 30\n\
+             subscriber_max_borrowed_samples = 3\n"
+        );
+        let c = PipelineConfig::parse(&text, "s.toml").unwrap();
+        let child = rcmot_ipc::SizingOverrides::parse(&c.sizing_env()).unwrap();
+        assert_eq!(child, c.sizing_overrides());
+        for name in service_names::ALL {
+            assert_eq!(
+                child.apply(name, ServiceSizing::for_service(name)),
+                c.sizing(name),
+                "{name}"
+            );
+        }
+        assert_eq!(c.sizing("tracks/fusion").max_subscribers, 6);
+        assert_eq!(c.sizing("telemetry").max_nodes, 30);
     }
 
     #[test]

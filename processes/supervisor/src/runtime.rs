@@ -390,7 +390,10 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
     // 4. The supervisor's own node: telemetry in, fused tracks in. iceoryx2 warnings (e.g. "no
     // config file") only at IOX2_LOG_LEVEL.
     set_log_level_from_env_or(LogLevel::Error);
-    let node = IpcNode::new("supervisor", &ns).map_err(|e| RunError::Ipc(e.to_string()))?;
+    // The supervisor opens its services with the pipeline's sizing, like every child (which
+    // gets it as RCMOT_SERVICE_SIZING below), whatever its own environment says.
+    let node = IpcNode::with_sizing("supervisor", &ns, cfg.sizing_overrides())
+        .map_err(|e| RunError::Ipc(e.to_string()))?;
     let telemetry = TelemetrySubscriber::open(&node).map_err(|e| RunError::Ipc(e.to_string()))?;
     let tracks_sub = ValueSubscriber::<Tracks>::open(
         &node,
@@ -420,12 +423,13 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             ("RCMOT_PROCESS_NAME".into(), p.name.clone()),
             ("RCMOT_OUTPUT_DIR".into(), output_dir.display().to_string()),
         ];
-        if !sizing_env.is_empty() {
-            env.push(("RCMOT_SERVICE_SIZING".into(), sizing_env.clone()));
-        }
-        if cfg.run.realtime {
-            env.push(("RCMOT_MLOCKALL".into(), "1".into()));
-        }
+        // Always set (possibly empty / "0"), so a value in the supervisor's own environment
+        // never leaks into a run whose pipeline says otherwise.
+        env.push((rcmot_ipc::SERVICE_SIZING_ENV.into(), sizing_env.clone()));
+        env.push((
+            rcmot_ipc::MLOCKALL_ENV.into(),
+            if cfg.run.realtime { "1" } else { "0" }.into(),
+        ));
         env.extend(
             p.env
                 .iter()
