@@ -13,6 +13,11 @@ pub mod service_names {
     pub const ADC: &str = "adc";
     /// RAD cubes (`[C32]` + `RadCubeHeader`), pub/sub and event.
     pub const RAD: &str = "rad";
+    /// RA power maps `Σ_d |RAD[r,a,d]|²` (`[f32]` of length R·A, row-major, + the
+    /// `RadCubeHeader` of the cube they summarise), computed by `radar_fft` while each cell's
+    /// Doppler spectrum is in cache and published just before that cube (same `frame.seq`), so
+    /// the detector never re-reads the 32 MiB cube for it. Additive: RAD is unchanged.
+    pub const RA_POWER: &str = "ra_power";
     /// Radar detections (`RadarDetections`), pub/sub and event.
     pub const RADAR_DETECTIONS: &str = "radar_detections";
     /// Camera detections (`CameraDetections`), pub/sub and event.
@@ -29,7 +34,7 @@ pub mod service_names {
     pub const TELEMETRY: &str = "telemetry";
 
     /// Every service name, for cleanup and listing.
-    pub const ALL: [&str; 9] = [
+    pub const ALL: [&str; 10] = [
         ADC,
         RAD,
         RADAR_DETECTIONS,
@@ -39,6 +44,8 @@ pub mod service_names {
         TRACKS_RADAR,
         TRACKS_CAMERA,
         TELEMETRY,
+        // Appended last so the event ids (index in this list) of the older services stay put.
+        RA_POWER,
     ];
 
     /// The full iceoryx2 service name `rcmot/<namespace>/<name>`.
@@ -82,6 +89,18 @@ impl ServiceSizing {
         max_publishers: 1,
         max_subscribers: 2,
         subscriber_max_buffer_size: 1,
+        subscriber_max_borrowed_samples: 1,
+        history_size: 0,
+        max_loaned_samples: 1,
+        max_nodes: 4,
+    };
+    /// RA power maps (256 KiB for 256×256): the detector plus one spare subscriber; a queue of 2
+    /// so the map of the cube being received is still there when the detector falls one
+    /// frame behind (the RAD queue keeps only the newest cube).
+    pub const RA_POWER: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 2,
+        subscriber_max_buffer_size: 2,
         subscriber_max_borrowed_samples: 1,
         history_size: 0,
         max_loaned_samples: 1,
@@ -146,6 +165,7 @@ impl ServiceSizing {
         match name {
             n::ADC => Self::ADC,
             n::RAD => Self::RAD,
+            n::RA_POWER => Self::RA_POWER,
             n::RADAR_DETECTIONS | n::CAMERA_DETECTIONS => Self::DETECTIONS,
             n::CALIBRATION => Self::CALIBRATION,
             n::TELEMETRY => Self::TELEMETRY,

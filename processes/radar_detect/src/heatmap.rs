@@ -68,6 +68,19 @@ pub fn ra_power(cube: &[C32], doppler_bins: usize, power: &mut [f32]) -> Option<
     ra_power_generic(floats, stride, power)
 }
 
+/// `Σ v` (16 lanes so it vectorises); non-finite when any value is.
+pub fn sum(v: &[f32]) -> f32 {
+    let mut acc = [0f32; 16];
+    let chunks = v.chunks_exact(16);
+    let rem = chunks.remainder();
+    for c in chunks {
+        for i in 0..16 {
+            acc[i] += c[i];
+        }
+    }
+    acc.iter().sum::<f32>() + rem.iter().sum::<f32>()
+}
+
 /// Fast `10·log10(x)` for `x ≥ 1` (normal positive floats), |error| < 1e-4 dB.
 #[inline]
 pub fn fast_db(x: f32) -> f32 {

@@ -297,7 +297,17 @@ pub enum DetectError {
         /// Payload length.
         len: usize,
     },
-    /// A NaN or infinite value in the cube.
+    /// The RA power map given to [`RadarDetector::detect_with_power`] is not R×A.
+    #[error("RA power map of frame {seq} has {got} values, R×A is {expected}")]
+    PowerShape {
+        /// Frame sequence number.
+        seq: u64,
+        /// Values given.
+        got: usize,
+        /// R·A.
+        expected: usize,
+    },
+    /// A NaN or infinite value in the cube (or in the RA power map given with it).
     #[error(
         "RAD frame (seq {seq}) has a non-finite value at range bin {range_bin}, azimuth bin {azimuth_bin}"
     )]
@@ -474,7 +484,9 @@ impl RadarDetector {
         &self.db
     }
 
-    /// The linear RA power `Σ_d |RAD|²` of the last frame, R×A row-major.
+    /// The linear RA power `Σ_d |RAD|²` the detector computed itself in the last
+    /// [`detect`](Self::detect) call, R×A row-major ([`detect_with_power`](Self::detect_with_power)
+    /// reads the caller's map and leaves this one untouched).
     pub fn power(&self) -> &[f32] {
         &self.power
     }
@@ -500,8 +512,68 @@ impl RadarDetector {
     }
 
     /// Detects the objects of one cube into `out` (cleared first; `out.frame` is copied from `h`,
-    /// the caller stamps the publish time). Allocates nothing.
+    /// the caller stamps the publish time), computing the RA power map from the cube itself (one
+    /// streaming pass over it). Allocates nothing.
     pub fn detect(
+        &mut self,
+        h: &RadCubeHeader,
+        cube: &[C32],
+        out: &mut RadarDetections,
+    ) -> Result<(), DetectError> {
+        self.check_frame(h, cube, out)?;
+        let (cols, dbins) = (self.dims.1 as usize, self.dims.2 as usize);
+        // Moved out for the frame so the core can borrow it next to `&mut self`; `take` leaves
+        // an empty Vec behind, which does not allocate.
+        let mut power = std::mem::take(&mut self.power);
+        let r = match heatmap::ra_power(cube, dbins, &mut power) {
+            Some(i) => Err(DetectError::NotFinite {
+                seq: h.frame.seq,
+                range_bin: i / cols,
+                azimuth_bin: i % cols,
+            }),
+            None => self.detect_core(h, cube, &power, out),
+        };
+        self.power = power;
+        r
+    }
+
+    /// [`detect`](Self::detect) from an RA power map computed elsewhere — the FFT stage's fused
+    /// `Σ_d |RAD[r,a,d]|²` (`RadFft::process_with_power`, service `ra_power`), R×A row-major:
+    /// the cube is then only read at the peak cells' Doppler profiles and the detections' RAD
+    /// crops, never streamed whole. A non-finite map value is [`DetectError::NotFinite`], a map
+    /// of the wrong length [`DetectError::PowerShape`]. Allocates nothing.
+    pub fn detect_with_power(
+        &mut self,
+        h: &RadCubeHeader,
+        cube: &[C32],
+        power: &[f32],
+        out: &mut RadarDetections,
+    ) -> Result<(), DetectError> {
+        self.check_frame(h, cube, out)?;
+        let (rows, cols) = (self.dims.0 as usize, self.dims.1 as usize);
+        if power.len() != rows * cols {
+            return Err(DetectError::PowerShape {
+                seq: h.frame.seq,
+                got: power.len(),
+                expected: rows * cols,
+            });
+        }
+        // A finite sum of non-negative terms means every term is finite; only when it is not
+        // (NaN, ∞, or an overflowing sum) is the map searched for the cell.
+        if !heatmap::sum(power).is_finite()
+            && let Some(i) = power.iter().position(|p| !p.is_finite())
+        {
+            return Err(DetectError::NotFinite {
+                seq: h.frame.seq,
+                range_bin: i / cols,
+                azimuth_bin: i % cols,
+            });
+        }
+        self.detect_core(h, cube, power, out)
+    }
+
+    /// Clears `out`, copies the frame identity and checks the frame against the detector.
+    fn check_frame(
         &mut self,
         h: &RadCubeHeader,
         cube: &[C32],
@@ -529,17 +601,26 @@ impl RadarDetector {
                 len: cube.len(),
             });
         }
-        let (rows, cols, dbins) = (got.0 as usize, got.1 as usize, got.2 as usize);
-        if let Some(i) = heatmap::ra_power(cube, dbins, &mut self.power) {
-            return Err(DetectError::NotFinite {
-                seq,
-                range_bin: i / cols,
-                azimuth_bin: i % cols,
-            });
-        }
-        heatmap::to_db(&self.power, &mut self.db);
+        Ok(())
+    }
+
+    /// Everything after the RA power map: dB map, CFAR or YOLO, grouping, measurements.
+    fn detect_core(
+        &mut self,
+        h: &RadCubeHeader,
+        cube: &[C32],
+        power: &[f32],
+        out: &mut RadarDetections,
+    ) -> Result<(), DetectError> {
+        let seq = h.frame.seq;
+        let (rows, cols, dbins) = (
+            self.dims.0 as usize,
+            self.dims.1 as usize,
+            self.dims.2 as usize,
+        );
+        heatmap::to_db(power, &mut self.db);
         if self.yolo.is_some() {
-            return self.detect_yolo(h, cube, out);
+            return self.detect_yolo(h, cube, power, out);
         }
 
         // CFAR.
@@ -547,7 +628,7 @@ impl RadarDetector {
         self.hit_cells.clear();
         {
             let (hit, noise, cells) = (&mut self.hit, &mut self.noise, &mut self.hit_cells);
-            self.stats.cfar_cells = self.cfar.run(&self.power, |i, n| {
+            self.stats.cfar_cells = self.cfar.run(power, |i, n| {
                 hit[i] = true;
                 noise[i] = n;
                 cells.push(i as u32);
@@ -563,7 +644,7 @@ impl RadarDetector {
         for &ci in &self.hit_cells {
             let i = ci as usize;
             let (r, a) = (i / cols, i % cols);
-            let p = self.power[i];
+            let p = power[i];
             let mut is_max = true;
             'win: for dr in -wr..=wr {
                 let rr = r as isize + dr;
@@ -576,7 +657,7 @@ impl RadarDetector {
                         continue;
                     }
                     let c = (a as isize + da).rem_euclid(cols as isize) as usize;
-                    let q = self.power[row + c];
+                    let q = power[row + c];
                     // Ties go to the earlier cell in scan order.
                     let earlier = dr < 0 || (dr == 0 && da < 0);
                     if q > p || (q == p && earlier) {
@@ -632,7 +713,7 @@ impl RadarDetector {
                 out.overflow += 1;
                 continue;
             }
-            let d = self.measure(h, cube, &p, snr_db, 1.0, ObjectClass::Unknown);
+            let d = self.measure(h, cube, power, &p, snr_db, 1.0, ObjectClass::Unknown);
             out.push(d);
         }
         self.stats.detections = out.count;
@@ -750,10 +831,12 @@ impl RadarDetector {
         }
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn measure(
         &self,
         h: &RadCubeHeader,
         cube: &[C32],
+        power: &[f32],
         p: &Peak,
         snr_db: f32,
         score: f32,
@@ -765,7 +848,7 @@ impl RadarDetector {
             self.dims.2 as usize,
         );
         let (r, a) = (p.cell as usize / cols, p.cell as usize % cols);
-        let pw = |rr: usize, aa: usize| self.power[rr * cols + aa].max(1e-30).ln();
+        let pw = |rr: usize, aa: usize| power[rr * cols + aa].max(1e-30).ln();
         // Parabolic interpolation on ln power.
         let dr = if r > 0 && r + 1 < rows {
             parabolic(pw(r - 1, a), pw(r, a), pw(r + 1, a))
@@ -840,7 +923,7 @@ impl RadarDetector {
         features::compute(
             h,
             cube,
-            &self.power,
+            power,
             crop,
             &scal,
             max_range,
@@ -874,6 +957,7 @@ impl RadarDetector {
         &mut self,
         h: &RadCubeHeader,
         cube: &[C32],
+        power: &[f32],
         out: &mut RadarDetections,
     ) -> Result<(), DetectError> {
         let (rows, cols, dbins) = (
@@ -884,16 +968,18 @@ impl RadarDetector {
         let Some(mut y) = self.yolo.take() else {
             return Ok(());
         };
-        let r = self.detect_yolo_with(&mut y, h, cube, out, (rows, cols, dbins));
+        let r = self.detect_yolo_with(&mut y, h, cube, power, out, (rows, cols, dbins));
         self.yolo = Some(y);
         r
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn detect_yolo_with(
         &mut self,
         y: &mut yolo::RadarYolo,
         h: &RadCubeHeader,
         cube: &[C32],
+        power: &[f32],
         out: &mut RadarDetections,
         (rows, cols, dbins): (usize, usize, usize),
     ) -> Result<(), DetectError> {
@@ -903,7 +989,7 @@ impl RadarDetector {
                 source,
             })?;
         // Median power as the noise reference for SNR.
-        let noise = y.noise_reference(&self.power);
+        let noise = y.noise_reference(power);
         for k in 0..y.boxes().len() {
             let Some(b) = y.boxes().get(k).copied() else {
                 break;
@@ -926,7 +1012,7 @@ impl RadarDetector {
             }
             let peak = Peak {
                 cell: i as u32,
-                power: self.power[i],
+                power: power[i],
                 noise,
                 doppler_bin: best.0 as u16,
                 component: 0,
@@ -938,7 +1024,7 @@ impl RadarDetector {
                 keep: true,
             };
             let snr_db = 10.0 * (peak.power / noise.max(f32::MIN_POSITIVE)).log10();
-            let mut d = self.measure(h, cube, &peak, snr_db, b.score, b.class);
+            let mut d = self.measure(h, cube, power, &peak, snr_db, b.score, b.class);
             // The box centre (not the interpolated peak) is the position, as in the paper.
             let sin_t = h.sin_azimuth(b.center_col).clamp(-1.0, 1.0);
             d.range_m = b.center_row.max(0.0) * self.range_res_m;

@@ -123,6 +123,14 @@ pub enum RadFftError {
         /// Elements expected.
         expected: usize,
     },
+    /// The RA power output is not one R×A map.
+    #[error("RA power output has {got} elements, R×A is {expected}")]
+    PowerLength {
+        /// Elements given.
+        got: usize,
+        /// Elements expected.
+        expected: usize,
+    },
 }
 
 /// Doppler rows are padded to a multiple of this many floats (vector-friendly lengths).
@@ -365,8 +373,65 @@ impl RadFft {
             self.remove_clutter();
         }
         self.doppler_stage();
-        self.azimuth_stage(out);
+        self.azimuth_stage(out, None);
         Ok(())
+    }
+
+    /// Elements of the RA power map [`process_with_power`](Self::process_with_power) writes (R·A).
+    pub fn power_len(&self) -> usize {
+        self.n * self.a
+    }
+
+    /// [`process`](Self::process) that also writes the RA power map
+    /// `power[k·A + m] = Σ_d |RAD[k,m,d]|²` (R×A row-major, the detector's input): each sum is
+    /// taken over the staged output row while it is still in L1, so the detector does not have
+    /// to stream the whole cube back from memory for it. The cube is bit-identical to
+    /// [`process`](Self::process)'s.
+    pub fn process_with_power(
+        &mut self,
+        adc: &[CI16],
+        out: &mut [MaybeUninit<C32>],
+        power: &mut [f32],
+    ) -> Result<(), RadFftError> {
+        if adc.len() != self.input_len() {
+            return Err(RadFftError::InputLength {
+                got: adc.len(),
+                expected: self.input_len(),
+            });
+        }
+        if out.len() != self.output_len() {
+            return Err(RadFftError::OutputLength {
+                got: out.len(),
+                expected: self.output_len(),
+            });
+        }
+        if power.len() != self.power_len() {
+            return Err(RadFftError::PowerLength {
+                got: power.len(),
+                expected: self.power_len(),
+            });
+        }
+        self.range_stage(adc);
+        if self.opts.clutter_removal {
+            self.remove_clutter();
+        }
+        self.doppler_stage();
+        self.azimuth_stage(out, Some(power));
+        Ok(())
+    }
+
+    /// [`process_with_power`](Self::process_with_power) into an initialised cube slice.
+    pub fn process_with_power_into(
+        &mut self,
+        adc: &[CI16],
+        out: &mut [C32],
+        power: &mut [f32],
+    ) -> Result<(), RadFftError> {
+        // SAFETY: as in `process_into`: same layout, only initialised values are written.
+        let out = unsafe {
+            std::slice::from_raw_parts_mut(out.as_mut_ptr().cast::<MaybeUninit<C32>>(), out.len())
+        };
+        self.process_with_power(adc, out, power)
     }
 
     /// [`process`](Self::process), returning the time of each stage (range, Doppler incl.
@@ -387,7 +452,7 @@ impl RadFft {
         let t1 = std::time::Instant::now();
         self.doppler_stage();
         let t2 = std::time::Instant::now();
-        self.azimuth_stage(out);
+        self.azimuth_stage(out, None);
         let t3 = std::time::Instant::now();
         let ns = |a: std::time::Instant, b: std::time::Instant| (b - a).as_nanos() as u64;
         Ok([ns(t0, t1), ns(t1, t2), ns(t2, t3)])
@@ -479,7 +544,7 @@ impl RadFft {
         }
     }
 
-    fn azimuth_stage(&mut self, out: &mut [MaybeUninit<C32>]) {
+    fn azimuth_stage(&mut self, out: &mut [MaybeUninit<C32>], power: Option<&mut [f32]>) {
         let geo = Geometry {
             a: self.a,
             l: self.l,
@@ -493,18 +558,22 @@ impl RadFft {
             stream: self.stream,
         };
         if !self.fast {
-            azimuth_generic(&geo, &self.xr, &self.xi, &self.twiddle, scratch, out);
+            azimuth_generic(&geo, &self.xr, &self.xi, &self.twiddle, scratch, out, power);
             return;
         }
         let (xr, xi, tw, rows) = (&self.xr, &self.xi, &self.twiddle, &self.rows);
         match self.kernel {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Kernel::Avx2` is only selected when the CPU reports AVX2 and FMA.
-            Kernel::Avx2 => unsafe { azimuth_fast_avx2(&geo, xr, xi, tw, rows, scratch, out) },
+            Kernel::Avx2 => unsafe {
+                azimuth_fast_avx2(&geo, xr, xi, tw, rows, scratch, out, power)
+            },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Kernel::Avx512` is only selected when the CPU reports AVX-512F/VL and FMA.
-            Kernel::Avx512 => unsafe { azimuth_fast_avx512(&geo, xr, xi, tw, rows, scratch, out) },
-            Kernel::Portable => azimuth_fast_portable(&geo, xr, xi, tw, rows, scratch, out),
+            Kernel::Avx512 => unsafe {
+                azimuth_fast_avx512(&geo, xr, xi, tw, rows, scratch, out, power)
+            },
+            Kernel::Portable => azimuth_fast_portable(&geo, xr, xi, tw, rows, scratch, out, power),
         }
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `sfence` has no memory-safety preconditions (SSE is baseline on x86-64); it
@@ -660,6 +729,7 @@ fn rows8(b: &mut [f32], lp: usize) -> [&mut [f32]; 8] {
 /// Pruned 8 → A azimuth DFT: for each range bin and `m1 < A/8`, twiddle by `W_A^(a·m1)` and an
 /// 8-point radix-2 DIF DFT across antennas; every step is a loop over Doppler bins.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn azimuth_fast_impl(
     g: &Geometry,
     xr: &[f32],
@@ -668,6 +738,7 @@ fn azimuth_fast_impl(
     rows: &[u32],
     scratch: AzScratch<'_>,
     out: &mut [MaybeUninit<C32>],
+    power: Option<&mut [f32]>,
 ) {
     const R: f32 = std::f32::consts::FRAC_1_SQRT_2;
     const W8: [(f32, f32); 4] = [(1.0, 0.0), (R, -R), (0.0, -1.0), (-R, -R)];
@@ -684,11 +755,13 @@ fn azimuth_fast_impl(
     let mut si = rows8(scratch.si, lp);
     let ob = scratch.ob;
     let stream = scratch.stream;
+    let mut power_rows = power.map(|p| p.chunks_exact_mut(a));
     for ((xk_r, xk_i), cube) in xr
         .chunks_exact(8 * lp)
         .zip(xi.chunks_exact(8 * lp))
         .zip(out.chunks_exact_mut(a * l))
     {
+        let mut pw = power_rows.as_mut().and_then(|it| it.next());
         for m1 in 0..q {
             let t = &tw[m1 * 8..m1 * 8 + 8];
             for j in 0..4 {
@@ -727,6 +800,17 @@ fn azimuth_fast_impl(
                     ob_i,
                     l,
                 );
+                if let Some(pw) = pw.as_deref_mut() {
+                    // Non-coherent Doppler integration of the four staged rows (still in L1).
+                    for (j, &row) in r.iter().enumerate() {
+                        if let Some(p) = pw.get_mut(row) {
+                            *p = sum_squares2(
+                                &ob[j * l..(j + 1) * l],
+                                &ob[(4 + j) * l..(5 + j) * l],
+                            );
+                        }
+                    }
+                }
                 let base = cube.as_mut_ptr();
                 for (j, &row) in r.iter().enumerate() {
                     // SAFETY: row < A (checked above) so `row·l .. row·l + l` lies inside `cube`
@@ -743,6 +827,28 @@ fn azimuth_fast_impl(
             }
         }
     }
+}
+
+/// `Σ re[d]² + im[d]²` of one split row (16 independent lanes so it vectorises; the
+/// summation order is fixed, so every kernel gives the same value).
+#[inline(always)]
+fn sum_squares2(re: &[f32], im: &[f32]) -> f32 {
+    let mut acc = [0f32; 16];
+    let (cr, ci) = (re.chunks_exact(16), im.chunks_exact(16));
+    let (rr, ri) = (cr.remainder(), ci.remainder());
+    for (a, b) in cr.zip(ci) {
+        for i in 0..16 {
+            acc[i] += a[i] * a[i] + b[i] * b[i];
+        }
+    }
+    let mut s = 0.0;
+    for i in 0..8 {
+        s += acc[i] + acc[i + 8];
+    }
+    for (a, b) in rr.iter().zip(ri) {
+        s += a * a + b * b;
+    }
+    s
 }
 
 /// Forward 4-point DFT of four split rows into four split output rows.
@@ -776,6 +882,7 @@ fn dft4_split(s: [(&[f32], &[f32]); 4], o_re: &mut [f32], o_im: &mut [f32], n: u
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn azimuth_fast_portable(
     g: &Geometry,
     xr: &[f32],
@@ -784,8 +891,9 @@ fn azimuth_fast_portable(
     rows: &[u32],
     scratch: AzScratch<'_>,
     out: &mut [MaybeUninit<C32>],
+    power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// The same kernel compiled for AVX2 + FMA.
@@ -794,6 +902,7 @@ fn azimuth_fast_portable(
 /// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn azimuth_fast_avx2(
     g: &Geometry,
     xr: &[f32],
@@ -802,8 +911,9 @@ unsafe fn azimuth_fast_avx2(
     rows: &[u32],
     scratch: AzScratch<'_>,
     out: &mut [MaybeUninit<C32>],
+    power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// The same kernel compiled for AVX-512 (F, VL) + FMA.
@@ -812,6 +922,7 @@ unsafe fn azimuth_fast_avx2(
 /// The CPU must support AVX-512F, AVX-512VL and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn azimuth_fast_avx512(
     g: &Geometry,
     xr: &[f32],
@@ -820,8 +931,9 @@ unsafe fn azimuth_fast_avx512(
     rows: &[u32],
     scratch: AzScratch<'_>,
     out: &mut [MaybeUninit<C32>],
+    power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out);
+    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// Any antenna count / azimuth size: direct sum with the shift folded into `f[i][a]`.
@@ -832,6 +944,7 @@ fn azimuth_generic(
     f: &[(f32, f32)],
     scratch: AzScratch<'_>,
     out: &mut [MaybeUninit<C32>],
+    mut power: Option<&mut [f32]>,
 ) {
     let (a, l, lp, m) = (g.a, g.l, g.l_pad, g.m);
     let ranges = xr.len() / (m * lp);
@@ -853,6 +966,9 @@ fn azimuth_generic(
                 }
             }
             write_row(out, k * a + i, l, acc_r, acc_i);
+            if let Some(p) = power.as_deref_mut().and_then(|p| p.get_mut(k * a + i)) {
+                *p = sum_squares2(&acc_r[..l], &acc_i[..l]);
+            }
         }
     }
 }
@@ -871,6 +987,60 @@ mod tests {
         }
         assert_eq!(Window::Hann.coefficients(1), vec![1.0]);
         assert_eq!(Window::None.coefficients(3), vec![1.0; 3]);
+    }
+
+    fn tiny_cfg() -> RadarConfig {
+        RadarConfig::parse(
+            "channelCfg 15 5 0\nadcCfg 2 1\nprofileCfg 0 77 7 6 35 0 0 30 1 16 10000 0 0 30\n\
+             chirpCfg 0 0 0 0 0 0 0 1\nchirpCfg 1 1 0 0 0 0 0 4\nframeCfg 0 1 8 0 33.333 1 0\n",
+            "tiny.cfg",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn fused_power_is_the_doppler_sum_of_the_same_cube() {
+        let cfg = tiny_cfg();
+        // 16 bins: fast path (8 antennas, A multiple of 8); 20: generic path.
+        for azimuth_bins in [16, 20] {
+            let opts = FftOptions {
+                azimuth_bins,
+                ..FftOptions::default()
+            };
+            let mut fft = RadFft::new(&cfg, opts).unwrap();
+            let adc: Vec<CI16> = (0..cfg.adc_frame_len())
+                .map(|i| CI16 {
+                    re: ((i * 7919) % 4001) as i16 - 2000,
+                    im: ((i * 104_729) % 3001) as i16 - 1500,
+                })
+                .collect();
+            let mut plain = vec![C32::default(); fft.output_len()];
+            fft.process_into(&adc, &mut plain).unwrap();
+            let mut cube = vec![C32::default(); fft.output_len()];
+            let mut power = vec![-1.0f32; fft.power_len()];
+            fft.process_with_power_into(&adc, &mut cube, &mut power)
+                .unwrap();
+            assert_eq!(cube, plain, "A = {azimuth_bins}: the cube is unchanged");
+            let l = fft.header_template().doppler_bins as usize;
+            for (i, &p) in power.iter().enumerate() {
+                let want: f64 = cube[i * l..(i + 1) * l]
+                    .iter()
+                    .map(|c| c.norm_sqr() as f64)
+                    .sum();
+                assert!(
+                    (p as f64 - want).abs() <= 1e-5 * want.max(1e-3),
+                    "A = {azimuth_bins}, cell {i}: {p} vs {want}"
+                );
+            }
+            let mut short = vec![0.0f32; fft.power_len() - 1];
+            assert_eq!(
+                fft.process_with_power_into(&adc, &mut cube, &mut short),
+                Err(RadFftError::PowerLength {
+                    got: fft.power_len() - 1,
+                    expected: fft.power_len()
+                })
+            );
+        }
     }
 
     #[test]
