@@ -38,6 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut det = RadarDetector::new(DetectorConfig::default(), &h)?;
     let mut out = Box::new(RadarDetections::EMPTY);
+    let cpu0 = thread_cpu_ns();
     let t = std::time::Instant::now();
     for _ in 0..iters {
         det.detect_with_power(&h, &cube, &power, &mut out)?;
@@ -63,11 +64,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    let cpu_ms = thread_cpu_ns().saturating_sub(cpu0) as f64 / 1e6 / iters as f64;
     eprintln!(
-        "{iters} frames, {:.3} ms/frame mean, {} detections, {:?}",
+        "{iters} frames, {:.3} ms/frame wall, {cpu_ms:.3} ms/frame on-CPU, {} detections, {:?}",
         t.elapsed().as_secs_f64() * 1e3 / iters as f64,
         out.count,
         det.last_stats()
     );
     Ok(())
+}
+
+/// Time this thread spent on a CPU (ns), from `/proc/thread-self/schedstat`; 0 if unreadable.
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
 }

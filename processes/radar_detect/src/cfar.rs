@@ -5,7 +5,8 @@
 //! does not: the window is clipped to the valid rows `[row_lo, row_hi)` (near-range/DC rows below
 //! `min_range_m` are neither tested nor used as training cells), and the threshold factor is
 //! recomputed for every distinct training-cell count, so the false-alarm probability holds at the
-//! edges too. CA sums come from running per-row band sums and their prefix sums (4 lookups per cell).
+//! edges too. Window sums come from a summed-area table (integral image) in f64 over the
+//! azimuth-extended map, built once per frame: 4 lookups per rectangle, a vectorised pass per row.
 
 use crate::stats;
 
@@ -35,11 +36,12 @@ pub struct Cfar {
     row_k: Vec<usize>,
     /// CA pre-screen factor per row for OS (looser Pfa).
     row_prescreen: Vec<f64>,
-    /// Per-row vertical band sums (outer and guard rows) and their azimuth-extended prefix sums.
-    band_o: Vec<f64>,
-    band_i: Vec<f64>,
-    pre_o: Vec<f64>,
-    pre_i: Vec<f64>,
+    /// Summed-area table of the valid rows over the azimuth-extended columns,
+    /// `(row_hi − row_lo + 1) × sat_w` (row 0 and column 0 zero).
+    sat: Vec<f64>,
+    sat_w: usize,
+    /// Noise estimate (training mean) of the cells of the current row.
+    row_mean: Vec<f64>,
     wrap: usize,
     /// OS gather buffer.
     gather: Vec<f32>,
@@ -120,10 +122,9 @@ impl Cfar {
             row_n,
             row_k,
             row_prescreen,
-            band_o: vec![0.0; cols],
-            band_i: vec![0.0; cols],
-            pre_o: vec![0.0; cols + 2 * wrap + 1],
-            pre_i: vec![0.0; cols + 2 * wrap + 1],
+            sat: vec![0.0; (row_hi.saturating_sub(row_lo) + 1) * (cols + 2 * wrap + 1)],
+            sat_w: cols + 2 * wrap + 1,
+            row_mean: vec![0.0; cols],
             wrap,
             gather: Vec::with_capacity(max_n),
         }
@@ -139,56 +140,86 @@ impl Cfar {
         self.row_alpha.get(r).copied().unwrap_or(f64::INFINITY)
     }
 
-    /// Moves the running vertical band sum `band` from rows `cur` to rows `to` (both ends
-    /// non-decreasing), then writes the prefix sums of the band over the azimuth-extended
-    /// columns (`wrap` columns wrapped in on both sides) into `pre`.
-    #[allow(clippy::too_many_arguments)]
-    fn band_prefix(
-        power: &[f32],
-        cols: usize,
-        wrap: usize,
-        cur: &mut (usize, usize),
-        to: (usize, usize),
-        band: &mut [f64],
-        pre: &mut [f64],
-    ) {
-        if to.0 >= cur.1 {
-            band.fill(0.0);
-            *cur = (to.0, to.0);
-        }
-        for rr in cur.1..to.1 {
-            for (b, &p) in band.iter_mut().zip(&power[rr * cols..(rr + 1) * cols]) {
-                *b += p as f64;
+    /// Fills the summed-area table of the valid rows over the azimuth-extended columns
+    /// (`wrap` columns wrapped in on both sides): `sat[i][j] = Σ_{row_lo ≤ r < row_lo+i} Σ_{e < j}
+    /// ext(r, e)`, `ext(r, e) = P[r][(e + A − wrap) mod A]`, in f64. Four rows per pass: their
+    /// running row sums are independent chains, so the add latencies overlap.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // four source rows indexed in lockstep
+    fn build_sat(&mut self, power: &[f32]) {
+        let (cols, wrap, w) = (self.cols, self.wrap, self.sat_w);
+        let nrows = self.row_hi - self.row_lo;
+        let segments = [(cols - wrap, cols), (0, cols), (0, wrap)];
+        let mut i = 0;
+        while i < nrows {
+            let k = (nrows - i).min(4);
+            // SAT rows i (done, or the zero row) and i+1 ..= i+k (written here).
+            let (done, todo) = self.sat.split_at_mut((i + 1) * w);
+            let prev = &done[i * w..];
+            let src: [&[f32]; 4] = std::array::from_fn(|q| {
+                let r = self.row_lo + i + q.min(k - 1);
+                &power[r * cols..(r + 1) * cols]
+            });
+            let (c0, rest) = todo.split_at_mut(w);
+            let (c1, rest) = rest.split_at_mut(w.min(rest.len()));
+            let (c2, rest) = rest.split_at_mut(w.min(rest.len()));
+            let l3 = w.min(rest.len());
+            let c3 = &mut rest[..l3];
+            let mut run = [0f64; 4];
+            let mut j = 1;
+            for (lo, hi) in segments {
+                for e in lo..hi {
+                    for q in 0..4 {
+                        run[q] += src[q][e] as f64;
+                    }
+                    let v0 = prev[j] + run[0];
+                    c0[j] = v0;
+                    if k > 1 {
+                        let v1 = v0 + run[1];
+                        c1[j] = v1;
+                        if k > 2 {
+                            let v2 = v1 + run[2];
+                            c2[j] = v2;
+                            if k > 3 {
+                                c3[j] = v2 + run[3];
+                            }
+                        }
+                    }
+                    j += 1;
+                }
             }
-        }
-        for rr in cur.0..to.0 {
-            for (b, &p) in band.iter_mut().zip(&power[rr * cols..(rr + 1) * cols]) {
-                *b -= p as f64;
-            }
-        }
-        *cur = to;
-        pre[0] = 0.0;
-        let mut run = 0.0;
-        for (slot, &v) in pre[1..].iter_mut().zip(
-            band[cols - wrap..]
-                .iter()
-                .chain(band.iter())
-                .chain(band[..wrap].iter()),
-        ) {
-            run += v;
-            *slot = run;
+            i += k;
         }
     }
 
     /// Runs CFAR over `power` (R·A, row-major). For every detected cell, `on_hit(index, noise)`
     /// is called with the cell index and the noise level estimate. Returns the number of hits.
-    pub fn run(&mut self, power: &[f32], mut on_hit: impl FnMut(usize, f32)) -> usize {
+    /// Compiled for AVX2 + FMA too, used when the CPU has them.
+    pub fn run(&mut self, power: &[f32], on_hit: impl FnMut(usize, f32)) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if crate::heatmap::has_avx2() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2`).
+            return unsafe { self.run_avx2(power, on_hit) };
+        }
+        self.run_impl(power, on_hit)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn run_avx2(&mut self, power: &[f32], on_hit: impl FnMut(usize, f32)) -> usize {
+        self.run_impl(power, on_hit)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // OS: `os_level` needs `&mut self` inside the loop
+    fn run_impl(&mut self, power: &[f32], mut on_hit: impl FnMut(usize, f32)) -> usize {
         let cols = self.cols;
-        let (gr, tr, ga, wrap) = (self.gr, self.tr, self.ga, self.wrap);
+        let (gr, tr, ga, wrap, w) = (self.gr, self.tr, self.ga, self.wrap, self.sat_w);
+        if self.row_hi <= self.row_lo || power.len() < self.row_hi * cols {
+            return 0;
+        }
+        self.build_sat(power);
         let mut hits = 0;
-        let (mut cur_o, mut cur_i) = ((self.row_lo, self.row_lo), (self.row_lo, self.row_lo));
-        self.band_o.fill(0.0);
-        self.band_i.fill(0.0);
         for r in self.row_lo..self.row_hi {
             let n = self.row_n[r];
             if n == 0 {
@@ -198,42 +229,53 @@ impl Cfar {
             let or1 = (r + gr + tr + 1).min(self.row_hi);
             let ir0 = r.saturating_sub(gr).max(self.row_lo);
             let ir1 = (r + gr + 1).min(self.row_hi);
-            Self::band_prefix(
-                power,
-                cols,
-                wrap,
-                &mut cur_o,
-                (or0, or1),
-                &mut self.band_o,
-                &mut self.pre_o,
-            );
-            Self::band_prefix(
-                power,
-                cols,
-                wrap,
-                &mut cur_i,
-                (ir0, ir1),
-                &mut self.band_i,
-                &mut self.pre_i,
-            );
             let inv_n = 1.0 / n as f64;
+            // Noise estimate of every cell of the row (vectorised): the training sum is the
+            // outer window minus the guard block, 4 table lookups each; extended column of map
+            // column a is a + wrap.
+            {
+                let row_of =
+                    |rr: usize| &self.sat[(rr - self.row_lo) * w..(rr - self.row_lo + 1) * w];
+                let (so0, so1, si0, si1) = (row_of(or0), row_of(or1), row_of(ir0), row_of(ir1));
+                let (oh, ol) = (2 * wrap + 1, 0);
+                let (ih, il) = (wrap + ga + 1, wrap - ga);
+                let (a1, a0) = (&so1[oh..oh + cols], &so1[ol..ol + cols]);
+                let (b1, b0) = (&so0[oh..oh + cols], &so0[ol..ol + cols]);
+                let (c1, c0) = (&si1[ih..ih + cols], &si1[il..il + cols]);
+                let (d1, d0) = (&si0[ih..ih + cols], &si0[il..il + cols]);
+                let m = &mut self.row_mean[..cols];
+                for x in 0..cols {
+                    let outer = (a1[x] - a0[x]) - (b1[x] - b0[x]);
+                    let inner = (c1[x] - c0[x]) - (d1[x] - d0[x]);
+                    m[x] = (outer - inner).max(0.0) * inv_n;
+                }
+            }
             let alpha = self.row_alpha[r];
             let pre = self.row_prescreen[r];
             let row = &power[r * cols..(r + 1) * cols];
-            for (a, &x) in row.iter().enumerate() {
-                // Extended column of map column a is a + wrap.
-                let outer = self.pre_o[a + 2 * wrap + 1] - self.pre_o[a];
-                let inner = self.pre_i[a + wrap + ga + 1] - self.pre_i[a + wrap - ga];
-                let mean = (outer - inner).max(0.0) * inv_n;
-                let x = x as f64;
-                match self.kind {
-                    CfarKind::Ca => {
-                        if x > alpha * mean {
-                            hits += 1;
-                            on_hit(r * cols + a, mean as f32);
+            match self.kind {
+                CfarKind::Ca => {
+                    // Blocks of 8 tested branch-free first: hits are rare and clustered.
+                    let mut a0 = 0;
+                    for (xs, ms) in row.chunks(8).zip(self.row_mean.chunks(8)) {
+                        let mut any = false;
+                        for (&x, &mean) in xs.iter().zip(ms) {
+                            any |= x as f64 > alpha * mean;
                         }
+                        if any {
+                            for (k, (&x, &mean)) in xs.iter().zip(ms).enumerate() {
+                                if x as f64 > alpha * mean {
+                                    hits += 1;
+                                    on_hit(r * cols + a0 + k, mean as f32);
+                                }
+                            }
+                        }
+                        a0 += xs.len();
                     }
-                    CfarKind::Os => {
+                }
+                CfarKind::Os => {
+                    for a in 0..cols {
+                        let (x, mean) = (row[a] as f64, self.row_mean[a]);
                         if x > pre * mean {
                             let level = self.os_level(power, r, a, (or0, or1), (ir0, ir1));
                             if x > alpha * level as f64 {

@@ -86,6 +86,55 @@ fn db_profile(v: &mut [f32]) {
     }
 }
 
+/// Per-Doppler-bin accumulators of [`compute`], sized once for `D` bins (no per-frame allocation).
+#[derive(Debug, Clone, Default)]
+pub struct FeatureScratch {
+    pow: Vec<f32>,
+    re: Vec<f32>,
+    im: Vec<f32>,
+}
+
+impl FeatureScratch {
+    /// Accumulators for `doppler_bins` bins.
+    pub fn new(doppler_bins: usize) -> Self {
+        Self {
+            pow: vec![0.0; doppler_bins],
+            re: vec![0.0; doppler_bins],
+            im: vec![0.0; doppler_bins],
+        }
+    }
+}
+
+/// Adds `|v|²`, `|Re v|`, `|Im v|` of one cell's Doppler spectrum to the accumulators (one pass
+/// over contiguous memory, vectorised; AVX2 when available).
+#[inline]
+fn accumulate(cell: &[C32], pow: &mut [f32], re: &mut [f32], im: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::heatmap::has_avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2`).
+        return unsafe { accumulate_avx2(cell, pow, re, im) };
+    }
+    accumulate_generic(cell, pow, re, im)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn accumulate_avx2(cell: &[C32], pow: &mut [f32], re: &mut [f32], im: &mut [f32]) {
+    accumulate_generic(cell, pow, re, im)
+}
+
+#[inline(always)]
+fn accumulate_generic(cell: &[C32], pow: &mut [f32], re: &mut [f32], im: &mut [f32]) {
+    let n = cell.len().min(pow.len()).min(re.len()).min(im.len());
+    let (cell, pow, re, im) = (&cell[..n], &mut pow[..n], &mut re[..n], &mut im[..n]);
+    for d in 0..n {
+        let v = cell[d];
+        pow[d] += v.re * v.re + v.im * v.im;
+        re[d] += v.re.abs();
+        im[d] += v.im.abs();
+    }
+}
+
 /// Fills `f` with the feature vector (layout in the module docs). Reads only the crop.
 #[allow(clippy::too_many_arguments)]
 pub fn compute(
@@ -96,6 +145,7 @@ pub fn compute(
     s: &FeatureScalars,
     max_range_m: f32,
     max_velocity_mps: f32,
+    scratch: &mut FeatureScratch,
     f: &mut [f32; FEATURE_DIM],
 ) {
     let (rows, cols, dbins) = (
@@ -111,22 +161,37 @@ pub fn compute(
     {
         let (dop, _) = f.split_at_mut(32);
         let mut cnt32 = [0u32; 32];
+        // Sum the crop per Doppler bin first (contiguous, vectorised), then into the groups.
+        if scratch.pow.len() != dbins || scratch.re.len() != dbins || scratch.im.len() != dbins {
+            *scratch = FeatureScratch::new(dbins); // only when built for another shape
+        }
+        let FeatureScratch { pow, re, im } = scratch;
+        pow.fill(0.0);
+        re.fill(0.0);
+        im.fill(0.0);
+        let mut cells = 0u32;
         for r in b.r_lo..=b.r_hi.min(rows.saturating_sub(1)) {
-            for a in b.a_lo..=b.a_hi.min(cols.saturating_sub(1)) {
-                let base = h.index(r, a, 0);
-                let Some(cell) = cube.get(base..base + dbins) else {
-                    continue;
-                };
-                for (d, v) in cell.iter().enumerate() {
-                    let g32 = d * 32 / dbins;
-                    let g16 = d * 16 / dbins;
-                    dop[g32] += v.norm_sqr();
-                    cnt32[g32] += 1;
-                    re_acc[g16] += v.re.abs();
-                    im_acc[g16] += v.im.abs();
-                    cnt16[g16] += 1;
-                }
+            let (a_lo, a_hi) = (b.a_lo, b.a_hi.min(cols.saturating_sub(1)));
+            if a_lo > a_hi {
+                continue;
             }
+            let base = h.index(r, a_lo, 0);
+            let Some(run) = cube.get(base..base + (a_hi - a_lo + 1) * dbins) else {
+                continue;
+            };
+            for cell in run.chunks_exact(dbins) {
+                accumulate(cell, pow, re, im);
+                cells += 1;
+            }
+        }
+        for d in 0..dbins {
+            let g32 = d * 32 / dbins;
+            let g16 = d * 16 / dbins;
+            dop[g32] += pow[d];
+            cnt32[g32] += cells;
+            re_acc[g16] += re[d];
+            im_acc[g16] += im[d];
+            cnt16[g16] += cells;
         }
         for (x, &c) in dop.iter_mut().zip(&cnt32) {
             if c > 0 {

@@ -60,16 +60,16 @@ pub fn ra_power(cube: &[C32], doppler_bins: usize, power: &mut [f32]) -> Option<
     let floats = as_f32(cube);
     let stride = 2 * doppler_bins;
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2`), the only requirement of
         // calling a `#[target_feature(enable = "avx2,fma")]` function.
         return unsafe { ra_power_avx2(floats, stride, power) };
     }
     ra_power_generic(floats, stride, power)
 }
 
-/// `Σ v` (16 lanes so it vectorises); non-finite when any value is.
-pub fn sum(v: &[f32]) -> f32 {
+#[inline(always)]
+fn sum_generic(v: &[f32]) -> f32 {
     let mut acc = [0f32; 16];
     let chunks = v.chunks_exact(16);
     let rem = chunks.remainder();
@@ -81,8 +81,31 @@ pub fn sum(v: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + rem.iter().sum::<f32>()
 }
 
-/// Fast `10·log10(x)` for `x ≥ 1` (normal positive floats), |error| < 1e-4 dB.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn sum_avx2(v: &[f32]) -> f32 {
+    sum_generic(v)
+}
+
+/// `Σ v` (16 lanes so it vectorises; AVX2 when available); non-finite when any value is.
+pub fn sum(v: &[f32]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2`).
+        return unsafe { sum_avx2(v) };
+    }
+    sum_generic(v)
+}
+
+/// True when the CPU has AVX2 and FMA (cached by std's feature detection).
+#[cfg(target_arch = "x86_64")]
 #[inline]
+pub(crate) fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// Fast `10·log10(x)` for `x ≥ 1` (normal positive floats), |error| < 1e-4 dB.
+#[inline(always)]
 pub fn fast_db(x: f32) -> f32 {
     let bits = x.to_bits();
     let e = ((bits >> 23) & 0xff) as i32 - 127;
@@ -95,11 +118,27 @@ pub fn fast_db(x: f32) -> f32 {
     3.010_3 * (e as f32 + log2m)
 }
 
-/// `10·log10(p + 1)` for every cell.
-pub fn to_db(power: &[f32], db: &mut [f32]) {
+#[inline(always)]
+fn to_db_generic(power: &[f32], db: &mut [f32]) {
     for (d, &p) in db.iter_mut().zip(power) {
         *d = fast_db(p.max(0.0) + 1.0);
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn to_db_avx2(power: &[f32], db: &mut [f32]) {
+    to_db_generic(power, db)
+}
+
+/// `10·log10(p + 1)` for every cell (AVX2 when available).
+pub fn to_db(power: &[f32], db: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked by `has_avx2`).
+        return unsafe { to_db_avx2(power, db) };
+    }
+    to_db_generic(power, db)
 }
 
 #[cfg(test)]

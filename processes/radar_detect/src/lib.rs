@@ -382,6 +382,7 @@ pub struct RadarDetector {
     stack: Vec<u32>,
     peaks: Vec<Peak>,
     cfar: Cfar,
+    feature_scratch: features::FeatureScratch,
     stats: DetectStats,
     yolo: Option<yolo::RadarYolo>,
 }
@@ -468,6 +469,7 @@ impl RadarDetector {
             stack: Vec::with_capacity(n),
             peaks: Vec::with_capacity(n.min(1 << 16)),
             cfar,
+            feature_scratch: features::FeatureScratch::new(dbins),
             stats: DetectStats::default(),
             yolo,
             cfg,
@@ -645,27 +647,7 @@ impl RadarDetector {
             let i = ci as usize;
             let (r, a) = (i / cols, i % cols);
             let p = power[i];
-            let mut is_max = true;
-            'win: for dr in -wr..=wr {
-                let rr = r as isize + dr;
-                if rr < 0 || rr as usize >= rows {
-                    continue;
-                }
-                let row = rr as usize * cols;
-                for da in -wa..=wa {
-                    if dr == 0 && da == 0 {
-                        continue;
-                    }
-                    let c = (a as isize + da).rem_euclid(cols as isize) as usize;
-                    let q = power[row + c];
-                    // Ties go to the earlier cell in scan order.
-                    let earlier = dr < 0 || (dr == 0 && da < 0);
-                    if q > p || (q == p && earlier) {
-                        is_max = false;
-                        break 'win;
-                    }
-                }
-            }
+            let is_max = is_window_max(power, rows, cols, (r, a), (wr as usize, wa as usize), p);
             if is_max {
                 let base = h.index(r, a, 0);
                 let prof = &cube[base..base + dbins];
@@ -833,7 +815,7 @@ impl RadarDetector {
 
     #[allow(clippy::too_many_arguments)]
     fn measure(
-        &self,
+        &mut self,
         h: &RadCubeHeader,
         cube: &[C32],
         power: &[f32],
@@ -928,6 +910,7 @@ impl RadarDetector {
             &scal,
             max_range,
             max_vel,
+            &mut self.feature_scratch,
             &mut feature,
         );
         RadarDetection {
@@ -1037,6 +1020,76 @@ impl RadarDetector {
         self.stats.overflow = out.overflow;
         Ok(())
     }
+}
+
+/// Whether `p = power[r·cols + a]` is the maximum of the `±wr × ±wa` window around it (azimuth
+/// wrapping, range clipped); ties go to the earlier cell in scan order. The 3×3 neighbourhood
+/// is tested first: most CFAR cells lie on the slope of a peak and fail there.
+fn is_window_max(
+    power: &[f32],
+    rows: usize,
+    cols: usize,
+    (r, a): (usize, usize),
+    (wr, wa): (usize, usize),
+    p: f32,
+) -> bool {
+    // `beats(q, earlier)`: q displaces p as the window maximum.
+    let beats = |q: f32, earlier: bool| q > p || (q == p && earlier);
+    let any = |s: &[f32], earlier: bool| s.iter().any(|&q| beats(q, earlier));
+    // Columns a−w .. a and a+1 ..= a+w of `row` (wrapping), as contiguous slices.
+    let scan = |row: &[f32], w: usize, earlier_left: bool, earlier_right: bool| -> bool {
+        if 2 * w + 1 > cols {
+            // The window covers the whole row (tiny maps): every other column, wrapped as
+            // `da` in −w..=w would visit it first.
+            return (1..=w).any(|k| {
+                beats(row[(a + cols - k % cols) % cols], earlier_left)
+                    || beats(row[(a + k) % cols], earlier_right)
+            });
+        }
+        let left = if a >= w {
+            any(&row[a - w..a], earlier_left)
+        } else {
+            any(&row[cols - (w - a)..], earlier_left) || any(&row[..a], earlier_left)
+        };
+        left || if a + w < cols {
+            any(&row[a + 1..=a + w], earlier_right)
+        } else {
+            any(&row[a + 1..], earlier_right) || any(&row[..a + w + 1 - cols], earlier_right)
+        }
+    };
+    let row_at = |rr: usize| &power[rr * cols..(rr + 1) * cols];
+    let centre = row_at(r);
+    let r_lo = r.saturating_sub(wr);
+    let r_hi = (r + wr).min(rows - 1);
+    // 3×3 first.
+    if wa > 0 && scan(centre, 1, true, false) {
+        return false;
+    }
+    for rr in r_lo.max(r.saturating_sub(1))..=r_hi.min(r + 1) {
+        if rr == r {
+            continue;
+        }
+        let row = row_at(rr);
+        let earlier = rr < r;
+        if beats(row[a], earlier) || (wa > 0 && scan(row, 1, earlier, earlier)) {
+            return false;
+        }
+    }
+    // Then the whole window.
+    for rr in r_lo..=r_hi {
+        let row = row_at(rr);
+        if rr == r {
+            if scan(row, wa, true, false) {
+                return false;
+            }
+            continue;
+        }
+        let earlier = rr < r;
+        if beats(row[a], earlier) || scan(row, wa, earlier, earlier) {
+            return false;
+        }
+    }
+    true
 }
 
 /// Vertex offset of the parabola through (−1, a), (0, b), (1, c), clamped to ±0.5.
