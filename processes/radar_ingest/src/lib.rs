@@ -8,6 +8,16 @@
 //! caller can prepare the sample ahead and publish it at `due_ns` itself; [`Pacing::Fast`]
 //! ignores time (offline, benchmarks).
 //!
+//! **Time of a frame.** Frame `i` of a paced file or simulated source is due at
+//! `start + i·period`, the same instant the recording's `gt.csv` / the simulator give frame `i`
+//! (`t = i·period`) and the offline runner stamps it with, so radar and camera stamps mean the
+//! same scenario time live and offline. `t_capture_ns` is when the frame is complete at the host
+//! (DESIGN.md): for the UDP source the arrival of its last byte; for a paced source the due time,
+//! or — when producing the frame (reading, or the simulator's synthesis, which is the simulated
+//! sensor's own work) finished only after it was due — the moment it was ready. So end-to-end
+//! latency never includes the synthesis of a frame that was ready in time, and a late simulator
+//! shows up in the `late` histogram, not as pipeline latency.
+//!
 //! ```no_run
 //! use rcmot_radar_ingest::{AdcSource, FileSource, Pacing};
 //! let cfg = rcmot_radar::RadarConfig::from_file("configs/radar/awr1843_rad256.cfg").unwrap();
@@ -79,8 +89,11 @@ pub struct SourceFrame {
     pub flags: u32,
     /// When the frame is due (monotonic); 0 = not paced.
     pub due_ns: u64,
-    /// Frames skipped before this one (outage, fell behind, lost in the network).
+    /// Frames skipped before this one (outage, lost in the network).
     pub skipped_frames: u64,
+    /// Frames skipped before this one because the source fell more than a frame period behind
+    /// its schedule (the simulator on an overloaded CPU): not produced at all, counted as late.
+    pub late_frames: u64,
 }
 
 /// How a source relates frames to time.
@@ -102,6 +115,12 @@ pub trait AdcSource {
     fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError>;
     /// The nominal frame period.
     fn period_ns(&self) -> u64;
+    /// Monotonic time before which the caller need not start producing the next frame (0 = at
+    /// once). The simulator renders as late as its recent render times allow, so its synthesis
+    /// does not compete for the CPU with the previous frame's way through the pipeline.
+    fn next_start_ns(&self) -> u64 {
+        0
+    }
     /// True when no frame will ever come again.
     fn finished(&self) -> bool {
         false
@@ -158,7 +177,7 @@ impl FileSource {
         })
     }
 
-    /// Schedules frame `i` at `start_ns + (i + 1)·period` instead of from the open time.
+    /// Schedules frame `i` at `start_ns + i·period` instead of from the open time.
     pub fn with_start_ns(mut self, start_ns: u64) -> Self {
         self.start_ns = start_ns;
         self
@@ -199,20 +218,21 @@ impl AdcSource for FileSource {
         flags |= FrameHeader::FLAG_REPLAYED;
         let seq = self.seq;
         self.seq += 1;
-        let due = self.start_ns + (seq + 1) * self.period_ns;
+        let due = self.start_ns + seq * self.period_ns;
         let t_capture_ns = match self.pacing {
             Pacing::Sleep => {
                 sleep_until_ns(due);
                 monotonic_ns()
             }
-            Pacing::Ahead => due,
+            // Read ahead: complete at the due time, or when the read finished if that was later.
+            Pacing::Ahead => due.max(monotonic_ns()),
             Pacing::Fast => monotonic_ns(),
         };
         tracing::trace!(seq, "file frame");
         Ok(Some(SourceFrame {
             seq,
             t_capture_ns,
-            t_wall_ns: self.wall_start_ns + (seq + 1) * self.period_ns,
+            t_wall_ns: self.wall_start_ns + seq * self.period_ns,
             zero_filled_bytes: zero_filled,
             flags,
             due_ns: if self.pacing == Pacing::Fast { 0 } else { due },
@@ -317,6 +337,7 @@ impl AdcSource for UdpSource {
                     },
                     due_ns: 0,
                     skipped_frames,
+                    late_frames: 0,
                 }));
             }
             match self.receiver.recv()? {
@@ -340,8 +361,10 @@ impl AdcSource for UdpSource {
 }
 
 /// Simulated frames from `rcmot_sim::live::LiveRadar`, on the shared simulation clock: frame `i`
-/// is due at `epoch + (i + 1)·period` (the end of its interval), rendered then; during a radar
-/// outage it is skipped (counted in `skipped_frames` of the next frame, nothing returned).
+/// shows the scenario at time `i·period` and is due at `epoch + i·period` (see the module docs
+/// for `t_capture_ns`); during a radar outage it is skipped (counted in `skipped_frames` of the
+/// next frame, nothing returned). A source more than one period behind its schedule skips
+/// ahead to the current frame (counted in `late_frames`) instead of falling further behind.
 #[derive(Debug)]
 pub struct SimSource {
     radar: rcmot_sim::live::LiveRadar,
@@ -350,11 +373,20 @@ pub struct SimSource {
     next_index: u64,
     pacing: Pacing,
     skipped: u64,
+    late: u64,
+    /// Recent maximum render time (decays by 1/16 per frame).
+    render_hi_ns: u64,
+    /// Render each frame as soon as the previous one is out ([`SimSource::render_asap`]).
+    render_asap: bool,
 }
+
+/// Safety margin of [`SimSource::next_start_ns`] on top of 1.5 × the recent render time.
+const RENDER_MARGIN_NS: u64 = 2_000_000;
 
 impl SimSource {
     /// `scenario` = preset name or TOML path; `epoch_ns` = the run's simulation epoch
-    /// (monotonic; the camera gets the same). Starts at the first frame not yet due.
+    /// (monotonic; the camera gets the same). Starts at the first frame not yet due
+    /// (`epoch + i·period ≥ now`).
     pub fn new(
         scenario: &str,
         cfg: &RadarConfig,
@@ -365,7 +397,7 @@ impl SimSource {
             .map_err(|e| IngestError::Sim(format!("scenario {scenario:?}: {e}")))?;
         let period_ns = radar.period_ns().max(1);
         let now = monotonic_ns();
-        let next_index = now.saturating_sub(epoch_ns) / period_ns;
+        let next_index = now.saturating_sub(epoch_ns).div_ceil(period_ns);
         Ok(Self {
             radar,
             epoch_ns,
@@ -373,12 +405,23 @@ impl SimSource {
             next_index,
             pacing: Pacing::Sleep,
             skipped: 0,
+            late: 0,
+            // Until measured, assume a render takes most of a period: start early.
+            render_hi_ns: period_ns / 2,
+            render_asap: false,
         })
     }
 
     /// Chooses the pacing (default [`Pacing::Sleep`]).
     pub fn with_pacing(mut self, pacing: Pacing) -> Self {
         self.pacing = pacing;
+        self
+    }
+
+    /// With `true`, [`AdcSource::next_start_ns`] is 0: each frame is rendered right after the
+    /// previous one was returned, overlapping the previous frame's processing (for comparison).
+    pub fn render_asap(mut self, asap: bool) -> Self {
+        self.render_asap = asap;
         self
     }
 
@@ -391,40 +434,72 @@ impl SimSource {
 
 impl AdcSource for SimSource {
     fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError> {
+        if self.pacing != Pacing::Fast {
+            // More than a period behind (frame `i` was due before `now − period`): skip to the
+            // oldest frame less than a period overdue.
+            let now = monotonic_ns();
+            let current = now.saturating_sub(self.epoch_ns) / self.period_ns;
+            if self.next_index < current {
+                let n = current - self.next_index;
+                tracing::debug!(
+                    from = self.next_index,
+                    frames = n,
+                    "behind schedule: skipping"
+                );
+                self.late += n;
+                self.next_index = current;
+            }
+        }
         let i = self.next_index;
         self.next_index += 1;
-        let due = self.epoch_ns + (i + 1) * self.period_ns;
+        let due = self.epoch_ns + i * self.period_ns;
         if self.pacing == Pacing::Sleep {
             sleep_until_ns(due);
         }
+        let t0 = monotonic_ns();
         let up = self
             .radar
             .try_frame(i, out)
             .map_err(|e| IngestError::Sim(e.to_string()))?;
+        let ready = monotonic_ns();
+        let took = ready.saturating_sub(t0);
+        self.render_hi_ns = took.max(self.render_hi_ns - self.render_hi_ns / 16);
         if !up {
             self.skipped += 1;
             tracing::trace!(frame = i, "radar outage: frame skipped");
             return Ok(None);
         }
         let t_capture_ns = match self.pacing {
-            Pacing::Sleep => monotonic_ns(),
-            Pacing::Ahead => due,
-            Pacing::Fast => monotonic_ns(),
+            Pacing::Sleep | Pacing::Fast => ready,
+            // Rendered ahead: complete at the due time, or when it was ready if that was later.
+            Pacing::Ahead => due.max(ready),
         };
-        let skipped_frames = std::mem::take(&mut self.skipped);
         Ok(Some(SourceFrame {
             seq: i,
             t_capture_ns,
             t_wall_ns: wall_ns(),
             flags: FrameHeader::FLAG_SIMULATED,
             due_ns: due,
-            skipped_frames,
+            skipped_frames: std::mem::take(&mut self.skipped),
+            late_frames: std::mem::take(&mut self.late),
             ..SourceFrame::default()
         }))
     }
 
     fn period_ns(&self) -> u64 {
         self.period_ns
+    }
+
+    /// With [`Pacing::Ahead`]: the next frame's due time minus 1.5 × the recent maximum render
+    /// time minus a 2 ms margin (at least one period ahead at most).
+    fn next_start_ns(&self) -> u64 {
+        if self.pacing != Pacing::Ahead || self.render_asap {
+            return 0;
+        }
+        let due = self.epoch_ns + self.next_index * self.period_ns;
+        let lead =
+            (self.render_hi_ns + self.render_hi_ns / 2 + RENDER_MARGIN_NS).min(self.period_ns);
+        due.saturating_sub(lead)
     }
 }
 
@@ -457,7 +532,7 @@ mod tests {
         for i in 0..5u64 {
             let f = src.next_frame(&mut buf).unwrap().unwrap();
             assert_eq!(f.seq, i);
-            assert_eq!(f.due_ns, start + (i + 1) * period);
+            assert_eq!(f.due_ns, start + i * period);
             assert!(f.t_capture_ns >= f.due_ns, "never early");
             assert_eq!(buf[0].re, (i % 3) as i16, "looped content");
             assert!(f.flags & FrameHeader::FLAG_REPLAYED != 0);
@@ -479,22 +554,44 @@ mod tests {
         )
         .unwrap();
         let period = cfg.frame_period_ns();
-        let epoch = monotonic_ns().saturating_sub(20 * period);
+        let epoch = monotonic_ns().saturating_sub(20 * period) + period / 2;
         let src = SimSource::new("controlled-1", &cfg, 7, epoch).unwrap();
-        assert_eq!(src.next_index, 20, "starts at the current frame");
-        let mut src = src.with_first_frame(0).with_pacing(Pacing::Ahead);
+        assert_eq!(src.next_index, 20, "starts at the first frame not yet due");
+        // Epoch in the future: frames start at 0 and are rendered ahead, stamped at their due
+        // time `epoch + i·period` (the scenario time of the frame's content).
+        let epoch = monotonic_ns() + 2 * period;
+        let mut src = SimSource::new("controlled-1", &cfg, 7, epoch)
+            .unwrap()
+            .with_pacing(Pacing::Ahead);
+        assert_eq!(src.next_index, 0);
         let mut buf = vec![CI16::default(); cfg.adc_frame_len()];
         let mut seqs = Vec::new();
-        while seqs.len() < 3 {
+        while seqs.len() < 2 {
             if let Some(f) = src.next_frame(&mut buf).unwrap() {
-                assert_eq!(f.due_ns, epoch + (f.seq + 1) * period);
-                assert_eq!(f.t_capture_ns, f.due_ns);
+                assert_eq!(f.due_ns, epoch + f.seq * period);
+                assert!(f.t_capture_ns >= f.due_ns);
                 assert!(f.flags & FrameHeader::FLAG_SIMULATED != 0);
+                assert_eq!(f.late_frames, 0);
                 seqs.push(f.seq);
             }
             assert!(src.next_index < 1000, "no frames at all");
         }
         assert!(buf.iter().any(|s| s.re != 0), "rendered something");
+        let start = src.next_start_ns();
+        let due = epoch + src.next_index * period;
+        assert!(start < due && start + period >= due, "{start} vs due {due}");
+        // Far behind its schedule, the source skips ahead and counts the skipped frames.
+        let mut behind = SimSource::new("controlled-1", &cfg, 7, monotonic_ns() - 40 * period)
+            .unwrap()
+            .with_pacing(Pacing::Ahead)
+            .with_first_frame(0);
+        let f = loop {
+            if let Some(f) = behind.next_frame(&mut buf).unwrap() {
+                break f;
+            }
+        };
+        assert!(f.late_frames >= 39 && f.seq >= 39, "{f:?}");
+        assert!(f.t_capture_ns >= f.due_ns);
         assert!(SimSource::new("no-such-preset", &cfg, 7, epoch).is_err());
     }
 

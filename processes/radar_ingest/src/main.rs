@@ -3,9 +3,14 @@
 //! loaned shared-memory sample; the header carries `seq` (gap-free per run unless frames were
 //! lost), `t_capture_ns` (frame complete), the wall clock and the `radar_ingest` stamp.
 //!
-//! - `--source sim`: frame `k` is due at `sim_epoch + (k+1)·period` (CLOCK_MONOTONIC; the
-//!   supervisor passes the same epoch to the camera), rendered into the loan ahead of time and
-//!   sent at that instant; a radar outage of the scenario publishes nothing.
+//! - `--source sim`: frame `k` shows the scenario at `k·period` and is due at
+//!   `sim_epoch + k·period` (CLOCK_MONOTONIC; the supervisor passes the same epoch to the
+//!   camera, whose frame `j` is due at `sim_epoch + offset + j·period`). It is rendered into the
+//!   loan ahead of time — starting only 1.5 × the recent render time before it is due, so the
+//!   synthesis does not overlap the previous frame's way through the pipeline — and sent at that
+//!   instant with `t_capture_ns` = the due time (or the moment it was ready, if the render
+//!   finished late). A radar outage of the scenario publishes nothing; a simulator more than a
+//!   period behind skips ahead (counted as `late`).
 //! - `--source file`: paced at the frame period (`--pace realtime`) or as fast as possible;
 //!   `--loop` restarts at the end; a truncated last frame is zero-filled and flagged.
 //! - `--source udp`: DCA1000 packets reassembled by byte counter; lost packets are zero-filled,
@@ -18,7 +23,7 @@
 //! frame is produced into the loan first, then this loop waits (interruptibly) until it is due
 //! and publishes. Frames a source skipped (scenario outage, frames lost on the network) are
 //! counted as this stage's `dropped_overflow`, so a downstream stage's own loss is its count
-//! minus this one.
+//! minus this one; frames the simulator skipped to catch up with its schedule as `dropped_late`.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -71,6 +76,10 @@ struct Args {
     /// default: now). Give the camera the same epoch to replay a recording in sync.
     #[arg(long)]
     sim_epoch_ns: Option<u64>,
+    /// sim: render each frame right after the previous one was published instead of just
+    /// before it is due (then the synthesis overlaps the previous frame's processing).
+    #[arg(long)]
+    render_asap: bool,
     /// file: the `.bin` capture.
     #[arg(long)]
     adc: Option<PathBuf>,
@@ -99,7 +108,7 @@ fn make_source(args: &Args, cfg: &RadarConfig) -> Result<Box<dyn AdcSource>> {
             let epoch_ns = args.sim_epoch_ns.unwrap_or_else(monotonic_ns);
             let src = SimSource::new(&args.scenario, cfg, args.seed, epoch_ns)
                 .with_context(|| format!("loading scenario {:?}", args.scenario))?;
-            Box::new(src.with_pacing(Pacing::Ahead))
+            Box::new(src.with_pacing(Pacing::Ahead).render_asap(args.render_asap))
         }
         SourceKind::File => {
             let Some(path) = args.adc.clone() else {
@@ -177,6 +186,10 @@ fn main() -> Result<()> {
     tracing::info!(source = ?args.source, samples = len, period_ms = cfg.frame_period_ms, "radar_ingest ready");
 
     while ctx.running() {
+        let start_at = source.next_start_ns();
+        if start_at > 0 && sleep_until(&ctx.node, start_at) {
+            break;
+        }
         let mut loan = match output.loan(len) {
             Ok(l) => l,
             Err(e) => {
@@ -204,6 +217,7 @@ fn main() -> Result<()> {
         };
         let tel = &mut ctx.telemetry;
         tel.counters.dropped_overflow += frame.skipped_frames;
+        tel.counters.dropped_late += frame.late_frames;
         tel.latency
             .record(h_produce, monotonic_ns().saturating_sub(t0));
         if frame.due_ns > 0 && sleep_until(&ctx.node, frame.due_ns) {

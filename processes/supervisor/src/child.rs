@@ -427,14 +427,9 @@ fn set_fifo(pid: u32, prio: i32) -> std::io::Result<()> {
 
 /// Locks the supervisor's memory (`mlockall`); returns a warning text when not permitted.
 pub fn lock_memory() -> Option<String> {
-    // SAFETY: plain syscall with valid flags.
-    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-    (rc != 0).then(|| {
-        format!(
-            "mlockall not permitted ({}); memory stays pageable (raise `ulimit -l` or grant CAP_IPC_LOCK)",
-            std::io::Error::last_os_error()
-        )
-    })
+    rcmot_ipc::lock_memory()
+        .err()
+        .map(|w| format!("supervisor: {w}"))
 }
 
 /// The last `n` lines of a (log) file, empty when unreadable.

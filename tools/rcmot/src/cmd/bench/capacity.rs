@@ -36,6 +36,10 @@ pub struct Args {
     /// Extra directory searched for the process binaries.
     #[arg(long)]
     pub bin_dir: Vec<PathBuf>,
+    /// Real-time mode (SCHED_FIFO per process + mlockall), whatever the pipeline file says;
+    /// warns and runs normally where not permitted.
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// `cfg_text` with the frameCfg periodicity (6th field) replaced by `period_ms`.
@@ -102,6 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .with_context(|| format!("{rate} fps does not fit the profile's chirps"))?;
         let mut cfg = base.clone();
         cfg.run.duration_s = args.seconds;
+        cfg.run.realtime |= args.realtime;
         cfg.run.radar_cfg = cfg_file.display().to_string();
         cfg.run.namespace = format!("bench-cap-{}-{}", std::process::id(), rate as u32);
         let mut opts = RunOptions::new(&path, StatusMode::Off);

@@ -33,6 +33,10 @@ pub struct Args {
     /// Extra directory searched for the process binaries.
     #[arg(long)]
     pub bin_dir: Vec<PathBuf>,
+    /// Real-time mode (SCHED_FIFO per process + mlockall), whatever the pipeline file says;
+    /// warns and runs normally where not permitted.
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// DESIGN.md budgets.
@@ -51,6 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = PipelineConfig::load(&path)?;
     cfg.run.duration_s = args.seconds;
     cfg.run.namespace = format!("bench-e2e-{}", std::process::id());
+    cfg.run.realtime |= args.realtime;
     let mut opts = RunOptions::new(&path, StatusMode::Plain);
     opts.bin_dirs = args.bin_dir.clone();
     opts.output_dir = Some(args.output_dir.clone().unwrap_or_else(|| {
