@@ -146,6 +146,11 @@ pub struct ProcessConfig {
     /// CPU core to pin the process to (none = any core).
     #[serde(default)]
     pub core: Option<usize>,
+    /// SCHED_FIFO priority of this process in real-time mode (1..=99; default
+    /// `[run] realtime_priority`). Give downstream stages higher priorities than upstream ones
+    /// so a frame already in the pipeline finishes before the next one starts on a shared core.
+    #[serde(default)]
+    pub realtime_priority: Option<i32>,
     /// Restart policy.
     #[serde(default)]
     pub restart: RestartPolicy,
@@ -367,6 +372,14 @@ impl PipelineConfig {
             if p.binary.trim().is_empty() {
                 return Err(bad(at("binary"), "must not be empty".into()));
             }
+            if let Some(prio) = p.realtime_priority
+                && !(1..=99).contains(&prio)
+            {
+                return Err(bad(
+                    at("realtime_priority"),
+                    format!("must be 1..=99, got {prio}"),
+                ));
+            }
             for (j, a) in p.args.iter().enumerate() {
                 check_placeholders(a, false)
                     .map_err(|m| bad(format!("process[{i}].args[{j}]"), m))?;
@@ -569,6 +582,14 @@ mod tests {
             msg.contains("process[0].args[1]") && msg.contains("nope"),
             "{msg}"
         );
+        let prio = format!("{MIN}realtime_priority = 100\n");
+        let msg = PipelineConfig::parse(&prio, "r.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("process[0].realtime_priority"), "{msg}");
+        let ok = format!("{MIN}realtime_priority = 45\n");
+        let c = PipelineConfig::parse(&ok, "r.toml").unwrap();
+        assert_eq!(c.process[0].realtime_priority, Some(45));
         let svc = format!("{MIN}[services.radd]\nhistory_size = 1\n");
         let msg = PipelineConfig::parse(&svc, "s.toml")
             .unwrap_err()

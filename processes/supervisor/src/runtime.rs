@@ -453,7 +453,10 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             args: p.args.iter().map(|a| substitute(a, &values)).collect(),
             env,
             core,
-            realtime_priority: cfg.run.realtime.then_some(cfg.run.realtime_priority),
+            realtime_priority: cfg
+                .run
+                .realtime
+                .then_some(p.realtime_priority.unwrap_or(cfg.run.realtime_priority)),
             restart: p.restart,
             max_restarts: if p.restart == RestartPolicy::Never {
                 0
