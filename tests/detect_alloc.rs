@@ -1,5 +1,7 @@
 //! The per-frame radar detection path allocates nothing: a counting global allocator around
-//! `RadarDetector::detect` after the first frame.
+//! `RadarDetector::detect` (map from the cube) and `RadarDetector::detect_with_power` (the
+//! pipeline's path, map from the FFT) after the first frame, and around the FFT's
+//! `RadFft::process_with_power` that produces cube and map.
 
 mod detect_common;
 
@@ -35,8 +37,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The counter is process-wide: the tests take turns.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn detect_allocates_nothing_per_frame() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use rcmot_radar_detect::{CfarKind, DetectorConfig, RadarDetector};
     let h = detect_common::header(128, 128, 32);
     let mut cube = detect_common::noise_cube(&h, 3);
@@ -50,6 +56,7 @@ fn detect_allocates_nothing_per_frame() {
         let mut out = Box::new(shm_types::RadarDetections::EMPTY);
         det.detect(&h, &cube, &mut out).unwrap();
         assert!(out.count >= 3, "{kind:?}: {:?}", det.last_stats());
+        let power = det.power().to_vec();
         COUNT.store(0, Ordering::Relaxed);
         ARMED.store(true, Ordering::Relaxed);
         for _ in 0..3 {
@@ -61,5 +68,57 @@ fn detect_allocates_nothing_per_frame() {
             0,
             "{kind:?}: allocations in detect()"
         );
+        let n = out.count;
+        COUNT.store(0, Ordering::Relaxed);
+        ARMED.store(true, Ordering::Relaxed);
+        for _ in 0..3 {
+            det.detect_with_power(&h, &cube, &power, &mut out).unwrap();
+        }
+        ARMED.store(false, Ordering::Relaxed);
+        assert_eq!(
+            COUNT.load(Ordering::Relaxed),
+            0,
+            "{kind:?}: allocations in detect_with_power()"
+        );
+        assert_eq!(out.count, n, "{kind:?}: same detections from the same map");
     }
+}
+
+#[test]
+fn fft_with_power_allocates_nothing_per_frame() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use rcmot_radar_fft::{FftOptions, RadFft};
+    let cfg = rcmot_radar::RadarConfig::parse(
+        include_str!("../configs/radar/awr1843_rad256.cfg"),
+        "awr1843_rad256.cfg",
+    )
+    .unwrap();
+    let opts = FftOptions {
+        azimuth_bins: 64,
+        ..FftOptions::default()
+    };
+    let mut fft = RadFft::new(&cfg, opts).unwrap();
+    let adc: Vec<shm_types::CI16> = (0..cfg.adc_frame_len())
+        .map(|i| shm_types::CI16 {
+            re: (i % 2001) as i16 - 1000,
+            im: (i % 1701) as i16 - 850,
+        })
+        .collect();
+    let mut cube = vec![shm_types::C32::default(); fft.output_len()];
+    let mut power = vec![0f32; fft.power_len()];
+    fft.process_with_power_into(&adc, &mut cube, &mut power)
+        .unwrap();
+    COUNT.store(0, Ordering::Relaxed);
+    ARMED.store(true, Ordering::Relaxed);
+    for _ in 0..2 {
+        fft.process_with_power_into(&adc, &mut cube, &mut power)
+            .unwrap();
+    }
+    ARMED.store(false, Ordering::Relaxed);
+    assert_eq!(
+        COUNT.load(Ordering::Relaxed),
+        0,
+        "allocations in process_with_power()"
+    );
+    assert!(power.iter().all(|p| p.is_finite() && *p >= 0.0));
 }

@@ -256,3 +256,79 @@ fn features_do_not_depend_on_absolute_power() {
     let nb: f32 = fb.iter().map(|x| x * x).sum::<f32>().sqrt();
     assert!(dot / (na * nb) > 0.95, "cosine {}", dot / (na * nb));
 }
+
+#[test]
+fn a_given_power_map_gives_the_same_detections_and_is_checked() {
+    let h = header(128, 128, 32);
+    let mut cube = noise_cube(&h, 11);
+    for (r, a, d) in [(20.0, 30.0, 8.0), (60.0, 64.0, 20.0), (100.0, 100.0, 12.0)] {
+        add_target(&h, &mut cube, r, a, d, 80.0);
+    }
+    let mut det = RadarDetector::new(iid_config(CfarKind::Ca, 1e-6, 32.0), &h).unwrap();
+    let mut from_cube = Box::new(RadarDetections::EMPTY);
+    det.detect(&h, &cube, &mut from_cube).unwrap();
+    assert!(from_cube.count >= 3, "{:?}", det.last_stats());
+    // The map as the FFT stage computes it (split re/im order of summation, not the
+    // detector's): same detections, values equal up to float rounding.
+    let dbins = h.doppler_bins as usize;
+    let power: Vec<f32> = cube
+        .chunks_exact(dbins)
+        .map(|c| c.iter().map(|v| v.re * v.re + v.im * v.im).sum())
+        .collect();
+    let mut fused = Box::new(RadarDetections::EMPTY);
+    det.detect_with_power(&h, &cube, &power, &mut fused)
+        .unwrap();
+    assert_eq!(fused.count, from_cube.count);
+    for (a, b) in fused.as_slice().iter().zip(from_cube.as_slice()) {
+        assert_eq!(
+            (
+                a.range_bin_lo,
+                a.range_bin_hi,
+                a.azimuth_bin_lo,
+                a.azimuth_bin_hi
+            ),
+            (
+                b.range_bin_lo,
+                b.range_bin_hi,
+                b.azimuth_bin_lo,
+                b.azimuth_bin_hi
+            )
+        );
+        assert!(
+            (a.range_m - b.range_m).abs() < 1e-3,
+            "{} vs {}",
+            a.range_m,
+            b.range_m
+        );
+        assert!((a.azimuth_rad - b.azimuth_rad).abs() < 1e-4);
+        assert_eq!(a.velocity_mps, b.velocity_mps);
+        assert!((a.snr_db - b.snr_db).abs() < 1e-3);
+    }
+    // Bad maps: a NaN names its cell, a wrong length is a shape error.
+    let mut bad = power.clone();
+    bad[h.index(7, 9, 0) / dbins] = f32::NAN;
+    let e = det
+        .detect_with_power(&h, &cube, &bad, &mut fused)
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            DetectError::NotFinite {
+                range_bin: 7,
+                azimuth_bin: 9,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    bad[h.index(7, 9, 0) / dbins] = f32::INFINITY;
+    assert!(matches!(
+        det.detect_with_power(&h, &cube, &bad, &mut fused),
+        Err(DetectError::NotFinite { .. })
+    ));
+    let e = det
+        .detect_with_power(&h, &cube, &power[..100], &mut fused)
+        .unwrap_err();
+    assert!(matches!(e, DetectError::PowerShape { got: 100, .. }), "{e}");
+    assert_eq!(fused.count, 0, "a rejected frame leaves no detections");
+}

@@ -1,6 +1,12 @@
 //! `rcmot-radar-detect`: subscribes RAD cubes, detects objects on the RA map straight into a
 //! loaned `RadarDetections` sample (built in place, never on the stack) and publishes it.
 //!
+//! The RA power map of each cube comes from `radar_fft` on `ra_power` (same `frame.seq` and
+//! capture time, sent just before the cube); the detector then reads only the map and the RAD
+//! crops of its detections ([`RadarDetector::detect_with_power`]). A cube without its map (an
+//! FFT that does not publish one, a lost map) is detected from the cube itself
+//! ([`RadarDetector::detect`]), counted in the shutdown log.
+//!
 //! The detector is created when the first cube arrives (its dims come from the cube header) and
 //! re-created if the dims change. Latency histograms: `hop.rad` (FFT publish → received here),
 //! `proc` (received → published), `age` (capture → published).
@@ -9,7 +15,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use rcmot_ipc::{CommonArgs, Inbox, ProcessContext, SeqTracker, SliceSubscriber, ValuePublisher};
+use rcmot_ipc::{
+    CommonArgs, Inbox, ProcessContext, SeqTracker, SliceSample, SliceSubscriber, ValuePublisher,
+};
 use rcmot_radar_detect::{DetectorConfig, RadarDetector};
 use shm_types::{
     C32, RadCubeHeader, RadarDetections, ServiceSizing, Stage, monotonic_ns, service_names as names,
@@ -41,6 +49,8 @@ fn main() -> Result<()> {
     let mut ctx = ProcessContext::start(Stage::RadarDetect.name(), &args.common)?;
     let input: SliceSubscriber<C32, RadCubeHeader> =
         SliceSubscriber::open(&ctx.node, names::RAD, &ServiceSizing::RAD)?;
+    let power_in: SliceSubscriber<f32, RadCubeHeader> =
+        SliceSubscriber::open(&ctx.node, names::RA_POWER, &ServiceSizing::RA_POWER)?;
     let inbox = Inbox::open(&ctx.node, &[names::RAD])?;
     let output: ValuePublisher<RadarDetections> = ValuePublisher::open(
         &ctx.node,
@@ -54,6 +64,8 @@ fn main() -> Result<()> {
 
     let mut detector: Option<(RadarDetector, (u32, u32, u32))> = None;
     let mut seq = SeqTracker::new();
+    let mut pending: Option<SliceSample<f32, RadCubeHeader>> = None;
+    let (mut fused, mut from_cube) = (0u64, 0u64);
     'outer: while ctx.running() {
         ctx.wait(&inbox)?;
         while let Some(cube) = input.receive()? {
@@ -90,7 +102,23 @@ fn main() -> Result<()> {
                     continue;
                 }
             };
-            if let Err(e) = det.detect(&h, cube.payload(), loan.payload_mut()) {
+            let r = match matching_power(&power_in, &mut pending, &h) {
+                Some(p) => {
+                    fused += 1;
+                    det.detect_with_power(&h, cube.payload(), p.payload(), loan.payload_mut())
+                }
+                None => {
+                    if from_cube == 0 {
+                        tracing::info!(
+                            seq = h.frame.seq,
+                            "no RA power map with this cube: computing it from the cube"
+                        );
+                    }
+                    from_cube += 1;
+                    det.detect(&h, cube.payload(), loan.payload_mut())
+                }
+            };
+            if let Err(e) = r {
                 tel.counters.errors += 1;
                 tracing::warn!(error = %e, seq = h.frame.seq, "RAD cube rejected");
                 continue;
@@ -115,6 +143,45 @@ fn main() -> Result<()> {
             }
         }
     }
+    tracing::info!(
+        fused,
+        from_cube,
+        "frames detected from the FFT's RA power map / from the cube"
+    );
+    drop(pending);
     ctx.finish();
     Ok(())
+}
+
+/// The queued RA power map of the cube with header `h` (same seq, capture time and dims), if
+/// any. Older maps are dropped; a newer one (its cube was lost) stays in `pending` for later.
+fn matching_power<'a>(
+    sub: &SliceSubscriber<f32, RadCubeHeader>,
+    pending: &'a mut Option<SliceSample<f32, RadCubeHeader>>,
+    h: &RadCubeHeader,
+) -> Option<&'a SliceSample<f32, RadCubeHeader>> {
+    let key = (h.frame.t_capture_ns, h.frame.seq);
+    loop {
+        if let Some(p) = pending.as_ref() {
+            let ph = p.header();
+            let pkey = (ph.frame.t_capture_ns, ph.frame.seq);
+            if pkey == key {
+                let dims_match = (ph.range_bins, ph.azimuth_bins, ph.doppler_bins)
+                    == (h.range_bins, h.azimuth_bins, h.doppler_bins);
+                return if dims_match { pending.as_ref() } else { None };
+            }
+            if pkey > key {
+                return None;
+            }
+        }
+        *pending = None; // older than this cube: never needed again
+        match sub.receive() {
+            Ok(Some(s)) => *pending = Some(s),
+            Ok(None) => return None,
+            Err(e) => {
+                tracing::debug!(error = %e, "RA power receive failed");
+                return None;
+            }
+        }
+    }
 }

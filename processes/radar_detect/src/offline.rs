@@ -1,6 +1,9 @@
 //! Offline detection on a recording directory (feature `offline`): `adc.bin` through the DCA1000
-//! reader, [`rcmot_radar_fft::RadFft`] and the same [`RadarDetector`] the process runs. Used by
-//! `rcmot detect`, `rcmot render` and the recall/precision tests.
+//! reader, [`rcmot_radar_fft::RadFft`] and the same [`RadarDetector`] the process runs, on the
+//! same path as the pipeline: the FFT's fused RA power map (`process_with_power`) into
+//! [`RadarDetector::detect_with_power`], so `rcmot detect` gives the detections the
+//! `radar_fft` → `radar_detect` processes publish. Used by `rcmot detect`, `rcmot render` and
+//! the recall/precision tests.
 
 use crate::{DetectorConfig, RadarDetector};
 use rcmot_radar::RadarConfig;
@@ -48,6 +51,8 @@ pub struct OfflineFrame<'a> {
     pub header: &'a RadCubeHeader,
     /// The cube.
     pub cube: &'a [C32],
+    /// Its RA power map `Σ_d |RAD|²` (R×A, from the FFT).
+    pub power: &'a [f32],
     /// Detections.
     pub detections: &'a RadarDetections,
     /// The detector (heatmap, stats).
@@ -71,6 +76,7 @@ pub fn detect_recording(
     let mut reader = BinReader::open(&rec.adc, rcfg.adc_frame_len() * 4)?;
     let mut adc = vec![CI16::default(); reader.frame_samples()];
     let mut cube = vec![C32::default(); fft.output_len()];
+    let mut power = vec![0f32; fft.power_len()];
     let mut det = RadarDetector::new(cfg.clone(), &header)?;
     let mut out = Box::new(RadarDetections::EMPTY);
     let (first, last) = range.unwrap_or((0, u64::MAX));
@@ -88,11 +94,11 @@ pub fn detect_recording(
             index += 1;
             continue;
         }
-        fft.process_into(&adc, &mut cube)?;
+        fft.process_with_power_into(&adc, &mut cube, &mut power)?;
         let t_ns = meta.t0_wall_ns + index * meta.radar_period_ns;
         header.frame.seq = index;
         header.frame.t_sensor_wall_ns = t_ns;
-        det.detect(&header, &cube, &mut out)
+        det.detect_with_power(&header, &cube, &power, &mut out)
             .map_err(|source| OfflineError::Detect {
                 frame: index,
                 source,
@@ -103,6 +109,7 @@ pub fn detect_recording(
             t_ns,
             header: &header,
             cube: &cube,
+            power: &power,
             detections: &out,
             detector: &det,
         });

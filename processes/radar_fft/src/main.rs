@@ -1,5 +1,8 @@
 //! `rcmot-radar-fft`: subscribes ADC frames, computes the RAD cube straight into the loaned
 //! shared-memory sample (no tensor-sized allocation or copy per frame) and publishes it.
+//! While each output row is in L1 it also sums its Doppler power into the RA power map
+//! (`Σ_d |RAD|²`, R×A f32), published on `ra_power` just before the cube with the cube's
+//! header, so the detector never streams the 32 MiB cube back for it.
 //!
 //! Latency histograms: `hop.adc` (ingest publish → received here), `proc` (received →
 //! published), `age` (capture → published).
@@ -56,6 +59,12 @@ fn main() -> Result<()> {
     let inbox = Inbox::open(&ctx.node, &[names::ADC])?;
     let output: SlicePublisher<C32, RadCubeHeader> =
         SlicePublisher::open(&ctx.node, names::RAD, &ServiceSizing::RAD, fft.output_len())?;
+    let power_out: SlicePublisher<f32, RadCubeHeader> = SlicePublisher::open(
+        &ctx.node,
+        names::RA_POWER,
+        &ServiceSizing::RA_POWER,
+        fft.power_len(),
+    )?;
     let lat = &mut ctx.telemetry.latency;
     let h_hop = lat.register("hop.adc")?;
     let h_proc = lat.register("proc")?;
@@ -88,7 +97,24 @@ fn main() -> Result<()> {
                     continue;
                 }
             };
-            if let Err(e) = fft.process(adc.payload(), loan.payload_uninit_mut()) {
+            // The RA power map rides along when its sample can be loaned; without it the
+            // detector computes the map from the cube (slower, same detections up to rounding).
+            let mut power_loan = match power_out.loan(fft.power_len()) {
+                Ok(l) => Some(l),
+                Err(e) => {
+                    tracing::debug!(error = %e, seq = frame.seq, "no RA power sample to loan");
+                    None
+                }
+            };
+            let done = match power_loan.as_mut() {
+                Some(p) => fft.process_with_power(
+                    adc.payload(),
+                    loan.payload_uninit_mut(),
+                    p.payload_mut(),
+                ),
+                None => fft.process(adc.payload(), loan.payload_uninit_mut()),
+            };
+            if let Err(e) = done {
                 tel.counters.errors += 1;
                 tracing::warn!(error = %e, seq = frame.seq, "ADC frame rejected");
                 continue;
@@ -99,6 +125,13 @@ fn main() -> Result<()> {
             *h = template;
             h.frame = frame;
             h.frame.stamp(Stage::RadarFft, t_pub);
+            // The map goes first, so it is queued when the detector wakes up for the cube.
+            if let Some(mut p) = power_loan {
+                *p.header_mut() = *h;
+                if let Err(e) = p.send() {
+                    tracing::debug!(error = %e, seq = frame.seq, "RA power publish failed");
+                }
+            }
             if let Err(e) = loan.send() {
                 tel.counters.errors += 1;
                 tracing::warn!(error = %e, seq = frame.seq, "RAD publish failed");
