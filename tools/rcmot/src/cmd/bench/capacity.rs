@@ -167,14 +167,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let _ = writeln!(
         md,
-        "\nCapacity (highest passing rate): {}. Command: `rcmot bench capacity --seconds {} --rates {}`.",
+        "\nCapacity (highest passing rate): {}. Command: `rcmot bench capacity --seconds {} --rates {}{}`. \
+         Load average at the end: {}.",
         best.map_or("none".to_owned(), |r| format!("{r} fps")),
         args.seconds,
         args.rates
             .iter()
             .map(|r| r.to_string())
             .collect::<Vec<_>>()
-            .join(",")
+            .join(","),
+        if args.realtime { " --realtime" } else { "" },
+        super::e2e::load_average()
     );
     println!("{md}");
     if let Some(p) = &args.markdown {

@@ -87,6 +87,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `/proc/loadavg`'s three load averages ("?" where unreadable): benchmark numbers on a shared
+/// machine mean little without them.
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|| "?".to_owned())
+}
+
 fn verdict(ok: bool) -> &'static str {
     if ok { "PASS" } else { "FAIL" }
 }
@@ -224,8 +233,13 @@ pub fn format_result(
     );
     let _ = writeln!(
         s,
-        "\nCommand: `rcmot bench e2e --seconds {}` (pipeline {}).",
-        args.seconds, summary.pipeline
+        "\nCommand: `rcmot bench e2e --seconds {}{}` (pipeline {}; real-time mode {}). Load \
+         average at the end: {}.",
+        args.seconds,
+        if args.realtime { " --realtime" } else { "" },
+        summary.pipeline,
+        if cfg.run.realtime { "on" } else { "off" },
+        load_average()
     );
     s
 }
