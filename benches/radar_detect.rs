@@ -27,34 +27,53 @@ use shm_types::{C32, CI16, RadarDetections};
 use std::hint::black_box;
 use std::time::Instant;
 
+/// CPU time of this thread (ms): with the other core busy (shared machine) wall time includes
+/// time the thread was preempted; this does not (memory contention still shows).
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into the valid, exclusively borrowed `ts`.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts);
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 / 1e6
+}
+
 fn p(sorted: &[f64], q: f64) -> f64 {
     sorted[(((sorted.len() - 1) as f64) * q).round() as usize]
 }
 
-fn summary(name: &str, t: &mut [f64]) -> f64 {
+fn summary(name: &str, t: &mut [f64], cpu: &mut [f64]) -> f64 {
     t.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
     let p50 = p(t, 0.5);
     println!(
-        "{name}: p50 {p50:.3} ms  p99 {:.3} ms  max {:.3} ms  ({} iters)",
+        "{name}: p50 {p50:.3} ms  p99 {:.3} ms  max {:.3} ms  | on-CPU p50 {:.3} ms  p99 {:.3} ms  ({} iters)",
         p(t, 0.99),
         t[t.len() - 1],
+        p(cpu, 0.5),
+        p(cpu, 0.99),
         t.len()
     );
     p50
+}
+
+/// Wall and on-CPU time of one call (ms).
+fn timed(f: &mut impl FnMut()) -> (f64, f64) {
+    let c = thread_cpu_ms();
+    let s = Instant::now();
+    f();
+    (s.elapsed().as_secs_f64() * 1e3, thread_cpu_ms() - c)
 }
 
 fn timing(name: &str, iters: usize, mut f: impl FnMut()) -> f64 {
     for _ in 0..5 {
         f();
     }
-    let mut t: Vec<f64> = (0..iters)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    summary(name, &mut t)
+    let (mut t, mut cpu): (Vec<f64>, Vec<f64>) = (0..iters).map(|_| timed(&mut f)).unzip();
+    summary(name, &mut t, &mut cpu)
 }
 
 /// Times `f(false)` (A) and `f(true)` (B) alternately; prints both and `B / A` of the medians.
@@ -64,16 +83,17 @@ fn paired(names: (&str, &str), iters: usize, mut f: impl FnMut(bool)) -> (f64, f
         f(true);
     }
     let (mut ta, mut tb) = (Vec::with_capacity(iters), Vec::with_capacity(iters));
+    let (mut ca, mut cb) = (Vec::with_capacity(iters), Vec::with_capacity(iters));
     for _ in 0..iters {
-        let s = Instant::now();
-        f(false);
-        ta.push(s.elapsed().as_secs_f64() * 1e3);
-        let s = Instant::now();
-        f(true);
-        tb.push(s.elapsed().as_secs_f64() * 1e3);
+        let (w, c) = timed(&mut || f(false));
+        ta.push(w);
+        ca.push(c);
+        let (w, c) = timed(&mut || f(true));
+        tb.push(w);
+        cb.push(c);
     }
-    let ma = summary(names.0, &mut ta);
-    let mb = summary(names.1, &mut tb);
+    let ma = summary(names.0, &mut ta, &mut ca);
+    let mb = summary(names.1, &mut tb, &mut cb);
     println!(
         "  ratio {} / {} = {:.3}",
         names.1,

@@ -730,7 +730,7 @@ fn rows8(b: &mut [f32], lp: usize) -> [&mut [f32]; 8] {
 /// 8-point radix-2 DIF DFT across antennas; every step is a loop over Doppler bins.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn azimuth_fast_impl(
+fn azimuth_fast_impl<const AVX2: bool>(
     g: &Geometry,
     xr: &[f32],
     xi: &[f32],
@@ -804,10 +804,19 @@ fn azimuth_fast_impl(
                     // Non-coherent Doppler integration of the four staged rows (still in L1).
                     for (j, &row) in r.iter().enumerate() {
                         if let Some(p) = pw.get_mut(row) {
-                            *p = sum_squares2(
-                                &ob[j * l..(j + 1) * l],
-                                &ob[(4 + j) * l..(5 + j) * l],
-                            );
+                            let (re, im) = (&ob[j * l..(j + 1) * l], &ob[(4 + j) * l..(5 + j) * l]);
+                            *p = if AVX2 {
+                                #[cfg(target_arch = "x86_64")]
+                                // SAFETY: `AVX2 = true` is only instantiated by the AVX2 and
+                                // AVX-512 kernels, which run only on CPUs with AVX2 and FMA.
+                                unsafe {
+                                    sum_squares2_avx2(re, im)
+                                }
+                                #[cfg(not(target_arch = "x86_64"))]
+                                sum_squares2(re, im)
+                            } else {
+                                sum_squares2(re, im)
+                            };
                         }
                     }
                 }
@@ -841,12 +850,62 @@ fn sum_squares2(re: &[f32], im: &[f32]) -> f32 {
             acc[i] += a[i] * a[i] + b[i] * b[i];
         }
     }
-    let mut s = 0.0;
+    // Pairwise (tree) reduction: 4 dependent vector steps instead of 8 dependent scalar adds.
     for i in 0..8 {
-        s += acc[i] + acc[i + 8];
+        acc[i] += acc[i + 8];
     }
+    for i in 0..4 {
+        acc[i] += acc[i + 4];
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
     for (a, b) in rr.iter().zip(ri) {
         s += a * a + b * b;
+    }
+    s
+}
+
+/// [`sum_squares2`] with 256-bit vectors, the same operations in the same order (two 8-lane
+/// accumulators = the 16 lanes, no FMA), so it returns the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn sum_squares2_avx2(re: &[f32], im: &[f32]) -> f32 {
+    use std::arch::x86_64::{
+        __m256, _mm_add_ps, _mm_add_ss, _mm_cvtss_f32, _mm_movehl_ps, _mm_shuffle_ps,
+        _mm256_add_ps, _mm256_castps256_ps128, _mm256_extractf128_ps, _mm256_loadu_ps,
+        _mm256_mul_ps, _mm256_setzero_ps,
+    };
+    let n = re.len().min(im.len());
+    let full = n / 16 * 16;
+    let (mut lo, mut hi): (__m256, __m256) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+    let (pr, pi) = (re.as_ptr(), im.as_ptr());
+    let mut c = 0;
+    while c < full {
+        // SAFETY: c + 16 ≤ full ≤ n, so every load reads inside `re` and `im`.
+        unsafe {
+            let (a0, a1) = (_mm256_loadu_ps(pr.add(c)), _mm256_loadu_ps(pr.add(c + 8)));
+            let (b0, b1) = (_mm256_loadu_ps(pi.add(c)), _mm256_loadu_ps(pi.add(c + 8)));
+            lo = _mm256_add_ps(
+                lo,
+                _mm256_add_ps(_mm256_mul_ps(a0, a0), _mm256_mul_ps(b0, b0)),
+            );
+            hi = _mm256_add_ps(
+                hi,
+                _mm256_add_ps(_mm256_mul_ps(a1, a1), _mm256_mul_ps(b1, b1)),
+            );
+        }
+        c += 16;
+    }
+    // acc[i] += acc[i + 8]; acc[i] += acc[i + 4]; (acc0 + acc2) + (acc1 + acc3)
+    let v8 = _mm256_add_ps(lo, hi);
+    let v4 = _mm_add_ps(_mm256_castps256_ps128(v8), _mm256_extractf128_ps::<1>(v8));
+    let v2 = _mm_add_ps(v4, _mm_movehl_ps(v4, v4)); // [a0 + a2, a1 + a3, ..]
+    let mut s = _mm_cvtss_f32(_mm_add_ss(v2, _mm_shuffle_ps::<0b01>(v2, v2)));
+    for d in full..n {
+        s += re[d] * re[d] + im[d] * im[d];
     }
     s
 }
@@ -893,7 +952,7 @@ fn azimuth_fast_portable(
     out: &mut [MaybeUninit<C32>],
     power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
+    azimuth_fast_impl::<false>(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// The same kernel compiled for AVX2 + FMA.
@@ -913,7 +972,7 @@ unsafe fn azimuth_fast_avx2(
     out: &mut [MaybeUninit<C32>],
     power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
+    azimuth_fast_impl::<true>(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// The same kernel compiled for AVX-512 (F, VL) + FMA.
@@ -933,7 +992,7 @@ unsafe fn azimuth_fast_avx512(
     out: &mut [MaybeUninit<C32>],
     power: Option<&mut [f32]>,
 ) {
-    azimuth_fast_impl(g, xr, xi, tw, rows, scratch, out, power);
+    azimuth_fast_impl::<true>(g, xr, xi, tw, rows, scratch, out, power);
 }
 
 /// Any antenna count / azimuth size: direct sum with the shift folded into `f[i][a]`.
@@ -1039,6 +1098,28 @@ mod tests {
                     got: fft.power_len() - 1,
                     expected: fft.power_len()
                 })
+            );
+        }
+    }
+
+    #[test]
+    fn power_sums_agree_bit_for_bit_across_kernels() {
+        let v: Vec<f32> = (0..203)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.37)
+            .collect();
+        for n in [0, 5, 16, 64, 100] {
+            let (re, im) = (&v[..n], &v[100..100 + n]);
+            let portable = sum_squares2(re, im);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is present (checked just above).
+                let avx2 = unsafe { sum_squares2_avx2(re, im) };
+                assert_eq!(portable.to_bits(), avx2.to_bits(), "n = {n}");
+            }
+            let exact: f64 = re.iter().chain(im).map(|&x| x as f64 * x as f64).sum();
+            assert!(
+                (portable as f64 - exact).abs() <= 1e-5 * exact.max(1.0),
+                "n = {n}"
             );
         }
     }
