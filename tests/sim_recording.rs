@@ -176,6 +176,9 @@ fn outages_produce_no_data() {
     assert!(rows.iter().any(|r| r.frame == 15) && rows.iter().any(|r| r.frame == 22));
     let gt = read_gt_csv(&t.path().join("gt.csv")).unwrap();
     assert_eq!(gt.len(), 30);
+    // meta.json names the outage frames, so a replay can tell them from a dead sensor.
+    let meta = rcmot_recording::read_meta(&t.path().join("meta.json")).unwrap();
+    assert_eq!(meta.radar_outage_frames, (7..=12).collect::<Vec<u64>>());
 }
 
 /// Expected frames in `seconds`: frame k counts when it completes inside the span,

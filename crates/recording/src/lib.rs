@@ -157,6 +157,11 @@ pub struct Meta {
     pub t0_wall_ns: u64,
     /// Seconds simulated / recorded.
     pub duration_s: f64,
+    /// Radar frames of a simulated recording that fall in a scenario radar outage: all zeros
+    /// in adc.bin (like a capture whose packets were all lost), ground truth still present.
+    /// Absent (empty) for real recordings and recordings made before the field existed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub radar_outage_frames: Vec<u64>,
 }
 
 /// Paths of a recording directory.
@@ -546,9 +551,21 @@ mod tests {
             image_height: 480,
             t0_wall_ns: 0,
             duration_s: 10.0,
+            radar_outage_frames: vec![],
         };
         write_meta(&p, &m).unwrap();
         assert_eq!(read_meta(&p).unwrap(), m);
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(
+            !text.contains("radar_outage_frames"),
+            "empty list left out: {text}"
+        );
+        let with = Meta {
+            radar_outage_frames: vec![90, 91, 92],
+            ..m.clone()
+        };
+        write_meta(&p, &with).unwrap();
+        assert_eq!(read_meta(&p).unwrap(), with);
         std::fs::write(&p, "{").unwrap();
         assert!(read_meta(&p).unwrap_err().to_string().contains("meta.json"));
     }

@@ -125,6 +125,7 @@ pub fn write_recording(
     let mut adc = vec![CI16::default(); cfg.adc_frame_len()];
     let mut gt: Vec<GtRow> = Vec::new();
     let mut truth = Vec::new();
+    let mut outage_frames = Vec::new();
     for k in 0..n_radar {
         let (t, up) = radar.advance(k);
         let t_ns = k * radar.period_ns;
@@ -147,6 +148,7 @@ pub fn write_recording(
         } else {
             adc.fill(CI16::default());
             summary.radar_outage_frames += 1;
+            outage_frames.push(k);
         }
         bin.write_frame(&adc)?;
         progress(k + 1, total);
@@ -196,6 +198,7 @@ pub fn write_recording(
             image_height: s.camera.height_px,
             t0_wall_ns: 0,
             duration_s: s.duration_s,
+            radar_outage_frames: outage_frames,
         },
     )?;
     tracing::debug!(?summary, dir = %dir.display(), "recording written");
