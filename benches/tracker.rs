@@ -30,7 +30,7 @@ fn bench(c: &mut Criterion) {
     let mut scene = SyntheticScene::new(50, 1);
     let mut radar = Box::new(RadarDetections::EMPTY);
     let mut camera = Box::new(CameraDetections::EMPTY);
-    let mut fuser = Fuser::new();
+    let mut fuser = Fuser::new(&cfg);
     let mut meas = Vec::with_capacity(MAX_MEASUREMENTS);
     let mut tracker = Tracker::new(TrackerKind::Fusion, &cfg);
     let mut out = Box::new(Tracks::EMPTY);

@@ -59,25 +59,37 @@ fn replay_is_deterministic() {
     assert_eq!(a.calibration, b.calibration);
 }
 
+/// Mean over three seeds: one 24 s run's FNR varies by about ±0.01 from seed to seed, as much
+/// as the difference this compares.
 #[test]
 #[ignore = "slow: whole chain; run with --release -- --ignored"]
 fn fusion_misses_less_than_radar_on_controlled_1() {
-    let d = tempfile::tempdir().unwrap();
-    simulate("controlled-1", 24.0, 1, d.path());
-    let r = run(d.path(), None);
-    assert!(r.calibration.is_some(), "the online calibration converged");
-    let gt = objects(&read_gt_csv(&d.path().join("gt.csv")).unwrap());
-    let eval = |k: usize| {
-        evaluate(&gt, &objects(&r.tracks[k]), &EvalConfig::default())
-            .unwrap()
-            .total
-    };
-    let (radar, fusion) = (eval(0), eval(2));
+    let (mut radar, mut fusion) = (0.0, 0.0);
+    for seed in 1..=3 {
+        let d = tempfile::tempdir().unwrap();
+        simulate("controlled-1", 24.0, seed, d.path());
+        let r = run(d.path(), None);
+        assert!(r.calibration.is_some(), "the online calibration converged");
+        let gt = objects(&read_gt_csv(&d.path().join("gt.csv")).unwrap());
+        let eval = |k: usize| {
+            evaluate(&gt, &objects(&r.tracks[k]), &EvalConfig::default())
+                .unwrap()
+                .total
+        };
+        let (rm, fm) = (eval(0), eval(2));
+        eprintln!(
+            "seed {seed}: radar FNR {:.4} MOTA {:.4}; fusion FNR {:.4} MOTA {:.4}",
+            rm.fnr(),
+            rm.mota(),
+            fm.fnr(),
+            fm.mota()
+        );
+        radar += rm.fnr() / 3.0;
+        fusion += fm.fnr() / 3.0;
+    }
     assert!(
-        fusion.fnr() < radar.fnr(),
-        "fusion FNR {} vs radar FNR {}",
-        fusion.fnr(),
-        radar.fnr()
+        fusion < radar,
+        "mean fusion FNR {fusion} vs radar FNR {radar}"
     );
 }
 

@@ -62,6 +62,68 @@ impl Default for CameraNoise {
     }
 }
 
+/// How far behind the bottom centre of its box the centre of an object of each class lies,
+/// along the line of sight, m. The ground point of a box is where the object's nearest face
+/// meets the ground; the tracks (and the ground truth) are object centres, so a camera
+/// position is pushed back along the ray from the sensor by this class prior (about half the
+/// object's depth as seen from the sensor).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthOffsets {
+    /// Person, m.
+    pub person_m: f32,
+    /// Bicycle, m.
+    pub bicycle_m: f32,
+    /// Car, m.
+    pub car_m: f32,
+    /// Motorcycle, m.
+    pub motorcycle_m: f32,
+    /// Bus, m.
+    pub bus_m: f32,
+    /// Truck, m.
+    pub truck_m: f32,
+}
+
+impl Default for DepthOffsets {
+    fn default() -> Self {
+        Self {
+            person_m: 0.15,
+            bicycle_m: 0.3,
+            car_m: 1.2,
+            motorcycle_m: 0.4,
+            bus_m: 2.0,
+            truck_m: 2.0,
+        }
+    }
+}
+
+impl DepthOffsets {
+    /// The offset of `class` (0 for `Unknown`).
+    pub fn of(&self, class: shm_types::ObjectClass) -> f32 {
+        use shm_types::ObjectClass as C;
+        match class {
+            C::Person => self.person_m,
+            C::Bicycle => self.bicycle_m,
+            C::Car => self.car_m,
+            C::Motorcycle => self.motorcycle_m,
+            C::Bus => self.bus_m,
+            C::Truck => self.truck_m,
+            _ => 0.0,
+        }
+    }
+
+    fn all(&self) -> [f32; 6] {
+        [
+            self.person_m,
+            self.bicycle_m,
+            self.car_m,
+            self.motorcycle_m,
+            self.bus_m,
+            self.truck_m,
+        ]
+    }
+}
+
 /// Configuration of the three trackers and of the radar–camera frame pairing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,6 +139,12 @@ pub struct TrackConfig {
     pub confirm_window: u32,
     /// K: a confirmed track is deleted after more than this many consecutive misses.
     pub max_misses: u32,
+    /// K for an established track (at least `established_hits` hits): it may coast this long
+    /// through an occlusion or a sensor gap before it is deleted (it is not output while it
+    /// coasts beyond `output_max_misses`).
+    pub max_misses_established: u32,
+    /// See `max_misses_established`.
+    pub established_hits: u32,
     /// Early deletion: a confirmed track with at least this many consecutive misses whose
     /// lifetime hit ratio (hits / updates since birth) is below `early_delete_hit_ratio` is
     /// deleted.
@@ -87,6 +155,35 @@ pub struct TrackConfig {
     pub output_max_misses: u32,
     /// No new track is started within this distance of an existing confirmed track, m.
     pub birth_min_separation_m: f32,
+    /// No new track is started from a measurement whose squared Mahalanobis distance to a
+    /// confirmed track of a compatible class is below this (9.21 = 99 % of χ²₂): it is that
+    /// track's object seen with an error, and a coasting track's uncertainty grows while a
+    /// sensor is down. 0 = off.
+    pub birth_gate_chi2: f32,
+    /// No new track is started from a radar measurement within this distance of a confirmed
+    /// moving track whose velocity predicts the measured Doppler there (within
+    /// `radar_cluster_dv_mps`): it is another scatterer of the same body. m (0 = off).
+    pub birth_same_body_m: f32,
+    /// The same around vehicle tracks (vehicle class, or faster than `vehicle_speed_mps`): a
+    /// car's scatterers spread over its length, m.
+    pub birth_same_body_vehicle_m: f32,
+    /// Track coalescence: a confirmed track within `merge_distance_m` (around vehicles
+    /// `merge_distance_vehicle_m`) of an older confirmed track of a compatible class, with a
+    /// velocity within `merge_velocity_mps`, for this many consecutive updates is a duplicate
+    /// and deleted (the older id lives on). 0 = off.
+    pub merge_updates: u32,
+    /// See `merge_updates`, m.
+    pub merge_distance_m: f32,
+    /// See `merge_updates`, m.
+    pub merge_distance_vehicle_m: f32,
+    /// See `merge_updates`, m/s.
+    pub merge_velocity_mps: f32,
+    /// Tracks faster than this are treated as vehicles by `merge_updates` even without a
+    /// camera class, m/s (0 = class only).
+    pub vehicle_speed_mps: f32,
+    /// Radar detections farther off boresight than this are not tracked (outside the antenna
+    /// field of view the azimuth estimate is poor and sidelobes dominate), degrees.
+    pub radar_max_azimuth_deg: f32,
     /// The same around confirmed vehicle tracks (car, bus, truck: one vehicle often gives
     /// several radar detections), m.
     pub birth_min_separation_vehicle_m: f32,
@@ -98,6 +195,44 @@ pub struct TrackConfig {
     pub fusion_hide_radar_only_after: u32,
     /// See `fusion_hide_radar_only_after`.
     pub fusion_min_camera_ratio: f32,
+    /// Fusion: a track the camera has never matched is not output once a usable camera could
+    /// have seen it (its position inside the image) this many times — a radar ghost until the
+    /// camera confirms it. Tracks outside the camera's view, or while it is down or
+    /// uncalibrated, are not affected. 0 = off.
+    pub fusion_first_camera_within: u32,
+    /// Clutter map (see `rcmot_track::clutter`): cell size, m.
+    pub clutter_cell_m: f32,
+    /// Clutter map: detections with |radial velocity| up to this are static, m/s.
+    pub clutter_max_radial_mps: f32,
+    /// Clutter map: memory (decay time constant), s.
+    pub clutter_memory_s: f32,
+    /// Clutter map: a static detection in a cell with more recent static presence than this is
+    /// clutter and not tracked, s (0 = no clutter map).
+    pub clutter_min_presence_s: f32,
+    /// Radar detections closer than this to each other (single linkage) whose radial
+    /// velocities differ by at most `radar_cluster_dv_mps` are one object (an extended target
+    /// such as a car gives a detection per scatterer); the object's measurement is their mean.
+    /// 0 = every detection is its own measurement. m.
+    pub radar_cluster_m: f32,
+    /// See `radar_cluster_m`, m/s.
+    pub radar_cluster_dv_mps: f32,
+    /// Static-clutter filter of the radar and fusion trackers: a track is output only once it
+    /// has shown it is an object — `moving_min_hits` radar hits with |radial velocity| above
+    /// `moving_min_radial_mps`, or a camera hit (or, when `moving_min_displacement_m` > 0, a
+    /// displacement that far from its birth point with a speed above `moving_min_radial_mps`).
+    /// A track that stops later stays output. Static reflectors (poles, walls, parked objects)
+    /// are tracked internally, so they do not spawn new tracks, but not output; an object
+    /// standing still from the start, or moving exactly across the line of sight from its
+    /// birth, is seen only through the camera.
+    pub hide_static_tracks: bool,
+    /// See `hide_static_tracks`, m/s.
+    pub moving_min_radial_mps: f32,
+    /// See `hide_static_tracks`, m (0 = off, the default: a track born on a stray detection
+    /// and pulled onto a reflector "moves" that far too).
+    pub moving_min_displacement_m: f32,
+    /// See `hide_static_tracks`: radar hits above `moving_min_radial_mps` needed (one noisy
+    /// Doppler estimate, or a passer-by associated once, does not make a reflector an object).
+    pub moving_min_hits: u32,
     /// Capacity of each tracker (internal, tentative included; output holds up to 64).
     pub max_tracks: u32,
     /// Process noise: white acceleration σ, m/s².
@@ -108,6 +243,11 @@ pub struct TrackConfig {
     pub radar: RadarNoise,
     /// Camera measurement noise.
     pub camera: CameraNoise,
+    /// Class prior of the object centre behind its box's ground point.
+    pub camera_depth_offset: DepthOffsets,
+    /// Class prior of the object centre behind the mean of its radar scatterers (the radar sees
+    /// the faces turned to it), applied to radar-sourced hits of tracks whose class is known.
+    pub radar_depth_offset: DepthOffsets,
     /// Fusion stage 1: a radar–camera pair with a CFD score above this (and within
     /// `fusion_gate_m`) is matched first.
     pub cfd_threshold: f32,
@@ -133,18 +273,49 @@ impl Default for TrackConfig {
             confirm_hits: 3,
             confirm_window: 5,
             max_misses: 20,
+            max_misses_established: 60,
+            established_hits: 30,
             early_delete_misses: 5,
             early_delete_hit_ratio: 0.5,
             output_max_misses: 5,
             birth_min_separation_m: 1.0,
             birth_min_separation_vehicle_m: 2.5,
-            fusion_hide_radar_only_after: 15,
-            fusion_min_camera_ratio: 0.3,
+            birth_gate_chi2: 9.21,
+            birth_same_body_m: 1.5,
+            birth_same_body_vehicle_m: 4.5,
+            merge_updates: 10,
+            merge_distance_m: 1.5,
+            merge_distance_vehicle_m: 3.5,
+            merge_velocity_mps: 1.0,
+            vehicle_speed_mps: 2.5,
+            radar_max_azimuth_deg: 60.0,
+            fusion_hide_radar_only_after: 30,
+            fusion_min_camera_ratio: 0.1,
+            fusion_first_camera_within: 3,
+            clutter_cell_m: 0.5,
+            clutter_max_radial_mps: 0.15,
+            clutter_memory_s: 10.0,
+            clutter_min_presence_s: 2.0,
+            radar_cluster_m: 2.0,
+            radar_cluster_dv_mps: 0.6,
+            hide_static_tracks: true,
+            moving_min_radial_mps: 0.3,
+            moving_min_displacement_m: 0.0,
+            moving_min_hits: 3,
             max_tracks: 128,
             accel_std_mps2: 2.0,
             init_velocity_std_mps: 4.0,
             radar: RadarNoise::default(),
             camera: CameraNoise::default(),
+            camera_depth_offset: DepthOffsets::default(),
+            radar_depth_offset: DepthOffsets {
+                person_m: 0.0,
+                bicycle_m: 0.2,
+                car_m: 0.7,
+                motorcycle_m: 0.3,
+                bus_m: 1.2,
+                truck_m: 1.2,
+            },
             cfd_threshold: 0.8,
             fusion_gate_m: 3.0,
             pair_tolerance_ms: 20.0,
@@ -212,10 +383,40 @@ impl TrackConfig {
             ("camera.min_std_m", self.camera.min_std_m),
             ("camera.reproj_error_scale", self.camera.reproj_error_scale),
             ("camera.range_std_per_m", self.camera.range_std_per_m),
+            ("birth_gate_chi2", self.birth_gate_chi2),
+            ("birth_same_body_m", self.birth_same_body_m),
+            ("birth_same_body_vehicle_m", self.birth_same_body_vehicle_m),
+            ("merge_distance_m", self.merge_distance_m),
+            ("merge_distance_vehicle_m", self.merge_distance_vehicle_m),
+            ("merge_velocity_mps", self.merge_velocity_mps),
+            ("vehicle_speed_mps", self.vehicle_speed_mps),
+            ("radar_max_azimuth_deg", self.radar_max_azimuth_deg),
+            ("clutter_max_radial_mps", self.clutter_max_radial_mps),
+            ("clutter_memory_s", self.clutter_memory_s),
+            ("clutter_min_presence_s", self.clutter_min_presence_s),
+            ("radar_cluster_m", self.radar_cluster_m),
+            ("radar_cluster_dv_mps", self.radar_cluster_dv_mps),
+            ("moving_min_radial_mps", self.moving_min_radial_mps),
+            ("moving_min_displacement_m", self.moving_min_displacement_m),
         ] {
             if !nonneg(v) {
                 return bad(field, "must be a finite number ≥ 0");
             }
+        }
+        if !self.camera_depth_offset.all().into_iter().all(nonneg) {
+            return bad(
+                "camera_depth_offset",
+                "every offset must be a finite number ≥ 0",
+            );
+        }
+        if !self.radar_depth_offset.all().into_iter().all(nonneg) {
+            return bad(
+                "radar_depth_offset",
+                "every offset must be a finite number ≥ 0",
+            );
+        }
+        if !(self.clutter_cell_m.is_finite() && (0.1..=16.0).contains(&self.clutter_cell_m)) {
+            return bad("clutter_cell_m", "must be in [0.1, 16] m");
         }
         if !pos(self.radar.range_std_m) || !pos(self.radar.min_cross_std_m) {
             return bad("radar", "range_std_m and min_cross_std_m must be > 0");

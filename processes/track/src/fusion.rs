@@ -25,7 +25,7 @@
 //! let calib = Calibration { epoch: 1, upper: [1., 0., 0., 0., 1., 0., 0., 0., 1.], ..Default::default() };
 //! let r = RadarDetection { x_m: 1.0, y_m: 10.0, range_m: 10.05, ..RadarDetection::ZERO };
 //! let c = CameraDetection::from_box(ObjectClass::Person, 0.9, [0.5, 0.0, 1.5, 10.5]);
-//! let mut fuser = Fuser::new();
+//! let mut fuser = Fuser::new(&cfg);
 //! let mut out: Vec<Measurement> = Vec::with_capacity(128);
 //! let frame = FrameView { t_radar_ns: 0, t_camera_ns: 0, radar: &[r], camera: &[c], image_width: 640, image_height: 480 };
 //! fuser.fuse(&frame, Some(&calib), &mut NoCfd, &cfg, &mut out);
@@ -34,8 +34,10 @@
 //! ```
 
 use crate::TrackConfig;
+use crate::clutter::ClutterMap;
 use crate::kalman::polar_noise;
-use crate::tracker::{MAX_MEASUREMENTS, Measurement};
+use crate::tracker::{MAX_MEASUREMENTS, Measurement, push_back};
+use nalgebra::Vector2;
 use rcmot_calibrate::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use rcmot_eval::lsap::{Lsap, UNASSIGNED};
 use shm_types::{
@@ -80,6 +82,12 @@ pub fn radar_measurement(d: &RadarDetection, cfg: &TrackConfig) -> Option<Measur
         r: polar_noise(x, y, n.range_std_m as f64, cross),
         class: ObjectClass::from_u8(d.class),
         sources: Track::SRC_RADAR,
+        extent_m: 0.0,
+        vr_mps: if d.velocity_mps.is_finite() {
+            d.velocity_mps as f64
+        } else {
+            f64::NAN
+        },
     })
 }
 
@@ -95,6 +103,10 @@ pub fn camera_measurement(
     if !(x.is_finite() && y.is_finite()) {
         return None;
     }
+    // The ground point is the object's nearest face; its centre lies further along the ray.
+    let class = ObjectClass::from_u8(d.class);
+    let p = push_back(Vector2::new(x, y), cfg.camera_depth_offset.of(class) as f64);
+    let (x, y) = (p.x, p.y);
     let n = &cfg.camera;
     let err = if calib.reproj_error_m.is_finite() {
         calib.reproj_error_m.max(0.0)
@@ -107,9 +119,172 @@ pub fn camera_measurement(
         x,
         y,
         r: polar_noise(x, y, base + n.range_std_per_m as f64 * range, base),
-        class: ObjectClass::from_u8(d.class),
+        class,
         sources: Track::SRC_CAMERA,
+        vr_mps: f64::NAN,
+        extent_m: 0.0,
     })
+}
+
+/// Union-find root of `i` (with path halving).
+fn find(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
+}
+
+/// Groups radar detections into objects: single linkage on the ground-plane distance
+/// (≤ `radar_cluster_m`) among detections whose radial velocities differ by at most
+/// `radar_cluster_dv_mps`. One [`Measurement`] per group at the mean position, with the mean
+/// radial velocity and the radar noise of its range. Buffers preallocated; no allocation per
+/// call.
+#[derive(Debug, Clone)]
+pub struct RadarClusterer {
+    parent: Vec<usize>,
+    root_cluster: Vec<usize>,
+    /// Cluster index of each detection of the last call (`UNASSIGNED` for a detection without a
+    /// finite position).
+    pub cluster_of: Vec<usize>,
+    sums: Vec<[f64; 9]>,
+    /// One measurement per cluster, in order of their first detection.
+    pub clusters: Vec<Measurement>,
+    clutter: ClutterMap,
+    is_clutter: Vec<bool>,
+    /// Detections of the last call dropped as static clutter.
+    pub clutter_dropped: usize,
+}
+
+impl RadarClusterer {
+    /// A clusterer for full detection lists, with an empty clutter map.
+    pub fn new(cfg: &TrackConfig) -> Self {
+        let n = MAX_RADAR_DETECTIONS;
+        Self {
+            parent: vec![0; n],
+            root_cluster: vec![UNASSIGNED; n],
+            cluster_of: vec![UNASSIGNED; n],
+            sums: vec![[0.0; 9]; n],
+            clusters: Vec::with_capacity(n),
+            clutter: ClutterMap::new(cfg),
+            is_clutter: vec![false; n],
+            clutter_dropped: 0,
+        }
+    }
+
+    /// Drops static clutter from `dets` (at most [`MAX_RADAR_DETECTIONS`]; radar frame at
+    /// `t_ns`, frames in time order) and clusters the rest into [`RadarClusterer::clusters`].
+    pub fn cluster(&mut self, dets: &[RadarDetection], t_ns: u64, cfg: &TrackConfig) {
+        let dets = &dets[..dets.len().min(MAX_RADAR_DETECTIONS)];
+        let n = dets.len();
+        self.clutter_dropped = 0;
+        for (i, d) in dets.iter().enumerate() {
+            self.is_clutter[i] = self
+                .clutter
+                .observe(t_ns, d.x_m, d.y_m, d.velocity_mps, cfg);
+            self.clutter_dropped += usize::from(self.is_clutter[i]);
+        }
+        self.clusters.clear();
+        let eps = cfg.radar_cluster_m as f64;
+        let dv = cfg.radar_cluster_dv_mps as f64;
+        let vs = cfg.moving_min_radial_mps as f64;
+        for i in 0..n {
+            self.parent[i] = i;
+            self.root_cluster[i] = UNASSIGNED;
+            self.cluster_of[i] = UNASSIGNED;
+        }
+        let clutter = std::mem::take(&mut self.is_clutter);
+        let max_az = (cfg.radar_max_azimuth_deg as f64).to_radians();
+        let usable = |i: usize, d: &RadarDetection| {
+            !clutter[i]
+                && d.x_m.is_finite()
+                && d.y_m.is_finite()
+                && (d.x_m as f64).atan2(d.y_m as f64).abs() <= max_az
+        };
+        if eps > 0.0 {
+            for i in 0..n {
+                if !usable(i, &dets[i]) {
+                    continue;
+                }
+                for j in (i + 1)..n {
+                    let (a, b) = (&dets[i], &dets[j]);
+                    if !usable(j, b) {
+                        continue;
+                    }
+                    let d = ((a.x_m - b.x_m) as f64).hypot((a.y_m - b.y_m) as f64);
+                    // One rigid body: similar Doppler, and never a moving scatterer with a
+                    // static one (a person passing a pole is not one object).
+                    let (va, vb) = (a.velocity_mps as f64, b.velocity_mps as f64);
+                    let vel_ok = !(va.is_finite() && vb.is_finite())
+                        || ((va - vb).abs() <= dv && (va.abs() > vs) == (vb.abs() > vs));
+                    if d <= eps && vel_ok {
+                        let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
+                        if ri != rj {
+                            self.parent[ri.max(rj)] = ri.min(rj);
+                        }
+                    }
+                }
+            }
+        }
+        for (i, d) in dets.iter().enumerate() {
+            if !usable(i, d) {
+                continue;
+            }
+            let root = find(&mut self.parent, i);
+            let k = if self.root_cluster[root] == UNASSIGNED {
+                // The first detection's measurement; the mean replaces it below for groups.
+                let Some(m) = radar_measurement(d, cfg) else {
+                    continue;
+                };
+                let k = self.clusters.len();
+                self.root_cluster[root] = k;
+                self.sums[k] = [
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    f64::MAX,
+                    f64::MIN,
+                    f64::MAX,
+                    f64::MIN,
+                ];
+                self.clusters.push(m);
+                k
+            } else {
+                self.root_cluster[root]
+            };
+            self.cluster_of[i] = k;
+            let s = &mut self.sums[k];
+            s[0] += d.x_m as f64;
+            s[1] += d.y_m as f64;
+            if d.velocity_mps.is_finite() {
+                s[2] += d.velocity_mps as f64;
+                s[3] += 1.0;
+            }
+            s[4] += 1.0;
+            s[5] = s[5].min(d.x_m as f64);
+            s[6] = s[6].max(d.x_m as f64);
+            s[7] = s[7].min(d.y_m as f64);
+            s[8] = s[8].max(d.y_m as f64);
+        }
+        self.is_clutter = clutter;
+        for (k, m) in self.clusters.iter_mut().enumerate() {
+            let s = self.sums[k];
+            if s[4] < 2.0 {
+                continue;
+            }
+            let (x, y) = (s[0] / s[4], s[1] / s[4]);
+            let range = (x * x + y * y).sqrt();
+            let nz = &cfg.radar;
+            let cross = (range * nz.azimuth_std_rad as f64).max(nz.min_cross_std_m as f64);
+            m.x = x;
+            m.y = y;
+            m.r = polar_noise(x, y, nz.range_std_m as f64, cross);
+            m.vr_mps = if s[3] > 0.0 { s[2] / s[3] } else { f64::NAN };
+            m.extent_m = (s[6] - s[5]).hypot(s[8] - s[7]);
+        }
+    }
 }
 
 /// Builds fused measurements; all buffers preallocated in [`Fuser::new`].
@@ -124,21 +299,17 @@ pub struct Fuser {
     rows: Vec<usize>,
     cols: Vec<usize>,
     scores: ScoreMatrix,
+    cluster_scores: Vec<f32>,
+    clusterer: RadarClusterer,
     /// Pairs matched in stage 1 / stage 2 in the last call.
     pub last_stage_pairs: [u32; 2],
-}
-
-impl Default for Fuser {
-    fn default() -> Self {
-        Self::new()
-    }
 }
 
 const FORBIDDEN: f32 = 1.0e9;
 
 impl Fuser {
-    /// A fuser for full radar and camera detection lists.
-    pub fn new() -> Self {
+    /// A fuser for full radar and camera detection lists (`cfg` sizes its clutter map).
+    pub fn new(cfg: &TrackConfig) -> Self {
         let (nr, nc) = (MAX_RADAR_DETECTIONS, MAX_CAMERA_DETECTIONS);
         Self {
             lsap: Lsap::with_capacity(nr, nc),
@@ -150,6 +321,8 @@ impl Fuser {
             rows: Vec::with_capacity(nr),
             cols: Vec::with_capacity(nc),
             scores: ScoreMatrix::new(),
+            cluster_scores: vec![0.0; nr * nc],
+            clusterer: RadarClusterer::new(cfg),
             last_stage_pairs: [0; 2],
         }
     }
@@ -173,10 +346,12 @@ impl Fuser {
             Some(_) => &camera[..camera.len().min(MAX_CAMERA_DETECTIONS)],
             None => &camera[..0],
         };
-        let (nr, nc) = (radar.len(), camera.len());
-        for (i, d) in radar.iter().enumerate() {
-            self.radar[i] = radar_measurement(d, cfg);
-            self.radar_pair[i] = UNASSIGNED;
+        // Radar objects: clusters of detections (one per detection when clustering is off).
+        self.clusterer.cluster(radar, frame.t_radar_ns, cfg);
+        let (nr, nc) = (self.clusterer.clusters.len(), camera.len());
+        for (k, m) in self.clusterer.clusters.iter().enumerate() {
+            self.radar[k] = Some(*m);
+            self.radar_pair[k] = UNASSIGNED;
         }
         for (j, d) in camera.iter().enumerate() {
             self.camera[j] = calib.and_then(|c| camera_measurement(d, c, cfg));
@@ -193,6 +368,20 @@ impl Fuser {
                 ..*frame
             };
             cfd.score_frame(&view, &mut self.scores);
+            // A radar object scores its best detection.
+            let cs = &mut self.cluster_scores[..nr * nc];
+            cs.fill(f32::NEG_INFINITY);
+            for (i, &k) in self.clusterer.cluster_of[..radar.len()].iter().enumerate() {
+                if k == UNASSIGNED {
+                    continue;
+                }
+                for j in 0..nc {
+                    let s = self.scores.get(j, i);
+                    if s.is_finite() && s > cs[k * nc + j] {
+                        cs[k * nc + j] = s;
+                    }
+                }
+            }
             let mut any = false;
             for i in 0..nr {
                 for j in 0..nc {
@@ -200,7 +389,7 @@ impl Fuser {
                     if let (Some(rm), Some(cm)) = (&self.radar[i], &self.camera[j])
                         && dist(rm, cm) <= gate
                     {
-                        let s = self.scores.get(j, i);
+                        let s = self.cluster_scores[i * nc + j];
                         if s.is_finite() && s > cfg.cfd_threshold {
                             c = 1.0 - s;
                             any = true;
@@ -342,8 +531,12 @@ mod tests {
 
     #[test]
     fn stage_one_cfd_overrides_distance() {
-        let cfg = TrackConfig::default();
-        let mut f = Fuser::new();
+        // Two detections 1.5 m apart: not one object for this test.
+        let cfg = TrackConfig {
+            radar_cluster_m: 0.0,
+            ..TrackConfig::default()
+        };
+        let mut f = Fuser::new(&cfg);
         let mut out = Vec::with_capacity(MAX_MEASUREMENTS);
         // Radar A at (0, 10) tag 1, radar B at (1.5, 10) tag 2.
         // Camera person tag 2 at (0.2, 10) (nearest to A), camera car tag 1 at (1.4, 10).
@@ -387,7 +580,7 @@ mod tests {
     #[test]
     fn unmatched_detections_keep_their_sensor() {
         let cfg = TrackConfig::default();
-        let mut f = Fuser::new();
+        let mut f = Fuser::new(&cfg);
         let mut out = Vec::with_capacity(MAX_MEASUREMENTS);
         let calib = identity_calib();
         // Radar at (0, 10); camera at (10, 10) (beyond the gate).
@@ -399,7 +592,9 @@ mod tests {
             (out[0].class, out[0].sources),
             (ObjectClass::Unknown, Track::SRC_RADAR)
         );
-        assert_eq!((out[1].x, out[1].y), (10.0, 10.0));
+        // The car's ground point is its near face: its centre lies `car_m` further away.
+        let k = (200f64.sqrt() + cfg.camera_depth_offset.car_m as f64) / 200f64.sqrt();
+        assert!((out[1].x - 10.0 * k).abs() < 1e-4 && (out[1].y - 10.0 * k).abs() < 1e-4);
         assert_eq!(
             (out[1].class, out[1].sources),
             (ObjectClass::Car, Track::SRC_CAMERA)
@@ -417,6 +612,44 @@ mod tests {
             &mut out,
         );
         assert_eq!(out.len(), 1);
+    }
+
+    #[test]
+    fn scatterers_of_one_body_are_one_measurement() {
+        let cfg = TrackConfig::default();
+        let mut c = RadarClusterer::new(&cfg);
+        let det = |x: f32, y: f32, v: f32| RadarDetection {
+            velocity_mps: v,
+            ..rdet(x, y)
+        };
+        // A car's three scatterers (same Doppler, chained within 2 m), a person next to it with
+        // another Doppler, a pole (static) next to the person, and a NaN detection.
+        let dets = [
+            det(0.0, 15.0, 2.9),
+            det(0.3, 16.8, 3.0),
+            det(0.1, 18.5, 2.8),
+            det(1.5, 15.0, 1.0),
+            det(2.0, 14.5, 0.0),
+            det(f32::NAN, 3.0, 0.0),
+        ];
+        c.cluster(&dets, 1, &cfg);
+        assert_eq!(c.clusters.len(), 3);
+        assert_eq!(&c.cluster_of[..6], &[0, 0, 0, 1, 2, UNASSIGNED]);
+        let car = c.clusters[0];
+        assert!((car.x - 0.4 / 3.0).abs() < 1e-6 && (car.y - 50.3 / 3.0).abs() < 1e-5);
+        assert!((car.vr_mps - 2.9).abs() < 1e-6);
+        assert!(car.extent_m > 3.4 && car.extent_m < 3.6, "{}", car.extent_m);
+        assert_eq!(c.clusters[1].extent_m, 0.0);
+        // Off: one measurement per usable detection.
+        let off = TrackConfig {
+            radar_cluster_m: 0.0,
+            ..cfg
+        };
+        c.cluster(&dets, 2, &off);
+        assert_eq!(c.clusters.len(), 5);
+        // Outside the field of view (±60°): dropped.
+        c.cluster(&[det(10.0, 2.0, 1.0)], 3, &cfg);
+        assert!(c.clusters.is_empty());
     }
 
     #[test]

@@ -28,10 +28,14 @@
 //! }
 //! let fused = out[2].as_slice();
 //! assert_eq!(fused.len(), 1);
-//! assert_eq!((fused[0].x_m, fused[0].y_m, fused[0].class), (2.0, 12.0, ObjectClass::Car as u8));
+//! // The car's centre lies `camera_depth_offset.car_m` beyond its box's ground point (2, 12).
+//! let k = (148f32.sqrt() + TrackConfig::default().camera_depth_offset.car_m) / 148f32.sqrt();
+//! assert!((fused[0].x_m - 2.0 * k).abs() < 1e-3 && (fused[0].y_m - 12.0 * k).abs() < 1e-3);
+//! assert_eq!(fused[0].class, ObjectClass::Car as u8);
 //! assert_ne!(out[2].flags & Tracks::FLAG_RADAR_MISSING, 0);
 //! ```
 
+pub mod clutter;
 pub mod config;
 pub mod fusion;
 pub mod kalman;
@@ -40,9 +44,11 @@ pub mod node;
 pub mod offline;
 pub mod synthetic;
 pub mod tracker;
+pub mod view;
 
-pub use config::{CameraNoise, RadarNoise, TrackConfig, TrackConfigError};
+pub use config::{CameraNoise, DepthOffsets, RadarNoise, TrackConfig, TrackConfigError};
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
 pub use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+pub use view::CameraView;

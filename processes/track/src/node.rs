@@ -31,7 +31,9 @@
 //!     dets.clear();
 //!     dets.frame.seq = i;
 //!     dets.frame.t_capture_ns = t + 1;
-//!     dets.push(RadarDetection { x_m: 0.0, y_m: 10.0, range_m: 10.0, ..RadarDetection::ZERO });
+//!     // Moving away at 1 m/s (a static reflector would be held back until the clutter map
+//!     // has learned the scene).
+//!     dets.push(RadarDetection { x_m: 0.0, y_m: 10.0 + 0.033 * i as f32, range_m: 10.0, velocity_mps: 1.0, ..RadarDetection::ZERO });
 //!     node.on_radar(&dets, t + 1);
 //!     // No camera ever: after the camera timeout radar frames are processed at once.
 //!     while node.poll(t + 200_000_000, &mut out) {}
@@ -40,8 +42,9 @@
 //! ```
 
 use crate::config::{TrackConfig, TrackConfigError};
-use crate::fusion::{Fuser, camera_measurement, radar_measurement};
+use crate::fusion::{Fuser, RadarClusterer, camera_measurement};
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+use crate::view::CameraView;
 use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
 use tracing::{info, trace};
@@ -88,6 +91,10 @@ pub struct TrackNode {
     cfg: TrackConfig,
     trackers: [Tracker; 3],
     fuser: Fuser,
+    clusterer: RadarClusterer,
+    /// Visibility under the current calibration and image size, and what it was made for.
+    view: Option<CameraView>,
+    view_key: (u64, u32, u32),
     cfd: Box<dyn CommonFeatureDiscriminator + Send>,
     calib: Option<Calibration>,
     radar_q: Box<[RadarSlot]>,
@@ -145,7 +152,10 @@ impl TrackNode {
         Ok(Self {
             cfg,
             trackers,
-            fuser: Fuser::new(),
+            fuser: Fuser::new(&cfg),
+            clusterer: RadarClusterer::new(&cfg),
+            view: None,
+            view_key: (0, 0, 0),
             cfd: Box::new(BuiltinCfd::default()),
             calib: None,
             radar_q: vec![radar_slot; RADAR_QUEUE].into_boxed_slice(),
@@ -381,11 +391,9 @@ impl TrackNode {
         let t_r = frame_time(&r.dets.frame, r.arrival_ns);
         let radar = r.dets.as_slice();
 
-        // Radar tracker.
-        self.meas.clear();
-        self.meas
-            .extend(radar.iter().filter_map(|d| radar_measurement(d, &cfg)));
-        self.trackers[TrackerKind::Radar as usize].update(t_r, &self.meas, &cfg);
+        // Radar tracker, on radar objects (clusters of detections).
+        self.clusterer.cluster(radar, t_r, &cfg);
+        self.trackers[TrackerKind::Radar as usize].update(t_r, &self.clusterer.clusters, &cfg);
 
         // Camera tracker.
         let camera = cam.and_then(|j| self.camera.get(j));
@@ -407,8 +415,14 @@ impl TrackNode {
         }
 
         // Fusion.
-        self.trackers[TrackerKind::Fusion as usize]
-            .set_camera_usable(camera.is_some() && calib.is_some());
+        let view = match (camera, calib.as_ref()) {
+            (Some(c), Some(cal)) => {
+                let (w, h) = (c.dets.image_width, c.dets.image_height);
+                Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
+            }
+            _ => None,
+        };
+        self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
         let cam_dets = camera.map_or(&[][..], |c| c.dets.as_slice());
         let view = FrameView {
             t_radar_ns: t_r,
@@ -470,7 +484,14 @@ impl TrackNode {
             self.trackers[TrackerKind::Camera as usize].update(t_c, &self.meas, &cfg);
         }
         // Fusion without radar: unmatched camera detections at their calibrated positions.
-        self.trackers[TrackerKind::Fusion as usize].set_camera_usable(calib.is_some());
+        let view = match calib.as_ref() {
+            Some(cal) => {
+                let (w, h) = (c.dets.image_width, c.dets.image_height);
+                Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
+            }
+            None => None,
+        };
+        self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
         self.trackers[TrackerKind::Fusion as usize].update(t_c, &self.meas, &cfg);
         let mut flags = Tracks::FLAG_RADAR_MISSING;
         if calib.is_none() {
@@ -488,6 +509,22 @@ impl TrackNode {
         }
         self.last_step_ns = Some(self.last_step_ns.map_or(t_c, |l| l.max(t_c)));
         self.write(out, &header, t_c, flags);
+    }
+
+    /// The camera view of `calib` for a `w × h` image, recomputed only when either changed.
+    fn update_view(
+        view: &mut Option<CameraView>,
+        key: &mut (u64, u32, u32),
+        calib: &Calibration,
+        w: u32,
+        h: u32,
+    ) -> Option<CameraView> {
+        let k = (calib.epoch, w, h);
+        if *key != k {
+            *key = k;
+            *view = CameraView::new(calib, w, h);
+        }
+        *view
     }
 
     fn write(&self, out: &mut [Tracks; 3], header: &FrameHeader, t_ns: u64, flags: u32) {

@@ -32,6 +32,7 @@
 
 use crate::TrackConfig;
 use crate::kalman::Kalman;
+use crate::view::CameraView;
 use nalgebra::{Matrix2, Vector2};
 use rcmot_eval::lsap::{Lsap, UNASSIGNED};
 use shm_types::{ObjectClass, Track, TrackState, TrackerKind, Tracks};
@@ -56,6 +57,11 @@ pub struct Measurement {
     pub class: ObjectClass,
     /// `Track::SRC_*` bits of the sensors behind the measurement.
     pub sources: u8,
+    /// Radial velocity measured by the radar, m/s (NaN when the measurement has none).
+    pub vr_mps: f64,
+    /// Size of the object on the ground (diagonal of the box of its radar detections), m; 0
+    /// for a point.
+    pub extent_m: f64,
 }
 
 impl Measurement {
@@ -67,6 +73,8 @@ impl Measurement {
             r: Matrix2::identity() * (std_m * std_m),
             class,
             sources,
+            vr_mps: f64::NAN,
+            extent_m: 0.0,
         }
     }
 
@@ -94,6 +102,24 @@ struct Slot {
     camera_hits: u32,
     /// Updates in which a usable camera saw nothing of this track.
     camera_chances: u32,
+    /// Evidence that this is a moving object, not a static reflector (see
+    /// `TrackConfig::hide_static_tracks`); latched.
+    moving: bool,
+    /// Where the track was born, m.
+    birth: Vector2<f64>,
+    /// Radar hits with a radial velocity above `moving_min_radial_mps`.
+    moving_hits: u32,
+    /// Hits with a measured radial velocity (the static filter needs Doppler to judge).
+    doppler_hits: u32,
+    /// Smoothed extent of the measurements it was updated with, m.
+    extent_m: f64,
+    /// Bit i = camera hit i camera-visible updates ago (visible: inside the camera's view, or
+    /// hit by a camera measurement).
+    cam_hist: u32,
+    /// Camera-visible updates recorded in `cam_hist` (≤ 32).
+    cam_n: u32,
+    /// Consecutive updates spent next to an older confirmed track moving the same way.
+    shadow: u32,
 }
 
 impl Slot {
@@ -123,11 +149,12 @@ pub struct Tracker {
     capacity: usize,
     next_id: u64,
     t_ns: Option<u64>,
+    t_first_ns: Option<u64>,
     lsap: Lsap,
     cost: Vec<f32>,
     meas_taken: Vec<bool>,
     births_dropped: u64,
-    camera_usable: bool,
+    camera_view: Option<CameraView>,
     hide_radar_only_after: u32,
 }
 
@@ -141,11 +168,12 @@ impl Tracker {
             capacity,
             next_id: 1,
             t_ns: None,
+            t_first_ns: None,
             lsap: Lsap::with_capacity(capacity, MAX_MEASUREMENTS),
             cost: vec![0.0; capacity * MAX_MEASUREMENTS],
             meas_taken: vec![false; MAX_MEASUREMENTS],
             births_dropped: 0,
-            camera_usable: false,
+            camera_view: None,
             hide_radar_only_after: 0,
         }
     }
@@ -170,10 +198,11 @@ impl Tracker {
         self.slots.is_empty()
     }
 
-    /// Whether the camera could see the tracks in the next update (counts towards
+    /// What the camera can see in the next update (`None`: the camera is down or
+    /// uncalibrated). A track inside the view without a camera hit had a *chance* (see
     /// [`Tracker::set_hide_radar_only_after`]).
-    pub fn set_camera_usable(&mut self, usable: bool) {
-        self.camera_usable = usable;
+    pub fn set_camera_view(&mut self, view: Option<CameraView>) {
+        self.camera_view = view;
     }
 
     /// Hide tracks mostly unseen by the camera once a usable camera missed them `n` times
@@ -197,6 +226,7 @@ impl Tracker {
             _ => 0.0,
         };
         self.t_ns = Some(self.t_ns.map_or(t_ns, |p| p.max(t_ns)));
+        self.t_first_ns.get_or_insert(t_ns);
         let accel = cfg.accel_std_mps2 as f64;
         for s in &mut self.slots {
             s.kf.predict(dt_s, accel);
@@ -235,7 +265,27 @@ impl Tracker {
                         continue;
                     }
                     let (m, s) = (&meas[j], &mut self.slots[i]);
-                    if s.kf.update(m.z(), m.r) {
+                    let mut z = m.z();
+                    if m.sources & Track::SRC_RADAR != 0 {
+                        // Radar sees the faces turned to it: the centre lies behind them.
+                        let class = if m.class != ObjectClass::Unknown {
+                            m.class
+                        } else {
+                            s.class
+                        };
+                        z = push_back(z, cfg.radar_depth_offset.of(class) as f64);
+                    }
+                    if s.kf.update(z, m.r) {
+                        if m.vr_mps.is_finite() {
+                            s.doppler_hits = s.doppler_hits.saturating_add(1);
+                        }
+                        if m.vr_mps.abs() > cfg.moving_min_radial_mps as f64 {
+                            s.moving_hits = s.moving_hits.saturating_add(1);
+                            if s.moving_hits >= cfg.moving_min_hits {
+                                s.moving = true;
+                            }
+                        }
+                        s.extent_m = 0.8 * s.extent_m + 0.2 * m.extent_m;
                         s.history |= 1;
                         s.hits = s.hits.saturating_add(1);
                         s.misses = 0;
@@ -249,14 +299,31 @@ impl Tracker {
 
         // Misses, confirmation, deletion.
         let next_id = &mut self.next_id;
-        let camera_usable = self.camera_usable;
+        let view = self.camera_view;
         self.slots.retain_mut(|s| {
             if s.sources & Track::SRC_CAMERA != 0 {
                 s.camera_hits = s.camera_hits.saturating_add(1);
-            } else if camera_usable {
-                s.camera_chances = s.camera_chances.saturating_add(1);
+                s.cam_hist = (s.cam_hist << 1) | 1;
+                s.cam_n = (s.cam_n + 1).min(32);
+            } else if let Some(v) = &view {
+                let p = s.kf.position();
+                if v.sees(p.x, p.y) {
+                    s.camera_chances = s.camera_chances.saturating_add(1);
+                    s.cam_hist <<= 1;
+                    s.cam_n = (s.cam_n + 1).min(32);
+                }
             }
             s.age = s.age.saturating_add(1);
+            // Displacement counts only with a speed to go with it: a reflector's track jitters
+            // around a fixed point.
+            if !s.moving
+                && cfg.moving_min_displacement_m > 0.0
+                && (s.kf.position() - s.birth).norm() > cfg.moving_min_displacement_m as f64
+                && s.kf.velocity().norm() > cfg.moving_min_radial_mps as f64
+                && s.hits >= cfg.moving_min_hits
+            {
+                s.moving = true;
+            }
             if s.history & 1 == 0 {
                 s.misses = s.misses.saturating_add(1);
             }
@@ -273,7 +340,13 @@ impl Tracker {
                 let left = cfg.confirm_window.saturating_sub(s.age);
                 return s.hits + left >= cfg.confirm_hits;
             }
-            if s.misses > cfg.max_misses {
+            // An established track coasts longer (occlusion by a passing object, a sensor gap).
+            let k = if s.hits >= cfg.established_hits {
+                cfg.max_misses.max(cfg.max_misses_established)
+            } else {
+                cfg.max_misses
+            };
+            if s.misses > k {
                 return false;
             }
             if s.misses >= cfg.early_delete_misses.max(1) {
@@ -284,6 +357,37 @@ impl Tracker {
             }
             true
         });
+
+        // Coalescence: a confirmed track that shadows an older one (same place, same motion,
+        // compatible class) for `merge_updates` updates is a duplicate — another scatterer of
+        // the same body, or a camera placement of an object the radar already tracks.
+        if cfg.merge_updates > 0 {
+            for i in 0..self.slots.len() {
+                let s = &self.slots[i];
+                if !s.confirmed {
+                    continue;
+                }
+                let (p, v) = (s.kf.position(), s.kf.velocity());
+                let shadowing = self.slots.iter().any(|o| {
+                    if !o.confirmed || o.id >= s.id || !o.class.compatible(s.class) {
+                        return false;
+                    }
+                    // Faster than a pedestrian: a vehicle, whatever the class says.
+                    let fast = cfg.vehicle_speed_mps > 0.0
+                        && v.norm().max(o.kf.velocity().norm()) > cfg.vehicle_speed_mps as f64;
+                    let lim = if fast || is_vehicle(o.class) || is_vehicle(s.class) {
+                        cfg.merge_distance_vehicle_m
+                    } else {
+                        cfg.merge_distance_m
+                    } as f64;
+                    (o.kf.position() - p).norm() < lim
+                        && (o.kf.velocity() - v).norm() < cfg.merge_velocity_mps as f64
+                });
+                let s = &mut self.slots[i];
+                s.shadow = if shadowing { s.shadow + 1 } else { 0 };
+            }
+            self.slots.retain(|s| s.shadow < cfg.merge_updates);
+        }
 
         // Births from unmatched measurements.
         let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
@@ -296,12 +400,38 @@ impl Tracker {
             }
             let crowded = self.slots.iter().any(|s| {
                 let p = s.kf.position();
-                let lim = if is_vehicle(s.class) {
+                let mut lim = if is_vehicle(s.class) {
                     sep2_vehicle
                 } else {
                     sep2
                 };
-                s.confirmed && (p.x - m.x).powi(2) + (p.y - m.y).powi(2) < lim
+                // An extended object's other scatterers are not new objects.
+                lim = lim.max((cfg.birth_min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
+                // Nor is a measurement statistically compatible with a confirmed track (its
+                // prediction's uncertainty grows while it coasts through a sensor gap).
+                let d2 = (p.x - m.x).powi(2) + (p.y - m.y).powi(2);
+                // Nor is another scatterer of a moving body: near it, with the Doppler its
+                // motion predicts there.
+                let body_m = if is_vehicle(s.class)
+                    || (cfg.vehicle_speed_mps > 0.0
+                        && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64)
+                {
+                    cfg.birth_same_body_vehicle_m
+                } else {
+                    cfg.birth_same_body_m
+                } as f64;
+                let same_body = s.moving && m.vr_mps.is_finite() && d2 < body_m.powi(2) && {
+                    let r = (m.x * m.x + m.y * m.y).sqrt().max(1e-6);
+                    let v = s.kf.velocity();
+                    let vr = (v.x * m.x + v.y * m.y) / r;
+                    (vr - m.vr_mps).abs() <= cfg.radar_cluster_dv_mps as f64
+                };
+                s.confirmed
+                    && (d2 < lim
+                        || same_body
+                        || (cfg.birth_gate_chi2 > 0.0
+                            && (!cfg.category_check || s.class.compatible(m.class))
+                            && s.kf.mahalanobis_sq(m.z(), m.r) < cfg.birth_gate_chi2 as f64))
             });
             if crowded {
                 continue;
@@ -323,6 +453,14 @@ impl Tracker {
                 sources: m.sources,
                 camera_hits: u32::from(m.sources & Track::SRC_CAMERA != 0),
                 camera_chances: 0,
+                moving: false,
+                birth: m.z(),
+                moving_hits: u32::from(m.vr_mps.abs() > cfg.moving_min_radial_mps as f64),
+                doppler_hits: u32::from(m.vr_mps.is_finite()),
+                extent_m: m.extent_m,
+                cam_hist: u32::from(m.sources & Track::SRC_CAMERA != 0),
+                cam_n: u32::from(m.sources & Track::SRC_CAMERA != 0),
+                shadow: 0,
             };
             s.vote(m.class);
             if cfg.confirm_hits <= 1 {
@@ -345,12 +483,42 @@ impl Tracker {
             if !s.confirmed || s.misses > cfg.output_max_misses {
                 continue;
             }
-            if self.hide_radar_only_after > 0
-                && s.camera_chances >= self.hide_radar_only_after
-                && (s.camera_hits as f32)
-                    < cfg.fusion_min_camera_ratio * (s.camera_hits + s.camera_chances) as f32
+            // Until the clutter map has learned the static scene (or always, without one), a
+            // track must show it moves.
+            let warm_ns = ((cfg.clutter_min_presence_s as f64 + 1.0) * 1e9) as u64;
+            let learning = cfg.clutter_min_presence_s <= 0.0
+                || self
+                    .t_ns
+                    .unwrap_or(0)
+                    .saturating_sub(self.t_first_ns.unwrap_or(0))
+                    < warm_ns;
+            if cfg.hide_static_tracks
+                && learning
+                && !s.moving
+                && s.camera_hits == 0
+                && s.doppler_hits > 0
             {
                 continue;
+            }
+            if self.hide_radar_only_after > 0 {
+                // Never seen by a camera that could have seen it: a radar ghost until shown
+                // otherwise.
+                if s.camera_hits == 0
+                    && cfg.fusion_first_camera_within > 0
+                    && s.camera_chances >= cfg.fusion_first_camera_within
+                {
+                    continue;
+                }
+                // Recently unseen by a camera that could see it (e.g. a track that slid from an
+                // object onto a reflector).
+                let n = s.cam_n.min(32);
+                let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
+                let recent_hits = (s.cam_hist & mask).count_ones();
+                if n >= self.hide_radar_only_after.min(32)
+                    && (recent_hits as f32) < cfg.fusion_min_camera_ratio * n as f32
+                {
+                    continue;
+                }
             }
             let (p, v) = (s.kf.position(), s.kf.velocity());
             let pc = s.kf.position_cov();
@@ -376,6 +544,15 @@ impl Tracker {
         let n = (out.count as usize).min(out.tracks.len());
         out.tracks[..n].sort_unstable_by_key(|t| t.id);
     }
+}
+
+/// `z` moved `by_m` further from the sensor origin along its ray.
+pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
+    let r = z.norm();
+    if by_m <= 0.0 || r < 1e-6 {
+        return z;
+    }
+    z * ((r + by_m) / r)
 }
 
 fn is_vehicle(c: ObjectClass) -> bool {
@@ -435,7 +612,17 @@ mod tests {
             k += 1;
             misses += 1;
         }
-        assert_eq!(misses, cfg.max_misses + 1);
+        // 40 hits: established, so it may coast `max_misses_established`, unless it becomes
+        // "mostly misses" first (hits / age below `early_delete_hit_ratio`).
+        assert!(40 >= cfg.established_hits);
+        let early = (1..)
+            .find(|&m| {
+                m >= cfg.early_delete_misses
+                    && (40.0 / (40 + m) as f32) < cfg.early_delete_hit_ratio
+            })
+            .unwrap();
+        assert_eq!(misses, (cfg.max_misses_established + 1).min(early));
+        assert!(misses > cfg.max_misses + 1);
     }
 
     #[test]
@@ -498,30 +685,86 @@ mod tests {
         assert_eq!(out.as_slice()[0].class, ObjectClass::Car as u8);
     }
 
+    fn identity_view() -> CameraView {
+        // Image (u, v) = ground (x, y): the camera sees 0 ≤ x < 640, 0 ≤ y < 480.
+        let c = shm_types::Calibration {
+            epoch: 1,
+            upper: [1., 0., 0., 0., 1., 0., 0., 0., 1.],
+            ..Default::default()
+        };
+        CameraView::new(&c, 640, 480).unwrap()
+    }
+
     #[test]
     fn radar_only_tracks_are_hidden_once_the_camera_could_have_seen_them() {
         let cfg = TrackConfig::default();
         let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
         t.set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
         let mut out = Tracks::EMPTY;
-        // Camera down: a radar-only track is output.
+        let visible =
+            |out: &Tracks, x: f32| out.as_slice().iter().any(|tr| (tr.x_m - x).abs() < 0.5);
+        // Camera down: radar-only tracks are output, in view (x = 1) or not (x = −5).
         for i in 0..10u64 {
-            t.update(i * DT, &[radar(0.0, 10.0)], &cfg);
+            t.update(i * DT, &[radar(1.0, 10.0), radar(-5.0, 10.0)], &cfg);
         }
         t.write(&mut out, &cfg);
-        assert_eq!(out.count, 1);
-        // Camera up but it never sees the object (clutter): hidden after 15 chances.
-        t.set_camera_usable(true);
+        assert!(visible(&out, 1.0) && visible(&out, -5.0));
+        // Camera up, it never sees the one in view: hidden after `fusion_first_camera_within`
+        // chances; the one outside its view stays.
+        t.set_camera_view(Some(identity_view()));
         let cam =
             |x: f64| Measurement::isotropic(x, 12.0, 0.3, ObjectClass::Person, Track::SRC_CAMERA);
-        for i in 10..40u64 {
-            t.update(i * DT, &[radar(0.0, 10.0), cam(5.0)], &cfg);
+        for i in 10..20u64 {
+            t.update(
+                i * DT,
+                &[radar(1.0, 10.0), radar(-5.0, 10.0), cam(5.0)],
+                &cfg,
+            );
             t.write(&mut out, &cfg);
-            let clutter_visible = out.as_slice().iter().any(|tr| tr.x_m.abs() < 1.0);
-            assert_eq!(clutter_visible, i - 10 + 1 < 15, "frame {i}");
+            let chances = (i - 10 + 1) as u32;
+            assert_eq!(
+                visible(&out, 1.0),
+                chances < cfg.fusion_first_camera_within,
+                "frame {i}"
+            );
+            assert!(visible(&out, -5.0), "frame {i}");
         }
         // The camera-seen person is output.
-        assert!(out.as_slice().iter().any(|tr| (tr.x_m - 5.0).abs() < 0.5));
+        assert!(visible(&out, 5.0));
+        // The person walks out of the camera's reach but the radar keeps it: recent camera
+        // support falls below the ratio and it is hidden, after
+        // `fusion_hide_radar_only_after` visible updates at most.
+        let mut hidden_at = None;
+        for i in 20..80u64 {
+            t.update(
+                i * DT,
+                &[radar(1.0, 10.0), radar(-5.0, 10.0), radar(5.0, 12.0)],
+                &cfg,
+            );
+            t.write(&mut out, &cfg);
+            if hidden_at.is_none() && !visible(&out, 5.0) {
+                hidden_at = Some(i - 20);
+            }
+        }
+        let n = hidden_at.expect("hidden once the camera stopped confirming it");
+        assert!(n <= cfg.fusion_hide_radar_only_after as u64, "{n}");
+    }
+
+    #[test]
+    fn static_reflectors_are_hidden_until_they_move() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        let det = |x: f64, y: f64, vr: f64| Measurement {
+            vr_mps: vr,
+            ..radar(x, y)
+        };
+        for i in 0..10u64 {
+            t.update(i * DT, &[det(0.0, 10.0, 0.0), det(5.0, 10.0, 1.0)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        let xs: Vec<f32> = out.as_slice().iter().map(|tr| tr.x_m.round()).collect();
+        assert_eq!(xs, vec![5.0], "only the Doppler-moving one: {xs:?}");
     }
 
     #[test]
