@@ -36,6 +36,11 @@ pub struct CameraFrameInfo {
     pub t_capture_ns: u64,
     /// Sensor/recording time of the frame, ns (the CSV's `t_ns`, scenario time for sim).
     pub t_sensor_ns: u64,
+    /// When to publish (CLOCK_MONOTONIC ns) for a source paced *ahead*: it returned at once and
+    /// the caller waits until then; 0 = publish now (the source waited itself, or is unpaced).
+    pub due_ns: u64,
+    /// Frames skipped before this one because the source fell more than a frame behind.
+    pub skipped: u64,
 }
 
 /// Errors of the camera sources.
@@ -90,8 +95,10 @@ pub enum CameraError {
 
 /// A source of camera detection frames.
 pub trait CameraSource: Send {
-    /// Fills `out` with the next frame (blocking until it is due for paced sources); `None` at
-    /// the end. `out.frame` gets seq, t_capture_ns, t_sensor_wall_ns and flags.
+    /// Fills `out` with the next frame; `None` at the end. A paced source either blocks until
+    /// the frame is due, or (paced ahead: the epoch-synchronised `sim` and `csv` sources) returns
+    /// at once with [`CameraFrameInfo::due_ns`] for the caller to wait for. `out.frame` gets
+    /// seq, t_capture_ns, t_sensor_wall_ns and flags.
     fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError>;
     /// Nominal frame period, ns (0 when unknown).
     fn period_ns(&self) -> u64;
@@ -213,6 +220,7 @@ pub struct CsvSource {
     size: (u32, u32),
     period_ns: u64,
     start: Option<(u64, u64)>,
+    epoch_ns: Option<u64>,
 }
 
 impl CsvSource {
@@ -244,7 +252,16 @@ impl CsvSource {
             size: image_size,
             period_ns,
             start: None,
+            epoch_ns: None,
         })
+    }
+
+    /// Paces ahead on a shared clock: a frame with recording time `t_ns` is due at
+    /// `epoch_ns + t_ns` (the radar's file source gets the same epoch, so both replay in sync);
+    /// `next` returns at once with `due_ns` set. Only with [`Pacing::Realtime`].
+    pub fn with_epoch(mut self, epoch_ns: u64) -> Self {
+        self.epoch_ns = Some(epoch_ns);
+        self
     }
 }
 
@@ -254,9 +271,15 @@ impl CameraSource for CsvSource {
         let Some(first) = self.rows.get(self.pos).copied() else {
             return Ok(None);
         };
+        let mut due_ns = 0;
         if self.pacing == Pacing::Realtime {
-            let (mono0, t0) = *self.start.get_or_insert((monotonic_ns(), first.t_ns));
-            sleep_until(mono0 + first.t_ns.saturating_sub(t0));
+            match self.epoch_ns {
+                Some(epoch) => due_ns = epoch.saturating_add(first.t_ns),
+                None => {
+                    let (mono0, t0) = *self.start.get_or_insert((monotonic_ns(), first.t_ns));
+                    sleep_until(mono0 + first.t_ns.saturating_sub(t0));
+                }
+            }
         }
         out.image_width = self.size.0;
         out.image_height = self.size.1;
@@ -274,8 +297,10 @@ impl CameraSource for CsvSource {
         fill_builtin(out);
         let info = CameraFrameInfo {
             seq: first.frame,
-            t_capture_ns: monotonic_ns(),
+            t_capture_ns: if due_ns > 0 { due_ns } else { monotonic_ns() },
             t_sensor_ns: first.t_ns,
+            due_ns,
+            skipped: 0,
         };
         set_header(out, &info, FrameHeader::FLAG_REPLAYED);
         Ok(Some(info))
@@ -300,9 +325,13 @@ fn set_header(out: &mut CameraDetections, info: &CameraFrameInfo, flags: u32) {
 // ---------------------------------------------------------------------------------------------
 // Sim
 
-/// The simulator's live camera: frame `i` is due at `epoch + offset + i·period` (monotonic ns),
-/// so radar and camera processes started separately with the same epoch agree on the world.
-/// Started late (e.g. restarted), it resumes at the current frame. Outage frames are skipped.
+/// The simulator's live camera: frame `i` shows scenario time `offset + i·period` and is due at
+/// `epoch + offset + i·period` (monotonic ns), so radar and camera processes started separately
+/// with the same epoch agree on the world. Paced, it returns each frame at once with
+/// [`CameraFrameInfo::due_ns`] (stamped `t_capture_ns` = due); started late (e.g. restarted) it
+/// resumes at the first frame not yet due, and a source more than a frame behind skips ahead
+/// (counted in [`CameraFrameInfo::skipped`]). Outage frames are passed over (nothing returned
+/// for them); a scenario whose camera never comes back ends the source.
 #[derive(Debug)]
 pub struct SimSource {
     cam: rcmot_sim::live::LiveCamera,
@@ -342,6 +371,7 @@ impl SimSource {
 impl CameraSource for SimSource {
     fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
         let period = self.cam.period_ns().max(1);
+        let mut skipped = 0;
         let mut i = match self.next_index {
             Some(i) => i,
             None if self.paced => {
@@ -355,27 +385,33 @@ impl CameraSource for SimSource {
             }
             None => 0,
         };
+        if self.paced {
+            // More than a frame behind: skip to the oldest frame less than a period overdue.
+            let now = monotonic_ns();
+            while self.due_ns(i + 1) < now {
+                i += 1;
+                skipped += 1;
+            }
+        }
+        // An outage spans at most the scenario; past one full pass without a frame the camera
+        // never comes back.
+        let give_up = i.saturating_add(self.cam.num_frames().max(1) + 1);
         loop {
             // Unpaced (offline) use gives one pass of the scenario; a paced live source follows
             // the live generator, which loops the scenario, for as long as the pipeline runs.
-            if !self.paced && i >= self.cam.num_frames() {
+            if (!self.paced && i >= self.cam.num_frames()) || i >= give_up {
                 self.next_index = Some(i);
                 return Ok(None);
             }
-            if self.paced {
-                sleep_until(self.due_ns(i));
-            }
-            let ok = self.cam.frame(i, out);
-            if ok {
+            if self.cam.frame(i, out) {
                 fill_builtin(out);
+                let due = self.due_ns(i);
                 let info = CameraFrameInfo {
                     seq: i,
-                    t_capture_ns: if self.paced {
-                        self.due_ns(i)
-                    } else {
-                        monotonic_ns()
-                    },
+                    t_capture_ns: if self.paced { due } else { monotonic_ns() },
                     t_sensor_ns: (self.cam.offset_ns() + (i * period) as i64).max(0) as u64,
+                    due_ns: if self.paced { due } else { 0 },
+                    skipped,
                 };
                 set_header(out, &info, FrameHeader::FLAG_SIMULATED);
                 self.next_index = Some(i + 1);
@@ -638,6 +674,8 @@ impl CameraSource for ImageSource {
             seq: (self.pos - 1) as u64,
             t_capture_ns,
             t_sensor_ns: t,
+            due_ns: 0,
+            skipped: 0,
         };
         set_header(out, &info, 0);
         Ok(Some(info))
@@ -709,6 +747,32 @@ mod tests {
         let far = CameraDetection::from_box(ObjectClass::Person, 0.8, [600.0, 300.0, 620.0, 350.0]);
         assert!(builtin_feature(&far, 1280, 720)[20] > f[20]);
         assert!(f.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn sim_source_is_paced_ahead_on_the_shared_epoch_and_skips_when_behind() {
+        let mut out = Box::new(CameraDetections::EMPTY);
+        let epoch = monotonic_ns() + 2_000_000_000;
+        let mut src = SimSource::new("controlled-1", 1, epoch).unwrap();
+        let period = src.period_ns();
+        let f = src.next(&mut out).unwrap().unwrap();
+        assert!(monotonic_ns() < f.due_ns, "returned ahead of the due time");
+        let due = (epoch as i64 + src.cam.offset_ns() + (f.seq * period) as i64) as u64;
+        assert_eq!((f.due_ns, f.t_capture_ns), (due, due));
+        assert_eq!(out.frame.t_capture_ns, due);
+        assert!(out.frame.flags & FrameHeader::FLAG_SIMULATED != 0);
+        assert_eq!(f.skipped, 0);
+        let g = src.next(&mut out).unwrap().unwrap();
+        assert!(g.seq > f.seq && g.due_ns > f.due_ns);
+        // 100 frames behind: skip ahead to the current frame and say how many were skipped.
+        let mut late = SimSource::new("controlled-1", 1, monotonic_ns() - 100 * period).unwrap();
+        late.next_index = Some(0);
+        let h = late.next(&mut out).unwrap().unwrap();
+        assert!(h.skipped >= 98 && h.seq >= 98, "{h:?}");
+        // Offline: one pass from frame 0, not paced.
+        let mut offline = SimSource::new("controlled-1", 1, 0).unwrap().unpaced();
+        let o = offline.next(&mut out).unwrap().unwrap();
+        assert_eq!(o.due_ns, 0);
     }
 
     #[test]

@@ -17,20 +17,19 @@
 //! Latency histograms: `produce` (generate / parse into the loan), `age` (capture → published),
 //! `late` (published − scheduled time).
 //!
-//! `sim` and `csv` are implemented here (epoch-synchronised with the radar's sources, looping
-//! with the scenario, gap-free `seq`); `images` is the library's source.
+//! The sources are `rcmot_camera_detect`'s: `sim` and `csv` paced *ahead* on the shared epoch
+//! (they return at once with the due time; this loop waits interruptibly and publishes then),
+//! `images` paced by itself. `seq` is gap-free per run (outage frames are not published).
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
+use rcmot_camera_detect::{CameraSource, CsvSource, ImageSource, Pacing, SimSource};
 use rcmot_ipc::{CommonArgs, IpcNode, ProcessContext, ValuePublisher};
-use rcmot_recording::CameraRow;
-use rcmot_sim::live::LiveCamera;
 use shm_types::{
-    CameraDetection, CameraDetections, FrameHeader, ServiceSizing, Stage, monotonic_ns,
-    service_names as names, wall_ns,
+    CameraDetections, ServiceSizing, Stage, monotonic_ns, service_names as names, wall_ns,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -98,146 +97,33 @@ struct Args {
     common: CommonArgs,
 }
 
-/// What a source did for one frame slot.
-#[derive(Debug, Clone, Copy, Default)]
-struct SourceFrame {
-    t_capture_ns: u64,
-    publish_at_ns: u64,
-    flags: u32,
-    /// Frames skipped because the source fell behind.
-    skipped: u64,
-    /// Nothing to publish for this slot (outage).
-    outage: bool,
-}
-
-trait CameraSource {
-    /// Fills `out` (zero-filled on entry) with the next frame; `Ok(None)` at the end.
-    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>>;
-}
-
-struct SimSource {
-    camera: LiveCamera,
-    epoch_ns: u64,
-    next_index: u64,
-}
-
-impl SimSource {
-    fn due(&self, j: u64) -> u64 {
-        let t = self.epoch_ns as i128
-            + self.camera.offset_ns() as i128
-            + j as i128 * self.camera.period_ns() as i128;
-        t.max(0) as u64
-    }
-}
-
-impl CameraSource for SimSource {
-    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
-        let now = monotonic_ns();
-        let mut skipped = 0;
-        while self.due(self.next_index + 1) < now {
-            self.next_index += 1;
-            skipped += 1;
-        }
-        let j = self.next_index;
-        self.next_index += 1;
-        let due = self.due(j);
-        if !self.camera.frame(j, out) {
-            return Ok(Some(SourceFrame {
-                skipped,
-                outage: true,
-                ..Default::default()
-            }));
-        }
-        Ok(Some(SourceFrame {
-            t_capture_ns: due,
-            publish_at_ns: due,
-            flags: FrameHeader::FLAG_SIMULATED,
-            skipped,
-            outage: false,
-        }))
-    }
-}
-
-struct CsvSource {
-    rows: Vec<CameraRow>,
-    at: usize,
-    epoch_ns: u64,
-    pace: Pace,
-    size: (u32, u32),
-}
-
-impl CameraSource for CsvSource {
-    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
-        let Some(first) = self.rows.get(self.at) else {
-            return Ok(None);
-        };
-        let (frame, t_ns) = (first.frame, first.t_ns);
-        out.image_width = self.size.0;
-        out.image_height = self.size.1;
-        while let Some(r) = self.rows.get(self.at).filter(|r| r.frame == frame) {
-            // `push` counts what does not fit in `overflow`; nothing is dropped silently.
-            out.push(CameraDetection::from_box(
-                r.class,
-                r.conf,
-                [r.u0, r.v0, r.u1, r.v1],
-            ));
-            self.at += 1;
-        }
-        let due = match self.pace {
-            Pace::Realtime => self.epoch_ns.saturating_add(t_ns),
-            Pace::Fast => 0,
-        };
-        Ok(Some(SourceFrame {
-            t_capture_ns: if due > 0 { due } else { monotonic_ns() },
-            publish_at_ns: due,
-            flags: FrameHeader::FLAG_REPLAYED,
-            skipped: 0,
-            outage: false,
-        }))
-    }
-}
-
 fn make_source(args: &Args) -> Result<Box<dyn CameraSource>> {
     let epoch_ns = args.sim_epoch_ns.unwrap_or_else(monotonic_ns);
+    let pacing = match args.pace {
+        Pace::Realtime => Pacing::Realtime,
+        Pace::Fast => Pacing::AsFastAsPossible,
+    };
     Ok(match args.source {
-        SourceKind::Sim => {
-            let camera = LiveCamera::new(&args.scenario, args.seed)
-                .with_context(|| format!("loading scenario {:?}", args.scenario))?;
-            let now = monotonic_ns();
-            let mut s = SimSource {
-                camera,
-                epoch_ns,
-                next_index: 0,
-            };
-            while s.due(s.next_index) < now {
-                s.next_index += 1;
-            }
-            Box::new(s)
-        }
+        SourceKind::Sim => Box::new(
+            SimSource::new(&args.scenario, args.seed, epoch_ns)
+                .with_context(|| format!("loading scenario {:?}", args.scenario))?,
+        ),
         SourceKind::Csv => {
             let Some(path) = args.csv.clone() else {
                 bail!("--source csv needs --csv <camera.csv>");
             };
-            let mut rows = rcmot_recording::read_camera_csv(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            // Frames in order; rows of one frame together (stable: keeps the row order).
-            rows.sort_by_key(|r| r.frame);
             let meta = path.parent().map(|d| d.join("meta.json"));
-            let size = match meta.filter(|m| m.exists()) {
+            let (size, period_ns) = match meta.filter(|m| m.exists()) {
                 Some(m) => {
                     let meta = rcmot_recording::read_meta(&m)
                         .with_context(|| format!("reading {}", m.display()))?;
-                    (meta.image_width, meta.image_height)
+                    ((meta.image_width, meta.image_height), meta.camera_period_ns)
                 }
-                None => (args.image_width, args.image_height),
+                None => ((args.image_width, args.image_height), 0),
             };
-            Box::new(CsvSource {
-                rows,
-                at: 0,
-                epoch_ns,
-                pace: args.pace,
-                size,
-            })
+            let src = CsvSource::from_csv(&path, size, period_ns, pacing)
+                .with_context(|| format!("reading {}", path.display()))?;
+            Box::new(src.with_epoch(epoch_ns))
         }
         SourceKind::Images => {
             let (Some(dir), Some(model)) = (args.images.clone(), args.model.clone()) else {
@@ -255,34 +141,11 @@ fn make_source(args: &Args) -> Result<Box<dyn CameraSource>> {
                 layout: Default::default(),
                 conf_threshold: 0.25,
                 iou_threshold: 0.45,
-                pacing: match args.pace {
-                    Pace::Realtime => rcmot_camera_detect::Pacing::Realtime,
-                    Pace::Fast => rcmot_camera_detect::Pacing::AsFastAsPossible,
-                },
+                pacing,
             };
-            let src =
-                rcmot_camera_detect::ImageSource::open(&cfg).context("opening the image source")?;
-            Box::new(LibSource(src))
+            Box::new(ImageSource::open(&cfg).context("opening the image source")?)
         }
     })
-}
-
-/// Adapts a library source (`rcmot_camera_detect::CameraSource`, paced by itself).
-struct LibSource<S>(S);
-
-impl<S: rcmot_camera_detect::CameraSource> CameraSource for LibSource<S> {
-    fn next(&mut self, out: &mut CameraDetections) -> Result<Option<SourceFrame>> {
-        let Some(info) = self.0.next(out)? else {
-            return Ok(None);
-        };
-        Ok(Some(SourceFrame {
-            t_capture_ns: info.t_capture_ns,
-            publish_at_ns: 0,
-            flags: out.frame.flags,
-            skipped: 0,
-            outage: false,
-        }))
-    }
 }
 
 /// Gives every detection without a feature the built-in one.
@@ -346,19 +209,11 @@ fn main() -> Result<()> {
             break;
         };
         ctx.telemetry.counters.dropped_late += frame.skipped;
-        if frame.outage {
-            drop(loan);
-            // wait for the next frame slot without spinning
-            if ctx.node.sleep_interruptible(Duration::from_millis(5)) {
-                break;
-            }
-            continue;
-        }
         fill_features(loan.payload_mut());
         ctx.telemetry
             .latency
             .record(h_produce, monotonic_ns().saturating_sub(t0));
-        if frame.publish_at_ns > 0 && sleep_until(&ctx.node, frame.publish_at_ns) {
+        if frame.due_ns > 0 && sleep_until(&ctx.node, frame.due_ns) {
             break;
         }
         let t_pub = monotonic_ns();
@@ -366,7 +221,6 @@ fn main() -> Result<()> {
         d.frame.seq = seq;
         d.frame.t_capture_ns = frame.t_capture_ns;
         d.frame.t_sensor_wall_ns = wall_ns();
-        d.frame.flags = frame.flags;
         d.frame.stamp(Stage::CameraDetect, t_pub);
         let (count, overflow, age) = (d.count, d.overflow, d.frame.age_ns(t_pub));
         if let Err(e) = loan.send() {
@@ -386,9 +240,9 @@ fn main() -> Result<()> {
         tel.counters.produced += 1;
         tel.counters.processed += 1;
         tel.latency.record(h_age, age);
-        if frame.publish_at_ns > 0 {
+        if frame.due_ns > 0 {
             tel.latency
-                .record(h_late, t_pub.saturating_sub(frame.publish_at_ns));
+                .record(h_late, t_pub.saturating_sub(frame.due_ns));
         }
         tracing::trace!(seq, count, "camera detections published");
         if args.max_frames.is_some_and(|m| tel.counters.produced >= m) {
