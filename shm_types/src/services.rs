@@ -182,8 +182,10 @@ mod tests {
     fn default_pipeline_fits_the_shm_budget() {
         let rad = 256 * 256 * 64 * 8;
         let adc = 192 * 4 * 256 * 4;
+        let ra_power = 256 * 256 * 4;
         let total = ServiceSizing::RAD.samples_per_publisher() * rad
-            + ServiceSizing::ADC.samples_per_publisher() * adc;
+            + ServiceSizing::ADC.samples_per_publisher() * adc
+            + ServiceSizing::RA_POWER.samples_per_publisher() * ra_power;
         assert_eq!(ServiceSizing::RAD.samples_per_publisher(), 5);
         assert!(total < 200 * 1024 * 1024, "{total}");
         // Plus one telemetry publisher per process (6) and the rest: under the 256 MiB budget.

@@ -49,8 +49,15 @@ fn main() -> Result<()> {
     let mut ctx = ProcessContext::start(Stage::RadarDetect.name(), &args.common)?;
     let input: SliceSubscriber<C32, RadCubeHeader> =
         SliceSubscriber::open(&ctx.node, names::RAD, &ServiceSizing::RAD)?;
-    let power_in: SliceSubscriber<f32, RadCubeHeader> =
-        SliceSubscriber::open(&ctx.node, names::RA_POWER, &ServiceSizing::RA_POWER)?;
+    // Without the map service every cube is detected from itself (slower, same detections).
+    let power_in: Option<SliceSubscriber<f32, RadCubeHeader>> =
+        match SliceSubscriber::open(&ctx.node, names::RA_POWER, &ServiceSizing::RA_POWER) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                tracing::warn!(error = %e, "no RA power map service: detecting from the cubes");
+                None
+            }
+        };
     let inbox = Inbox::open(&ctx.node, &[names::RAD])?;
     let output: ValuePublisher<RadarDetections> = ValuePublisher::open(
         &ctx.node,
@@ -102,7 +109,10 @@ fn main() -> Result<()> {
                     continue;
                 }
             };
-            let r = match matching_power(&power_in, &mut pending, &h) {
+            let map = power_in
+                .as_ref()
+                .and_then(|sub| matching_power(sub, &mut pending, &h));
+            let r = match map {
                 Some(p) => {
                     fused += 1;
                     det.detect_with_power(&h, cube.payload(), p.payload(), loan.payload_mut())

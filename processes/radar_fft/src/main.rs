@@ -59,12 +59,19 @@ fn main() -> Result<()> {
     let inbox = Inbox::open(&ctx.node, &[names::ADC])?;
     let output: SlicePublisher<C32, RadCubeHeader> =
         SlicePublisher::open(&ctx.node, names::RAD, &ServiceSizing::RAD, fft.output_len())?;
-    let power_out: SlicePublisher<f32, RadCubeHeader> = SlicePublisher::open(
+    // The map is an optimisation for the detector: without its service the cube still flows.
+    let power_out: Option<SlicePublisher<f32, RadCubeHeader>> = match SlicePublisher::open(
         &ctx.node,
         names::RA_POWER,
         &ServiceSizing::RA_POWER,
         fft.power_len(),
-    )?;
+    ) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            tracing::warn!(error = %e, "no RA power map service: publishing cubes only");
+            None
+        }
+    };
     let lat = &mut ctx.telemetry.latency;
     let h_hop = lat.register("hop.adc")?;
     let h_proc = lat.register("proc")?;
@@ -99,12 +106,13 @@ fn main() -> Result<()> {
             };
             // The RA power map rides along when its sample can be loaned; without it the
             // detector computes the map from the cube (slower, same detections up to rounding).
-            let mut power_loan = match power_out.loan(fft.power_len()) {
-                Ok(l) => Some(l),
-                Err(e) => {
+            let mut power_loan = match power_out.as_ref().map(|p| p.loan(fft.power_len())) {
+                Some(Ok(l)) => Some(l),
+                Some(Err(e)) => {
                     tracing::debug!(error = %e, seq = frame.seq, "no RA power sample to loan");
                     None
                 }
+                None => None,
             };
             let done = match power_loan.as_mut() {
                 Some(p) => fft.process_with_power(
