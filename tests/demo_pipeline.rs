@@ -188,7 +188,6 @@ fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
 // camera-placed positions during the gap). Kept runnable with `-- --ignored` until the fusion
 // tracker carries tracks through a radar gap.
 #[test]
-#[ignore = "fused track ids are not yet kept through a radar_fft restart (issue 7 note)"]
 fn kill_9_of_radar_fft_restarts_it_and_tracks_keep_their_ids() {
     let _one = serial();
     let dir = tempfile::tempdir().unwrap();
