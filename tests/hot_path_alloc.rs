@@ -116,7 +116,8 @@ const WAIT: Duration = Duration::from_secs(2);
 impl Pipeline {
     /// One frame through every stage; panics (test failure) if a stage does not deliver.
     fn frame(&mut self, seq: u64) {
-        // ingest: write a target (constant phase ramp) straight into the loan
+        // ingest: write a target straight into the loan: a phase ramp along each chirp (range)
+        // and from chirp to chirp (Doppler: a static reflector would be clutter to the tracker)
         let n = self.adc_hdr.len();
         let mut loan = self.adc_pub.loan(n).expect("adc loan");
         let (h, p) = loan.parts_mut();
@@ -126,7 +127,8 @@ impl Pipeline {
         let ns = self.adc_hdr.num_samples as usize;
         for (i, v) in p.iter_mut().enumerate() {
             let k = (i % ns) as f32;
-            let ph = 2.0 * std::f32::consts::PI * 10.0 * k / ns as f32;
+            let chirp_rx = (i / ns) as f32;
+            let ph = 2.0 * std::f32::consts::PI * (10.0 * k / ns as f32 + 0.05 * chirp_rx);
             *v = CI16 {
                 re: (1000.0 * ph.cos()) as i16,
                 im: (1000.0 * ph.sin()) as i16,

@@ -154,6 +154,8 @@ impl SyntheticScene {
                 azimuth_rad: az as f32,
                 x_m: (r * az.sin()) as f32,
                 y_m: (r * az.cos()) as f32,
+                // Radial velocity (positive away from the radar).
+                velocity_mps: (o.vx * az.sin() + o.vy * az.cos()) as f32,
                 score: 1.0,
                 ..RadarDetection::ZERO
             });
