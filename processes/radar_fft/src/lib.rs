@@ -356,25 +356,7 @@ impl RadFft {
         adc: &[CI16],
         out: &mut [MaybeUninit<C32>],
     ) -> Result<(), RadFftError> {
-        if adc.len() != self.input_len() {
-            return Err(RadFftError::InputLength {
-                got: adc.len(),
-                expected: self.input_len(),
-            });
-        }
-        if out.len() != self.output_len() {
-            return Err(RadFftError::OutputLength {
-                got: out.len(),
-                expected: self.output_len(),
-            });
-        }
-        self.range_stage(adc);
-        if self.opts.clutter_removal {
-            self.remove_clutter();
-        }
-        self.doppler_stage();
-        self.azimuth_stage(out, None);
-        Ok(())
+        self.run(adc, out, None)
     }
 
     /// Elements of the RA power map [`process_with_power`](Self::process_with_power) writes (R·A).
@@ -393,6 +375,16 @@ impl RadFft {
         out: &mut [MaybeUninit<C32>],
         power: &mut [f32],
     ) -> Result<(), RadFftError> {
+        self.run(adc, out, Some(power))
+    }
+
+    /// Checks the lengths of `adc`, `out` and `power`, then runs every stage.
+    fn run(
+        &mut self,
+        adc: &[CI16],
+        out: &mut [MaybeUninit<C32>],
+        power: Option<&mut [f32]>,
+    ) -> Result<(), RadFftError> {
         if adc.len() != self.input_len() {
             return Err(RadFftError::InputLength {
                 got: adc.len(),
@@ -405,9 +397,11 @@ impl RadFft {
                 expected: self.output_len(),
             });
         }
-        if power.len() != self.power_len() {
+        if let Some(p) = &power
+            && p.len() != self.power_len()
+        {
             return Err(RadFftError::PowerLength {
-                got: power.len(),
+                got: p.len(),
                 expected: self.power_len(),
             });
         }
@@ -416,7 +410,7 @@ impl RadFft {
             self.remove_clutter();
         }
         self.doppler_stage();
-        self.azimuth_stage(out, Some(power));
+        self.azimuth_stage(out, power);
         Ok(())
     }
 

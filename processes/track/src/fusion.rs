@@ -327,6 +327,12 @@ impl Fuser {
         }
     }
 
+    /// The radar objects (clusters of detections, clutter removed) of the last
+    /// [`fuse`](Self::fuse) call: the radar tracker's measurements.
+    pub fn radar_objects(&self) -> &[Measurement] {
+        &self.clusterer.clusters
+    }
+
     /// Appends to `out` (cleared first) one measurement per matched pair, unmatched radar
     /// detection and placeable unmatched camera detection (radar-derived ones first, in input
     /// order). Without a valid calibration camera detections cannot be placed and the output is

@@ -42,7 +42,7 @@
 //! ```
 
 use crate::config::{TrackConfig, TrackConfigError};
-use crate::fusion::{Fuser, RadarClusterer, camera_measurement};
+use crate::fusion::{Fuser, camera_measurement};
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
 use crate::view::CameraView;
 use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
@@ -91,7 +91,6 @@ pub struct TrackNode {
     cfg: TrackConfig,
     trackers: [Tracker; 3],
     fuser: Fuser,
-    clusterer: RadarClusterer,
     /// Visibility under the current calibration and image size, and what it was made for.
     view: Option<CameraView>,
     view_key: (u64, u32, u32),
@@ -153,7 +152,6 @@ impl TrackNode {
             cfg,
             trackers,
             fuser: Fuser::new(&cfg),
-            clusterer: RadarClusterer::new(&cfg),
             view: None,
             view_key: (0, 0, 0),
             cfd: Box::new(BuiltinCfd::default()),
@@ -391,10 +389,6 @@ impl TrackNode {
         let t_r = frame_time(&r.dets.frame, r.arrival_ns);
         let radar = r.dets.as_slice();
 
-        // Radar tracker, on radar objects (clusters of detections).
-        self.clusterer.cluster(radar, t_r, &cfg);
-        self.trackers[TrackerKind::Radar as usize].update(t_r, &self.clusterer.clusters, &cfg);
-
         // Camera tracker.
         let camera = cam.and_then(|j| self.camera.get(j));
         match (camera, calib.as_ref()) {
@@ -440,6 +434,8 @@ impl TrackNode {
             &mut self.meas,
         );
         self.trackers[TrackerKind::Fusion as usize].update(t_r, &self.meas, &cfg);
+        // Radar tracker, on the radar objects (clusters of detections) the fuser just made.
+        self.trackers[TrackerKind::Radar as usize].update(t_r, self.fuser.radar_objects(), &cfg);
 
         let mut flags = 0;
         if camera.is_none() {

@@ -479,19 +479,19 @@ impl Tracker {
         out.clear();
         out.tracker = self.kind as u32;
         out.t_update_ns = self.t_ns.unwrap_or(0);
+        // Until the clutter map has learned the static scene (or always, without one), a
+        // track must show it moves.
+        let warm_ns = ((cfg.clutter_min_presence_s as f64 + 1.0) * 1e9) as u64;
+        let learning = cfg.clutter_min_presence_s <= 0.0
+            || self
+                .t_ns
+                .unwrap_or(0)
+                .saturating_sub(self.t_first_ns.unwrap_or(0))
+                < warm_ns;
         for s in &self.slots {
             if !s.confirmed || s.misses > cfg.output_max_misses {
                 continue;
             }
-            // Until the clutter map has learned the static scene (or always, without one), a
-            // track must show it moves.
-            let warm_ns = ((cfg.clutter_min_presence_s as f64 + 1.0) * 1e9) as u64;
-            let learning = cfg.clutter_min_presence_s <= 0.0
-                || self
-                    .t_ns
-                    .unwrap_or(0)
-                    .saturating_sub(self.t_first_ns.unwrap_or(0))
-                    < warm_ns;
             if cfg.hide_static_tracks
                 && learning
                 && !s.moving
