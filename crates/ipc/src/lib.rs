@@ -11,6 +11,8 @@
 //!   ([`wake_service`]); publishers notify it after each send. No busy polling, no WaitSet.
 //! - [`StageCounters`], [`SeqTracker`], [`LatencySet`] and [`TelemetryPublisher`] /
 //!   [`TelemetrySubscriber`] / [`decode_telemetry`] for the supervisor.
+//! - [`SlicePublisher::prefault`] ([`prefault`]): a publisher's data segment made resident at
+//!   start-up, so no frame pays first-touch page faults.
 //! - [`CommonArgs`], [`init_tracing`], [`ProcessContext`] for the process mains.
 //! - [`SizingOverrides`] (`RCMOT_SERVICE_SIZING`: a pipeline file's `[services.*]` sizing, applied
 //!   by every node to every service it opens) and [`lock_memory`] (`RCMOT_MLOCKALL=1`, done by
@@ -44,6 +46,7 @@
 
 pub mod latency;
 pub mod node;
+pub mod prefault;
 pub mod process;
 pub mod service;
 pub mod sizing;

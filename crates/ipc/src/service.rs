@@ -479,6 +479,42 @@ impl<T: Pod, H: Pod> SlicePublisher<T, H> {
         })
     }
 
+    /// Faults in the publisher's whole data segment (every sample slot) before the first
+    /// frame, so that no frame pays for first-touch page faults (see [`crate::prefault`]).
+    /// Call once at start-up, before the first loan. Returns the bytes made resident; an error
+    /// is worth a warning only (the frames still flow).
+    pub fn prefault(&self) -> Result<usize, PublishError> {
+        let mut loan = self.loan(self.max_len)?;
+        let payload = loan.payload_uninit_mut();
+        let bytes = std::mem::size_of_val(payload);
+        // SAFETY: the loaned chunk is `bytes` long, exclusively ours while `loan` lives, and
+        // `u8` has no invalid bit patterns; `populate_mapping_of` writes at most zeros into it.
+        let raw =
+            unsafe { std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), bytes) };
+        let done = crate::prefault::populate_mapping_of(raw).map_err(|e| PublishError::Loan {
+            service: self.service.clone(),
+            reason: format!("prefault: {e}"),
+        })?;
+        drop(loan); // unsent: the slot goes back to the pool
+        Ok(done.bytes())
+    }
+
+    /// [`SlicePublisher::prefault`], logging the outcome (info when done, a warning when not).
+    pub fn prefault_or_warn(&self) {
+        let t0 = std::time::Instant::now();
+        match self.prefault() {
+            Ok(bytes) => tracing::info!(
+                service = %self.service,
+                mib = bytes as f64 / (1 << 20) as f64,
+                ms = t0.elapsed().as_secs_f64() * 1e3,
+                "shared memory pre-faulted"
+            ),
+            Err(e) => {
+                tracing::warn!(error = %e, "shared memory not pre-faulted: first frames fault it in")
+            }
+        }
+    }
+
     /// Copies `header` and `data` into a new sample and sends it (tests, small payloads).
     pub fn publish_copy(&self, header: &H, data: &[T]) -> Result<usize, PublishError> {
         let mut loan = self.loan(data.len())?;

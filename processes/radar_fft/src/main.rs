@@ -72,6 +72,11 @@ fn main() -> Result<()> {
             None
         }
     };
+    // Every sample slot resident before the first frame (first-touch faults cost a frame).
+    output.prefault_or_warn();
+    if let Some(p) = &power_out {
+        p.prefault_or_warn();
+    }
     let lat = &mut ctx.telemetry.latency;
     let h_hop = lat.register("hop.adc")?;
     let h_proc = lat.register("proc")?;

@@ -179,6 +179,7 @@ fn main() -> Result<()> {
     let mut ctx = ProcessContext::start(Stage::RadarIngest.name(), &args.common)?;
     let output: SlicePublisher<CI16, AdcHeader> =
         SlicePublisher::open(&ctx.node, names::ADC, &ServiceSizing::ADC, len)?;
+    output.prefault_or_warn();
     let lat = &mut ctx.telemetry.latency;
     let h_produce = lat.register("produce")?;
     let h_age = lat.register("age")?;
