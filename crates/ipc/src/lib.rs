@@ -9,8 +9,9 @@
 //!   opened with its explicit [`shm_types::ServiceSizing`].
 //! - [`Inbox`]: one Listener per consumer on the shared *wake service* of its inputs
 //!   ([`wake_service`]); publishers notify it after each send. No busy polling, no WaitSet.
-//! - [`StageCounters`], [`SeqTracker`], [`LatencySet`] and [`TelemetryPublisher`] /
-//!   [`TelemetrySubscriber`] / [`decode_telemetry`] for the supervisor.
+//! - [`StageCounters`], [`SeqTracker`], [`InputPort`] (per-input bookkeeping: counters, gaps,
+//!   hop histogram), [`LatencySet`] and [`TelemetryPublisher`] / [`TelemetrySubscriber`] /
+//!   [`decode_telemetry`] for the supervisor.
 //! - [`SlicePublisher::prefault`] ([`prefault`]): a publisher's data segment made resident at
 //!   start-up, so no frame pays first-touch page faults.
 //! - [`CommonArgs`], [`init_tracing`], [`ProcessContext`] for the process mains.
@@ -68,5 +69,5 @@ pub use sizing::{
     MLOCKALL_ENV, SERVICE_SIZING_ENV, SizingEnvError, SizingOverrides, SizingPatch, lock_memory,
     mlockall_requested,
 };
-pub use stats::{SeqTracker, StageCounters};
+pub use stats::{InputPort, SeqTracker, StageCounters};
 pub use telemetry::{TelemetryPublisher, TelemetryReport, TelemetrySubscriber, decode_telemetry};

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Parser;
 use rcmot_calibrate::{CalibConfig, OnlineCalibrator};
-use rcmot_ipc::{CommonArgs, Inbox, ProcessContext, SeqTracker, ValuePublisher, ValueSubscriber};
+use rcmot_ipc::{CommonArgs, Inbox, InputPort, ProcessContext, ValuePublisher, ValueSubscriber};
 use shm_types::{
     Calibration, CameraDetections, RadarDetections, ServiceSizing, Stage, monotonic_ns,
     service_names as names,
@@ -93,8 +93,8 @@ fn main() -> Result<()> {
     let output: ValuePublisher<Calibration> =
         ValuePublisher::open(&ctx.node, names::CALIBRATION, &ServiceSizing::CALIBRATION)?;
     let lat = &mut ctx.telemetry.latency;
-    let h_hop_r = lat.register("hop.radar")?;
-    let h_hop_c = lat.register("hop.camera")?;
+    let mut radar_in = InputPort::register(lat, "hop.radar", Stage::RadarDetect)?;
+    let mut camera_in = InputPort::register(lat, "hop.camera", Stage::CameraDetect)?;
     let h_proc_r = lat.register("proc.radar")?;
     let h_proc_c = lat.register("proc.camera")?;
 
@@ -111,8 +111,6 @@ fn main() -> Result<()> {
         }
     }
 
-    let mut seq_r = SeqTracker::new();
-    let mut seq_c = SeqTracker::new();
     while ctx.running() {
         ctx.wait(&inbox)?;
         output.update_connections();
@@ -122,11 +120,7 @@ fn main() -> Result<()> {
                 any = true;
                 let t_rx = monotonic_ns();
                 let tel = &mut ctx.telemetry;
-                tel.counters.received += 1;
-                tel.counters.dropped_overflow += seq_r.observe(d.frame.seq);
-                if let Some(t) = d.frame.stamp_of(Stage::RadarDetect) {
-                    tel.latency.record(h_hop_r, t_rx.saturating_sub(t));
-                }
+                radar_in.on_receive(tel, &d.frame, t_rx);
                 let new = calibrator.on_radar(&d);
                 drop(d);
                 tel.latency
@@ -140,11 +134,7 @@ fn main() -> Result<()> {
                 any = true;
                 let t_rx = monotonic_ns();
                 let tel = &mut ctx.telemetry;
-                tel.counters.received += 1;
-                tel.counters.dropped_overflow += seq_c.observe(d.frame.seq);
-                if let Some(t) = d.frame.stamp_of(Stage::CameraDetect) {
-                    tel.latency.record(h_hop_c, t_rx.saturating_sub(t));
-                }
+                camera_in.on_receive(tel, &d.frame, t_rx);
                 let new = calibrator.on_camera(&d);
                 drop(d);
                 tel.latency

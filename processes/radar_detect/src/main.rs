@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Parser;
 use rcmot_ipc::{
-    CommonArgs, Inbox, ProcessContext, SeqTracker, SliceSample, SliceSubscriber, ValuePublisher,
+    CommonArgs, Inbox, InputPort, ProcessContext, SliceSample, SliceSubscriber, ValuePublisher,
 };
 use rcmot_radar_detect::{DetectorConfig, RadarDetector};
 use shm_types::{
@@ -65,12 +65,11 @@ fn main() -> Result<()> {
         &ServiceSizing::DETECTIONS,
     )?;
     let lat = &mut ctx.telemetry.latency;
-    let h_hop = lat.register("hop.rad")?;
+    let mut rad_in = InputPort::register(lat, "hop.rad", Stage::RadarFft)?;
     let h_proc = lat.register("proc")?;
     let h_age = lat.register("age")?;
 
     let mut detector: Option<(RadarDetector, (u32, u32, u32))> = None;
-    let mut seq = SeqTracker::new();
     let mut pending: Option<SliceSample<f32, RadCubeHeader>> = None;
     let (mut fused, mut from_cube) = (0u64, 0u64);
     'outer: while ctx.running() {
@@ -79,11 +78,7 @@ fn main() -> Result<()> {
             let t_rx = monotonic_ns();
             let h = *cube.header();
             let tel = &mut ctx.telemetry;
-            tel.counters.received += 1;
-            tel.counters.dropped_overflow += seq.observe(h.frame.seq);
-            if let Some(t) = h.frame.stamp_of(Stage::RadarFft) {
-                tel.latency.record(h_hop, t_rx.saturating_sub(t));
-            }
+            rad_in.on_receive(tel, &h.frame, t_rx);
             let dims = (h.range_bins, h.azimuth_bins, h.doppler_bins);
             if detector.as_ref().is_none_or(|(_, d)| *d != dims) {
                 match RadarDetector::new(cfg.clone(), &h) {

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use rcmot_ipc::{CommonArgs, Inbox, ProcessContext, SeqTracker, SlicePublisher, SliceSubscriber};
+use rcmot_ipc::{CommonArgs, Inbox, InputPort, ProcessContext, SlicePublisher, SliceSubscriber};
 use rcmot_radar::RadarConfig;
 use rcmot_radar_fft::{FftOptions, RadFft};
 use shm_types::{
@@ -78,7 +78,7 @@ fn main() -> Result<()> {
         p.prefault_or_warn();
     }
     let lat = &mut ctx.telemetry.latency;
-    let h_hop = lat.register("hop.adc")?;
+    let mut adc_in = InputPort::register(lat, "hop.adc", Stage::RadarIngest)?;
     let h_proc = lat.register("proc")?;
     let h_age = lat.register("age")?;
     tracing::info!(
@@ -89,18 +89,13 @@ fn main() -> Result<()> {
         "radar_fft ready"
     );
 
-    let mut seq = SeqTracker::new();
     'outer: while ctx.running() {
         ctx.wait(&inbox)?;
         while let Some(adc) = input.receive()? {
             let t_rx = monotonic_ns();
             let frame = adc.header().frame;
             let tel = &mut ctx.telemetry;
-            tel.counters.received += 1;
-            tel.counters.dropped_overflow += seq.observe(frame.seq);
-            if let Some(t) = frame.stamp_of(Stage::RadarIngest) {
-                tel.latency.record(h_hop, t_rx.saturating_sub(t));
-            }
+            adc_in.on_receive(tel, &frame, t_rx);
             let mut loan = match output.loan(fft.output_len()) {
                 Ok(l) => l,
                 Err(e) => {

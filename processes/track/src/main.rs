@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use rcmot_ipc::{CommonArgs, Inbox, ProcessContext, SeqTracker, ValuePublisher, ValueSubscriber};
+use rcmot_ipc::{CommonArgs, Inbox, InputPort, ProcessContext, ValuePublisher, ValueSubscriber};
 use rcmot_track::{TrackConfig, TrackNode};
 use shm_types::{
     Calibration, CameraDetections, FrameHeader, RadarDetections, ServiceSizing, Stage, TrackerKind,
@@ -93,14 +93,12 @@ fn main() -> Result<()> {
     let h_e2e_r = lat.register("e2e.radar")?;
     let h_e2e_c = lat.register("e2e.camera")?;
     let h_age_c = lat.register("age.camera")?;
-    let h_hop_r = lat.register("hop.radar")?;
-    let h_hop_c = lat.register("hop.camera")?;
+    let mut radar_in = InputPort::register(lat, "hop.radar", Stage::RadarDetect)?;
+    let mut camera_in = InputPort::register(lat, "hop.camera", Stage::CameraDetect)?;
     let h_hop_k = lat.register("hop.calibration")?;
     let h_proc = lat.register("proc")?;
 
     let mut out = Box::new([Tracks::EMPTY; 3]);
-    let mut seq_r = SeqTracker::new();
-    let mut seq_c = SeqTracker::new();
     // A deadline that already passed and did not produce a step must not make the loop spin:
     // it is waited for only once.
     let mut spent_deadline: Option<u64> = None;
@@ -134,11 +132,7 @@ fn main() -> Result<()> {
                 any = true;
                 let t_rx = monotonic_ns();
                 let tel = &mut ctx.telemetry;
-                tel.counters.received += 1;
-                tel.counters.dropped_overflow += seq_r.observe(d.frame.seq);
-                if let Some(t) = d.frame.stamp_of(Stage::RadarDetect) {
-                    tel.latency.record(h_hop_r, t_rx.saturating_sub(t));
-                }
+                radar_in.on_receive(tel, &d.frame, t_rx);
                 if is_late(&d.frame, t_rx, max_age_ns) {
                     tel.counters.dropped_late += 1;
                 } else {
@@ -150,11 +144,7 @@ fn main() -> Result<()> {
                 any = true;
                 let t_rx = monotonic_ns();
                 let tel = &mut ctx.telemetry;
-                tel.counters.received += 1;
-                tel.counters.dropped_overflow += seq_c.observe(d.frame.seq);
-                if let Some(t) = d.frame.stamp_of(Stage::CameraDetect) {
-                    tel.latency.record(h_hop_c, t_rx.saturating_sub(t));
-                }
+                camera_in.on_receive(tel, &d.frame, t_rx);
                 tel.latency.record(h_age_c, d.frame.age_ns(t_rx));
                 if is_late(&d.frame, t_rx, max_age_ns) {
                     tel.counters.dropped_late += 1;
