@@ -36,6 +36,7 @@ fn wait_for_calibration(sub: &ValueSubscriber<Calibration>, what: &str) -> Calib
 #[test]
 fn restarted_process_republishes_persisted_calibration() {
     let ns = namespace("calib-restart");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     let dir = tempfile::tempdir().unwrap();
     let state = dir.path().join("calibration.json");
     let want = persisted();

@@ -1,8 +1,8 @@
 //! The per-frame hot path allocates nothing: in one process, over real iceoryx2 services,
 //! ADC loan → publish → receive → `RadFft::process` into the loaned RAD sample → publish →
 //! receive → `RadarDetector::detect` into the loaned detections → publish → receive →
-//! `TrackNode` update → three track publishes, with the wake inboxes, sequence tracking and
-//! latency histograms the processes use. After warm-up a counting global allocator sees no
+//! `TrackNode` update → three track publishes, with the wake inboxes, per-input bookkeeping
+//! (`InputPort`: counters, sequence gaps, hop histograms) and latency histograms the processes use. After warm-up a counting global allocator sees no
 //! allocation from rcmot code over N frames.
 //!
 //! Known upstream exception, pinned exactly so that anything else fails the test: iceoryx2 0.10
@@ -17,8 +17,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use rcmot_ipc::{
-    Inbox, IpcNode, LatencySet, SeqTracker, SlicePublisher, SliceSubscriber, ValuePublisher,
-    ValueSubscriber,
+    Inbox, InputPort, IpcNode, LatencySet, SlicePublisher, SliceSubscriber, StageCounters,
+    ValuePublisher, ValueSubscriber,
 };
 use rcmot_radar::RadarConfig;
 use rcmot_radar_detect::{DetectorConfig, RadarDetector};
@@ -105,9 +105,11 @@ struct Pipeline {
     out: Box<[Tracks; 3]>,
     lat: LatencySet,
     e2e_id: rcmot_ipc::LatencyId,
-    seq: [SeqTracker; 3],
+    /// Per-input bookkeeping as the process mains do it: ADC (fft), RAD (detect), detections
+    /// (track).
+    inputs: [InputPort; 3],
+    counters: StageCounters,
     adc_hdr: AdcHeader,
-    received: u64,
     fusion_tracks: u64,
 }
 
@@ -146,8 +148,7 @@ impl Pipeline {
         );
         let adc = self.adc_sub.receive().expect("rx").expect("adc sample");
         let frame = adc.header().frame;
-        self.received += 1;
-        self.seq[0].observe(frame.seq);
+        self.inputs[0].record(&mut self.counters, &mut self.lat, &frame, monotonic_ns());
         let mut rad = self.rad_pub.loan(self.fft.output_len()).expect("rad loan");
         self.fft
             .process(adc.payload(), rad.payload_uninit_mut())
@@ -168,7 +169,7 @@ impl Pipeline {
         );
         let cube = self.rad_sub.receive().expect("rx").expect("rad sample");
         let ch = *cube.header();
-        self.seq[1].observe(ch.frame.seq);
+        self.inputs[1].record(&mut self.counters, &mut self.lat, &ch.frame, monotonic_ns());
         let mut dets = self.det_pub.loan().expect("det loan");
         self.detector
             .detect(&ch, cube.payload(), dets.payload_mut())
@@ -184,7 +185,7 @@ impl Pipeline {
         assert!(woken.contains(names::RADAR_DETECTIONS));
         let d = self.det_sub.receive().expect("rx").expect("dets sample");
         let t_rx = monotonic_ns();
-        self.seq[2].observe(d.frame.seq);
+        self.inputs[2].record(&mut self.counters, &mut self.lat, &d.frame, t_rx);
         self.tracker.on_radar(&d, t_rx);
         drop(d);
         // no camera in this test: let the camera time out so radar frames are processed at once
@@ -226,6 +227,11 @@ fn setup(node: &IpcNode) -> Pipeline {
     assert_eq!(adc_hdr.len(), fft.input_len());
     let mut lat = LatencySet::new();
     let id = lat.register("e2e.radar").expect("reg");
+    let inputs = [
+        InputPort::register(&mut lat, "hop.adc", Stage::RadarIngest).expect("reg"),
+        InputPort::register(&mut lat, "hop.rad", Stage::RadarFft).expect("reg"),
+        InputPort::register(&mut lat, "hop.radar", Stage::RadarDetect).expect("reg"),
+    ];
     Pipeline {
         adc_pub: SlicePublisher::open(node, names::ADC, &ServiceSizing::ADC, fft.input_len())
             .expect("adc pub"),
@@ -259,9 +265,9 @@ fn setup(node: &IpcNode) -> Pipeline {
         out: Box::new([Tracks::EMPTY; 3]),
         lat,
         e2e_id: id,
-        seq: [SeqTracker::new(); 3],
+        inputs,
+        counters: StageCounters::default(),
         adc_hdr,
-        received: 0,
         fusion_tracks: 0,
     }
 }
@@ -269,6 +275,7 @@ fn setup(node: &IpcNode) -> Pipeline {
 #[test]
 fn ipc_pipeline_frame_path_allocates_nothing() {
     let ns = common::namespace("alloc");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     {
         let node = IpcNode::new("alloc_test", &ns).expect("node");
         // a subscriber on every track service, so the publishes really deliver
@@ -293,8 +300,13 @@ fn ipc_pipeline_frame_path_allocates_nothing() {
         }
         COUNTING.store(false, Ordering::SeqCst);
         let (allocs, bytes) = (ALLOCS.load(Ordering::SeqCst), BYTES.load(Ordering::SeqCst));
-        assert_eq!(p.received, 30 + N);
-        assert_eq!(p.seq[2].last(), Some(29 + N));
+        // three inputs per frame, no gaps, a hop recorded on each
+        assert_eq!(p.counters.received, 3 * (30 + N));
+        assert_eq!(p.counters.dropped_overflow, 0);
+        assert_eq!(p.inputs[2].seq().last(), Some(29 + N));
+        for input in &p.inputs {
+            assert_eq!(p.lat.get(input.hop()).expect("hop").len(), 30 + N);
+        }
         assert!(p.fusion_tracks > 0, "the target must become a fusion track");
         assert_eq!(
             (allocs, bytes),

@@ -28,6 +28,7 @@ fn cpu_seconds(pid: u32) -> f64 {
 #[test]
 fn waiting_stage_processes_are_idle() {
     let ns = namespace("idle");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     {
         let node = rcmot_ipc::IpcNode::new("idle_test", &ns).expect("node");
         let tel = rcmot_ipc::TelemetrySubscriber::open(&node).expect("telemetry");
@@ -75,6 +76,7 @@ fn waiting_stage_processes_are_idle() {
 #[test]
 fn waitset_with_two_listeners_blocks_after_draining() {
     let ns = namespace("waitset");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     {
         let config = rcmot_ipc::iceoryx_config(&ns).expect("config");
         let node = NodeBuilder::new()

@@ -45,6 +45,7 @@ fn next_rad_after(rad: &SliceSubscriber<C32, RadCubeHeader>, inbox: &Inbox, afte
 #[test]
 fn killed_fft_is_replaced_and_frames_resume() {
     let ns = namespace("restart");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     let dir = tempfile::tempdir().expect("tempdir");
     let cfg_path = dir.path().join("radar.cfg");
     std::fs::write(&cfg_path, CFG).expect("cfg");

@@ -152,6 +152,7 @@ fn assert_same(frame: u64, k: usize, got: &Det, want: &Det) {
 #[test]
 fn fft_and_detect_processes_publish_what_rcmot_detect_finds() {
     let ns = namespace("pipedet");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     let dir = tempfile::tempdir().expect("tempdir");
     write_slow_recording(dir.path());
     let rec = dir.path().join("rec");

@@ -72,6 +72,7 @@ fn final_report(tel: &TelemetrySubscriber, process: &str) -> Option<TelemetryRep
 #[test]
 fn ingest_and_fft_processes_match_the_in_process_fft() {
     let ns = namespace("pipefft");
+    let _cleanup = common::CleanupOnDrop::new(&ns);
     let dir = tempfile::tempdir().expect("tempdir");
     std::fs::write(dir.path().join("radar.cfg"), CFG).expect("cfg");
     std::fs::write(dir.path().join("fft.toml"), FFT_TOML).expect("fft toml");

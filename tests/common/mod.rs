@@ -7,7 +7,8 @@
 //! `rcmot/<ns>/…` and file prefix `rcmot_<ns>_` — so tests run in parallel and a leftover file
 //! is attributable; [`Proc`] kills its child on drop; [`wait_until`] is the only way to wait
 //! (bounded, never a bare sleep-and-hope); [`assert_no_leftovers`] checks /dev/shm and the
-//! iceoryx2 root dir after shutdown.
+//! iceoryx2 root dir after shutdown; [`CleanupOnDrop`] removes the namespace's files even when
+//! the test panics before that check.
 #![allow(dead_code)]
 
 use std::path::PathBuf;
@@ -154,4 +155,53 @@ pub fn assert_no_leftovers(ns: &str) {
     let _ = unsafe { rcmot_ipc::remove_namespace_segment(ns) };
     let left = rcmot_ipc::namespace_leftovers(ns);
     assert!(left.is_empty(), "left behind by namespace {ns}: {left:?}");
+}
+
+/// Removes every file of a test's namespace when dropped during a panic, so that a failing test
+/// leaves nothing in /dev/shm or the iceoryx2 root directory (the global node-counter segment
+/// `rcmot_<ns>_…global_mgmt` survives the last node on purpose, and killed children leave their
+/// node and service files). Without a panic it removes only that segment; the test's own
+/// [`assert_no_leftovers`] checks the rest.
+///
+/// Create it right after the namespace, before any node or [`Proc`] of it: locals drop in
+/// reverse order, so every process is killed and reaped and every node closed before it runs.
+/// ```ignore
+/// let ns = namespace("pipefft");
+/// let _cleanup = CleanupOnDrop::new(&ns);
+/// ```
+#[derive(Debug)]
+pub struct CleanupOnDrop {
+    ns: String,
+}
+
+impl CleanupOnDrop {
+    pub fn new(ns: &str) -> Self {
+        CleanupOnDrop { ns: ns.to_owned() }
+    }
+}
+
+impl Drop for CleanupOnDrop {
+    fn drop(&mut self) {
+        // SAFETY: declared before every node and child process of the namespace (see above),
+        // so all of them are closed or killed and reaped by now.
+        let _ = unsafe { rcmot_ipc::remove_namespace_segment(&self.ns) };
+        if !std::thread::panicking() {
+            return;
+        }
+        let left = rcmot_ipc::namespace_leftovers(&self.ns);
+        for p in &left {
+            let _ = if p.is_dir() {
+                std::fs::remove_dir_all(p)
+            } else {
+                std::fs::remove_file(p)
+            };
+        }
+        if !left.is_empty() {
+            eprintln!(
+                "test panicked: removed {} file(s) of namespace {}",
+                left.len(),
+                self.ns
+            );
+        }
+    }
 }

@@ -1,14 +1,18 @@
 //! In-process round trips over real iceoryx2 services, each test in its own namespace; after the
-//! nodes are dropped nothing with the namespace's prefix is left in /dev/shm.
+//! nodes are dropped nothing with the namespace's prefix is left in /dev/shm (also when a test
+//! panics: [`Cleanup`]). Also: `SlicePublisher::prefault` makes the data segment resident.
 
+use std::os::unix::fs::MetadataExt;
+use std::path::PathBuf;
 use std::time::Duration;
 
 use rcmot_ipc::{
-    Inbox, IpcNode, SlicePublisher, SliceSubscriber, TelemetryPublisher, TelemetrySubscriber,
-    ValuePublisher, ValueSubscriber,
+    Inbox, InputPort, IpcNode, SlicePublisher, SliceSubscriber, TelemetryPublisher,
+    TelemetrySubscriber, ValuePublisher, ValueSubscriber, file_prefix,
 };
 use shm_types::{
-    AdcHeader, CI16, Calibration, RadarDetections, ServiceSizing, service_names as names,
+    AdcHeader, CI16, Calibration, FrameHeader, RadarDetections, ServiceSizing, Stage,
+    service_names as names,
 };
 
 fn unique_ns(tag: &str) -> String {
@@ -21,9 +25,28 @@ fn leftovers(ns: &str) -> Vec<std::path::PathBuf> {
     rcmot_ipc::namespace_leftovers(ns)
 }
 
+/// Removes the namespace's files when a test panics before its leftovers check (declare it
+/// before the namespace's nodes: it drops after them).
+struct Cleanup<'a>(&'a str);
+
+impl Drop for Cleanup<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            for p in leftovers(self.0) {
+                let _ = if p.is_dir() {
+                    std::fs::remove_dir_all(&p)
+                } else {
+                    std::fs::remove_file(&p)
+                };
+            }
+        }
+    }
+}
+
 #[test]
 fn slice_value_and_wake_round_trip() {
     let ns = unique_ns("rt");
+    let _cleanup = Cleanup(&ns);
     {
         let node = IpcNode::new("rt", &ns).expect("node");
         let publisher: SlicePublisher<CI16, AdcHeader> =
@@ -114,6 +137,7 @@ fn slice_value_and_wake_round_trip() {
 #[test]
 fn telemetry_round_trip() {
     let ns = unique_ns("tel");
+    let _cleanup = Cleanup(&ns);
     {
         let node = IpcNode::new("tel_proc", &ns).expect("node");
         let sup = TelemetrySubscriber::open(&node).expect("sub");
@@ -122,8 +146,18 @@ fn telemetry_round_trip() {
         for i in 0..100 {
             tp.latency.record(id, 1_000 + i);
         }
-        tp.counters.received = 100;
-        tp.counters.dropped_overflow = 2;
+        tp.counters.received = 98;
+        tp.counters.dropped_overflow = 1;
+        // Per-input bookkeeping lands in the same counters and histograms: 2 frames received,
+        // 1 lost between them, one hop of 250 ns recorded.
+        let mut adc_in =
+            InputPort::register(&mut tp.latency, "hop.adc", Stage::RadarIngest).expect("reg");
+        let mut frame = FrameHeader::default();
+        frame.stamp(Stage::RadarIngest, 1_000);
+        adc_in.on_receive(&mut tp, &frame, 1_250);
+        frame.seq = 2;
+        frame.stage_publish_ns = Default::default();
+        adc_in.on_receive(&mut tp, &frame, 2_000);
         assert_eq!(tp.due_in_ns(0), u64::MAX);
         tp.publish(shm_types::monotonic_ns(), rcmot_ipc::telemetry::FLAG_FINAL)
             .expect("publish");
@@ -136,8 +170,94 @@ fn telemetry_round_trip() {
         assert_eq!(r.counters.dropped_overflow, 2);
         assert!(r.is_final());
         assert_eq!(r.histogram("proc").map(|h| h.len()), Some(100));
+        let hop = r.histogram("hop.adc").expect("hop.adc histogram");
+        assert_eq!((hop.len(), hop.max()), (1, 250));
         // histograms are per interval: reset after a send
         assert_eq!(tp.latency.get(id).map(|h| h.len()), Some(0));
+    }
+    assert_eq!(leftovers(&ns), Vec::<std::path::PathBuf>::new());
+}
+
+/// Elements per sample of the prefault test: 1 Mi `CI16` = 4 MiB, several samples per segment.
+const PREFAULT_LEN: usize = 1 << 20;
+
+/// The namespace's largest file in /dev/shm (a publisher's data segment) and its size.
+fn data_segment(ns: &str) -> (PathBuf, u64) {
+    let prefix = file_prefix(ns);
+    std::fs::read_dir("/dev/shm")
+        .expect("read /dev/shm")
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter_map(|e| {
+            let m = e.metadata().ok()?;
+            m.is_file().then(|| (e.path(), m.size()))
+        })
+        .max_by_key(|&(_, size)| size)
+        .expect("a data segment of the namespace in /dev/shm")
+}
+
+/// Bytes of `path` backed by allocated blocks.
+fn allocated(path: &PathBuf) -> u64 {
+    std::fs::metadata(path).expect("segment metadata").blocks() * 512
+}
+
+#[test]
+fn prefault_makes_the_data_segment_resident() {
+    let ns = unique_ns("prefault");
+    let _cleanup = Cleanup(&ns);
+    {
+        let node = IpcNode::new("prefault", &ns).expect("node");
+        let publisher: SlicePublisher<CI16, AdcHeader> =
+            SlicePublisher::open(&node, names::ADC, &ServiceSizing::ADC, PREFAULT_LEN)
+                .expect("publisher");
+        let (path, size) = data_segment(&ns);
+        let sample_bytes = (PREFAULT_LEN * size_of::<CI16>()) as u64;
+        assert!(
+            size >= 2 * sample_bytes,
+            "{}: {size} bytes, expected several {sample_bytes}-byte samples",
+            path.display()
+        );
+        // Precondition, or the test would prove nothing: a fresh segment is not resident.
+        let before = allocated(&path);
+        assert!(
+            before < size / 2,
+            "{}: {before} of {size} bytes allocated before prefault",
+            path.display()
+        );
+
+        let bytes = publisher.prefault().expect("prefault") as u64;
+        let after = allocated(&path);
+        assert!(
+            bytes >= sample_bytes,
+            "prefault reported {bytes} bytes, less than one sample"
+        );
+        // The whole mapping (MADV_POPULATE_WRITE: `bytes` covers the segment), or on a kernel
+        // without it the one sample slot it touched: at least 95 % of that is allocated now.
+        let expected = bytes.min(size);
+        assert!(
+            after * 100 >= expected * 95,
+            "{}: {after} of {size} bytes allocated after prefault (reported {bytes})",
+            path.display()
+        );
+
+        // A second call is harmless: same report, nothing released.
+        let again = publisher.prefault().expect("second prefault") as u64;
+        assert_eq!(again, bytes);
+        assert!(allocated(&path) >= after);
+
+        // The publisher still delivers, through more samples than one slot.
+        let subscriber: SliceSubscriber<CI16, AdcHeader> =
+            SliceSubscriber::open(&node, names::ADC, &ServiceSizing::ADC).expect("subscriber");
+        let data = vec![CI16 { re: 3, im: -4 }; PREFAULT_LEN];
+        for seq in 0..4 {
+            let mut header = AdcHeader::default();
+            header.frame.seq = seq;
+            publisher.publish_copy(&header, &data).expect("publish");
+            let sample = subscriber.receive().expect("receive").expect("a sample");
+            assert_eq!(sample.header().frame.seq, seq);
+            assert_eq!(sample.payload().len(), PREFAULT_LEN);
+            assert_eq!(sample.payload()[PREFAULT_LEN - 1], CI16 { re: 3, im: -4 });
+        }
     }
     assert_eq!(leftovers(&ns), Vec::<std::path::PathBuf>::new());
 }
