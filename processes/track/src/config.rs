@@ -130,6 +130,12 @@ impl DepthOffsets {
 pub struct TrackConfig {
     /// Association gate: a detection farther than this from a track's prediction never matches, m.
     pub gate_m: f32,
+    /// Statistical association gate on top of `gate_m`: a detection whose squared Mahalanobis
+    /// distance to a track's prediction (innovation covariance widened by half the object's
+    /// extent, for an extended object's scatterers) exceeds this never matches it (16 ≈ 4σ; an
+    /// established walker's track does not jump 3 m across the line of sight onto a passing
+    /// car's scatterer while its own detection is masked). 0 = distance gate only (the paper).
+    pub gate_chi2: f32,
     /// Category-consistency check: a known-class detection never matches a track of another
     /// known class.
     pub category_check: bool,
@@ -216,6 +222,25 @@ pub struct TrackConfig {
     pub radar_cluster_m: f32,
     /// See `radar_cluster_m`, m/s.
     pub radar_cluster_dv_mps: f32,
+    /// Doppler in tracking: σ of a radar measurement's radial velocity as evidence of the
+    /// object's velocity (Doppler noise plus the spread between an extended object's
+    /// scatterers), m/s. A radar hit also updates the track's velocity along the line of sight
+    /// (a scalar Kalman update), and association gates on it (`doppler_gate_sigma`). 0 = the
+    /// tracker ignores Doppler (position only, the paper's model).
+    pub doppler_std_mps: f32,
+    /// Association: a radar measurement whose radial velocity differs from the one a track
+    /// predicts at that place by more than this many σ (track and measurement together) never
+    /// matches the track — a car crossing in front of a walker takes no detections from the
+    /// walker's track. 0 = no Doppler gate.
+    pub doppler_gate_sigma: f32,
+    /// The Doppler gate leaves alone a measurement whose squared Mahalanobis position distance
+    /// (see `gate_chi2`) is at most this: its position already confirms the association, and a
+    /// manoeuvre (a walker turning round) changes the Doppler at once but the position only
+    /// gradually. Such a hit opens the track's radial velocity variance so it follows the turn.
+    pub doppler_gate_exempt_chi2: f32,
+    /// Association cost per m/s of radial-velocity difference, m (of two tracks at similar
+    /// distances, the one moving the way the radar measured gets the detection). 0 = distance only.
+    pub doppler_cost_m_per_mps: f32,
     /// Static-clutter filter of the radar and fusion trackers: a track is output only once it
     /// has shown it is an object — `moving_min_hits` radar hits with |radial velocity| above
     /// `moving_min_radial_mps`, or a camera hit (or, when `moving_min_displacement_m` > 0, a
@@ -270,6 +295,7 @@ impl Default for TrackConfig {
         Self {
             gate_m: 3.0,
             category_check: true,
+            gate_chi2: 16.0,
             confirm_hits: 3,
             confirm_window: 5,
             max_misses: 20,
@@ -296,8 +322,12 @@ impl Default for TrackConfig {
             clutter_max_radial_mps: 0.15,
             clutter_memory_s: 10.0,
             clutter_min_presence_s: 2.0,
-            radar_cluster_m: 2.0,
+            radar_cluster_m: 3.5,
             radar_cluster_dv_mps: 0.6,
+            doppler_std_mps: 0.12,
+            doppler_gate_sigma: 3.0,
+            doppler_gate_exempt_chi2: 4.0,
+            doppler_cost_m_per_mps: 0.2,
             hide_static_tracks: true,
             moving_min_radial_mps: 0.3,
             moving_min_displacement_m: 0.0,
@@ -384,6 +414,7 @@ impl TrackConfig {
             ("camera.reproj_error_scale", self.camera.reproj_error_scale),
             ("camera.range_std_per_m", self.camera.range_std_per_m),
             ("birth_gate_chi2", self.birth_gate_chi2),
+            ("gate_chi2", self.gate_chi2),
             ("birth_same_body_m", self.birth_same_body_m),
             ("birth_same_body_vehicle_m", self.birth_same_body_vehicle_m),
             ("merge_distance_m", self.merge_distance_m),
@@ -396,6 +427,10 @@ impl TrackConfig {
             ("clutter_min_presence_s", self.clutter_min_presence_s),
             ("radar_cluster_m", self.radar_cluster_m),
             ("radar_cluster_dv_mps", self.radar_cluster_dv_mps),
+            ("doppler_std_mps", self.doppler_std_mps),
+            ("doppler_gate_sigma", self.doppler_gate_sigma),
+            ("doppler_gate_exempt_chi2", self.doppler_gate_exempt_chi2),
+            ("doppler_cost_m_per_mps", self.doppler_cost_m_per_mps),
             ("moving_min_radial_mps", self.moving_min_radial_mps),
             ("moving_min_displacement_m", self.moving_min_displacement_m),
         ] {

@@ -120,6 +120,65 @@ impl Kalman {
         self.p = (p + p.transpose()) * 0.5;
         true
     }
+
+    /// Radial velocity the state predicts for a scatterer seen at `at` (radar at the origin):
+    /// `vr = u·v` with `u = at/|at|`, and its variance `uᵀ P_v u`. `None` at the origin.
+    ///
+    /// For a rigid body in translation every scatterer's Doppler is the body velocity
+    /// projected on its own line of sight, so `at` is where the radar saw it, not the centre.
+    pub fn radial_velocity(&self, at: Vector2<f64>) -> Option<(f64, f64)> {
+        let u = line_of_sight(at)?;
+        let pv = self.p.fixed_view::<2, 2>(2, 2);
+        Some((u.dot(&self.velocity()), (u.transpose() * pv * u)[(0, 0)]))
+    }
+
+    /// Adds `extra_var` (m²/s²) to the velocity variance along the line of sight to `at` (a
+    /// detected manoeuvre). No-op at the origin or for a non-finite or negative value.
+    pub fn inflate_radial_velocity(&mut self, at: Vector2<f64>, extra_var: f64) {
+        let Some(u) = line_of_sight(at) else {
+            return;
+        };
+        if !(extra_var.is_finite() && extra_var > 0.0) {
+            return;
+        }
+        let add = u * u.transpose() * extra_var;
+        let mut pv = self.p.fixed_view_mut::<2, 2>(2, 2);
+        pv += add;
+    }
+
+    /// Scalar update with a radial velocity `vr` (variance `var`) measured at `at`: the row
+    /// `H = (0, 0, uₓ, u_y)` with the line of sight `u` fixed by the measured position. Returns
+    /// false (state unchanged) for non-finite input, a point at the origin, or `var ≤ 0`.
+    pub fn update_radial(&mut self, at: Vector2<f64>, vr: f64, var: f64) -> bool {
+        let Some(u) = line_of_sight(at) else {
+            return false;
+        };
+        if !(vr.is_finite() && var.is_finite() && var > 0.0) {
+            return false;
+        }
+        let h = Vector4::new(0.0, 0.0, u.x, u.y);
+        let ph = self.p * h;
+        let s = h.dot(&ph) + var;
+        if !(s.is_finite() && s > 0.0) {
+            return false;
+        }
+        let k = ph / s;
+        let innov = vr - h.dot(&self.x);
+        let i_kh = Matrix4::identity() - k * h.transpose();
+        let x = self.x + k * innov;
+        let p = i_kh * self.p * i_kh.transpose() + k * k.transpose() * var;
+        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+            return false;
+        }
+        self.x = x;
+        self.p = (p + p.transpose()) * 0.5;
+        true
+    }
+}
+
+fn line_of_sight(at: Vector2<f64>) -> Option<Vector2<f64>> {
+    let r = at.norm();
+    (r.is_finite() && r > 1e-6).then(|| at / r)
 }
 
 /// Measurement covariance of a point at `(x, y)` with standard deviation `range_std_m` along the
@@ -184,6 +243,44 @@ mod tests {
         let r = polar_noise(5.0, 5.0, 0.1, 1.0);
         let d = Vector2::new(1.0, 1.0).normalize();
         assert!(((d.transpose() * r * d)[(0, 0)] - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn doppler_updates_pin_the_radial_velocity() {
+        // A target at (0, 20) moving away at 2 m/s; positions alone are noisy, Doppler is exact
+        // up to 0.1 m/s.
+        let r = Matrix2::identity() * 0.25;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let noise = Normal::new(0.0, 0.5).unwrap();
+        let dnoise = Normal::new(0.0, 0.1).unwrap();
+        let (mut with, mut without) = (
+            Kalman::new(Vector2::new(0.0, 20.0), r, 4.0),
+            Kalman::new(Vector2::new(0.0, 20.0), r, 4.0),
+        );
+        let mut y = 20.0;
+        for _ in 0..15 {
+            y += 2.0 * 0.033;
+            let z = Vector2::new(noise.sample(&mut rng), y + noise.sample(&mut rng));
+            for kf in [&mut with, &mut without] {
+                kf.predict(0.033, 1.0);
+                assert!(kf.update(z, r));
+            }
+            assert!(with.update_radial(z, 2.0 + dnoise.sample(&mut rng), 0.01));
+        }
+        let (vr, var) = with.radial_velocity(Vector2::new(0.0, y)).unwrap();
+        assert!((vr - 2.0).abs() < 0.15, "{vr}");
+        let (_, var_without) = without.radial_velocity(Vector2::new(0.0, y)).unwrap();
+        assert!(var < 0.2 * var_without, "{var} vs {var_without}");
+        // Off-axis: the prediction projects the velocity on that line of sight.
+        let (vr_side, _) = with.radial_velocity(Vector2::new(20.0, 0.0)).unwrap();
+        assert!(vr_side.abs() < 0.5, "{vr_side}");
+        // Bad input changes nothing.
+        let before = with;
+        assert!(!with.update_radial(Vector2::zeros(), 1.0, 0.01));
+        assert!(!with.update_radial(Vector2::new(0.0, 5.0), f64::NAN, 0.01));
+        assert!(!with.update_radial(Vector2::new(0.0, 5.0), 1.0, 0.0));
+        assert_eq!(with, before);
+        assert!(with.radial_velocity(Vector2::zeros()).is_none());
     }
 
     #[test]

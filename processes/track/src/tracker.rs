@@ -120,6 +120,9 @@ struct Slot {
     cam_n: u32,
     /// Consecutive updates spent next to an older confirmed track moving the same way.
     shadow: u32,
+    /// `Track::SRC_*` bits and covariance of the last measurement it was updated with.
+    last_sources: u8,
+    last_r: Matrix2<f64>,
 }
 
 impl Slot {
@@ -244,11 +247,23 @@ impl Tracker {
                 let ok = d <= gate
                     && (!cfg.category_check || s.class.compatible(m.class))
                     && d.is_finite();
-                self.cost[i * nm + j] = if ok {
-                    matched_any = true;
-                    d as f32
+                let chi2 = if ok {
+                    position_chi2(s, m)
                 } else {
-                    FORBIDDEN
+                    f64::INFINITY
+                };
+                let ok = ok && (cfg.gate_chi2 <= 0.0 || chi2 <= cfg.gate_chi2 as f64);
+                let dv = if ok {
+                    doppler_mismatch(s, m, cfg, chi2)
+                } else {
+                    None
+                };
+                self.cost[i * nm + j] = match dv {
+                    Some(dv) if ok => {
+                        matched_any = true;
+                        (d + cfg.doppler_cost_m_per_mps as f64 * dv) as f32
+                    }
+                    _ => FORBIDDEN,
                 };
             }
         }
@@ -276,6 +291,22 @@ impl Tracker {
                         z = push_back(z, cfg.radar_depth_offset.of(class) as f64);
                     }
                     if s.kf.update(z, m.r) {
+                        if cfg.doppler_std_mps > 0.0 {
+                            // The line of sight is where the radar saw it (see
+                            // `Kalman::radial_velocity`); a NaN Doppler is no update.
+                            let var = (cfg.doppler_std_mps as f64).powi(2);
+                            if let Some((vr, var_pred)) = s.kf.radial_velocity(m.z()) {
+                                // A Doppler far off the prediction on a measurement this
+                                // close is a manoeuvre (a walker turning round): open the
+                                // velocity along the line of sight so the update takes it.
+                                let dv = m.vr_mps - vr;
+                                let lim = cfg.doppler_gate_sigma as f64 * (var_pred + var).sqrt();
+                                if cfg.doppler_gate_sigma > 0.0 && dv.abs() > lim {
+                                    s.kf.inflate_radial_velocity(m.z(), dv * dv);
+                                }
+                            }
+                            s.kf.update_radial(m.z(), m.vr_mps, var);
+                        }
                         if m.vr_mps.is_finite() {
                             s.doppler_hits = s.doppler_hits.saturating_add(1);
                         }
@@ -290,6 +321,8 @@ impl Tracker {
                         s.hits = s.hits.saturating_add(1);
                         s.misses = 0;
                         s.sources = m.sources;
+                        s.last_sources = m.sources;
+                        s.last_r = m.r;
                         s.vote(m.class);
                         self.meas_taken[j] = true;
                     }
@@ -431,7 +464,7 @@ impl Tracker {
                         || same_body
                         || (cfg.birth_gate_chi2 > 0.0
                             && (!cfg.category_check || s.class.compatible(m.class))
-                            && s.kf.mahalanobis_sq(m.z(), m.r) < cfg.birth_gate_chi2 as f64))
+                            && position_chi2(s, m) < cfg.birth_gate_chi2 as f64))
             });
             if crowded {
                 continue;
@@ -461,6 +494,8 @@ impl Tracker {
                 cam_hist: u32::from(m.sources & Track::SRC_CAMERA != 0),
                 cam_n: u32::from(m.sources & Track::SRC_CAMERA != 0),
                 shadow: 0,
+                last_sources: m.sources,
+                last_r: m.r,
             };
             s.vote(m.class);
             if cfg.confirm_hits <= 1 {
@@ -547,6 +582,58 @@ impl Tracker {
 }
 
 /// `z` moved `by_m` further from the sensor origin along its ray.
+/// Squared Mahalanobis distance of `m` to the track's predicted position (`gate_chi2`). The
+/// innovation covariance is widened by half the object's extent (the larger of the track's and
+/// the measurement's) for the spread of an extended object's scatterers, and, when the track
+/// was last updated by another sensor, by that sensor's measurement covariance: a sensor's
+/// error is largely a bias (a camera's ground-plane depth at 18 m is off by a metre for many
+/// frames), which the filter, assuming independent errors, averages into false confidence. A
+/// walker tracked on the camera alone through a radar outage meets its radar detections again.
+fn position_chi2(s: &Slot, m: &Measurement) -> f64 {
+    let half = 0.5 * s.extent_m.max(m.extent_m);
+    let mut r = m.r + Matrix2::identity() * (half * half);
+    if position_sensor(s.last_sources) != position_sensor(m.sources) {
+        r += s.last_r;
+    }
+    s.kf.mahalanobis_sq(m.z(), r)
+}
+
+/// The sensor a measurement's position comes from: the radar's when it has a radar part (a
+/// fused measurement is placed at the radar's position), else the camera's.
+fn position_sensor(sources: u8) -> u8 {
+    if sources & Track::SRC_RADAR != 0 {
+        Track::SRC_RADAR
+    } else {
+        sources
+    }
+}
+
+/// |Δvr| between a radar measurement's Doppler and the radial velocity the track predicts where
+/// it was seen, m/s: `Some(0)` when either has none (or Doppler is off), `None` when the Doppler
+/// gate (`doppler_gate_sigma`) forbids the pair. Only a track whose last hit was the radar's is
+/// Doppler-gated (a velocity estimated from camera positions alone is not Doppler-grade), and
+/// a measurement whose position alone confirms the association (`chi2` ≤
+/// `doppler_gate_exempt_chi2`) never is: a manoeuvre (a walker turning round) changes the
+/// Doppler at once and the position only gradually.
+fn doppler_mismatch(s: &Slot, m: &Measurement, cfg: &TrackConfig, chi2: f64) -> Option<f64> {
+    if cfg.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
+        return Some(0.0);
+    }
+    let Some((vr, var)) = s.kf.radial_velocity(m.z()) else {
+        return Some(0.0);
+    };
+    let dv = (m.vr_mps - vr).abs();
+    let sigma = (var + (cfg.doppler_std_mps as f64).powi(2)).sqrt();
+    if cfg.doppler_gate_sigma > 0.0
+        && s.last_sources & Track::SRC_RADAR != 0
+        && dv > cfg.doppler_gate_sigma as f64 * sigma
+        && chi2 > cfg.doppler_gate_exempt_chi2 as f64
+    {
+        return None;
+    }
+    Some(dv)
+}
+
 pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
     let r = z.norm();
     if by_m <= 0.0 || r < 1e-6 {
@@ -765,6 +852,128 @@ mod tests {
         t.write(&mut out, &cfg);
         let xs: Vec<f32> = out.as_slice().iter().map(|tr| tr.x_m.round()).collect();
         assert_eq!(xs, vec![5.0], "only the Doppler-moving one: {xs:?}");
+    }
+
+    fn radar_doppler(x: f64, y: f64, vx: f64, vy: f64) -> Measurement {
+        let r = (x * x + y * y).sqrt();
+        Measurement {
+            vr_mps: (x * vx + y * vy) / r,
+            ..radar(x, y)
+        }
+    }
+
+    /// A walker at x = 0.4 walks away from the radar at 1 m/s; from 1.5 s to 2.5 s its own
+    /// detection is lost (a car crossing in front at 3.5 m/s masks it) and the car's detection
+    /// passes within a metre of the walker's prediction. Returns the walker's track ids before
+    /// and after, and the farthest the walker's track strays from the walker meanwhile.
+    fn walker_behind_crossing_car(cfg: &TrackConfig) -> (u64, u64, f64) {
+        let mut t = Tracker::new(TrackerKind::Radar, cfg);
+        let mut out = Tracks::EMPTY;
+        let walker = |s: f64| (0.4, 13.0 + s);
+        let (mut before, mut after, mut stray) = (0, 0, 0.0f64);
+        for i in 0..120u64 {
+            let s = i as f64 / 30.0;
+            let (wx, wy) = walker(s);
+            let m = if !(1.5..2.5).contains(&s) {
+                radar_doppler(wx, wy, 0.0, 1.0)
+            } else {
+                // The car's nearest scatterer, just beyond the walker, moving across.
+                radar_doppler(-1.75 + 3.5 * (s - 1.5), wy + 0.8, 3.5, 0.0)
+            };
+            t.update(i * DT, &[m], cfg);
+            t.write(&mut out, cfg);
+            let dist = |tr: &Track| (tr.x_m as f64 - wx).hypot(tr.y_m as f64 - wy);
+            let tracks = out.as_slice();
+            if i == 44 {
+                before = tracks
+                    .iter()
+                    .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+                    .map_or(0, |tr| tr.id);
+            } else if i > 44
+                && let Some(tr) = tracks.iter().find(|tr| tr.id == before)
+            {
+                stray = stray.max(dist(tr));
+            }
+            if i == 119 {
+                after = tracks
+                    .iter()
+                    .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+                    .map_or(0, |tr| tr.id);
+            }
+        }
+        (before, after, stray)
+    }
+
+    #[test]
+    fn doppler_keeps_a_walker_off_a_passing_car() {
+        let cfg = TrackConfig::default();
+        let (before, after, stray) = walker_behind_crossing_car(&cfg);
+        assert!(before > 0);
+        assert_eq!(before, after, "walker's id changed");
+        assert!(stray < 0.5, "walker's track strayed {stray} m");
+        // Position only (the paper's model): the car drags the walker's track away.
+        let plain = TrackConfig {
+            doppler_std_mps: 0.0,
+            gate_chi2: 0.0,
+            ..cfg
+        };
+        let (_, _, stray) = walker_behind_crossing_car(&plain);
+        assert!(
+            stray > 1.0,
+            "without Doppler the car should drag the track ({stray} m)"
+        );
+    }
+
+    #[test]
+    fn a_walker_turning_round_keeps_its_track() {
+        // Away at 1 m/s for 2 s, then straight back: the Doppler flips from +1 to −1 at once.
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        for i in 0..120u64 {
+            let s = i as f64 / 30.0;
+            let (y, vy) = if s < 2.0 {
+                (10.0 + s, 1.0)
+            } else {
+                (14.0 - s, -1.0)
+            };
+            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, vy)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        let tr = out.as_slice();
+        assert_eq!(tr.len(), 1, "{tr:?}");
+        assert_eq!(tr[0].id, 1);
+        assert!((tr[0].vy_mps + 1.0).abs() < 0.2, "{:?}", tr[0]);
+    }
+
+    #[test]
+    fn a_camera_biased_track_meets_its_radar_detections_again() {
+        // Tracked on the camera alone (placed 1.6 m too far, σ 0.4 m), then the radar returns
+        // with the true position: the same track takes it, no new one is born.
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+        let cam = |y: f64| {
+            Measurement::isotropic(2.0, y + 1.6, 0.4, ObjectClass::Person, Track::SRC_CAMERA)
+        };
+        for i in 0..90u64 {
+            let s = i as f64 / 30.0;
+            t.update(i * DT, &[cam(15.0 + s)], &cfg);
+        }
+        for i in 90..120u64 {
+            let s = i as f64 / 30.0;
+            let m = Measurement {
+                class: ObjectClass::Person,
+                sources: Track::SRC_RADAR | Track::SRC_CAMERA,
+                ..radar_doppler(2.0, 15.0 + s, 0.0, 1.0)
+            };
+            t.update(i * DT, &[m], &cfg);
+        }
+        let mut out = Tracks::EMPTY;
+        t.write(&mut out, &cfg);
+        let tr = out.as_slice();
+        assert_eq!(tr.len(), 1, "{tr:?}");
+        assert_eq!(tr[0].id, 1);
+        assert!((tr[0].y_m as f64 - 19.0).abs() < 0.5, "{:?}", tr[0]);
     }
 
     #[test]
