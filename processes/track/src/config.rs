@@ -130,7 +130,8 @@ impl DepthOffsets {
 pub struct TrackConfig {
     /// Association gate: a detection farther than this from a track's prediction never matches, m.
     pub gate_m: f32,
-    /// Statistical association gate on top of `gate_m`: a detection whose squared Mahalanobis
+    /// Statistical association gate on top of `gate_m` for radar measurements (those with a
+    /// Doppler; camera-only ones keep the distance gate): a detection whose squared Mahalanobis
     /// distance to a track's prediction (innovation covariance widened by half the object's
     /// extent, for an extended object's scatterers) exceeds this never matches it (16 ≈ 4σ; an
     /// established walker's track does not jump 3 m across the line of sight onto a passing

@@ -252,7 +252,10 @@ impl Tracker {
                 } else {
                     f64::INFINITY
                 };
-                let ok = ok && (cfg.gate_chi2 <= 0.0 || chi2 <= cfg.gate_chi2 as f64);
+                let ok = ok
+                    && (cfg.gate_chi2 <= 0.0
+                        || !m.vr_mps.is_finite()
+                        || chi2 <= cfg.gate_chi2 as f64);
                 let dv = if ok {
                     doppler_mismatch(s, m, cfg, chi2)
                 } else {
