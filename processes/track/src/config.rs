@@ -223,6 +223,14 @@ pub struct TrackConfig {
     pub radar_cluster_m: f32,
     /// See `radar_cluster_m`, m/s.
     pub radar_cluster_dv_mps: f32,
+    /// See `radar_cluster_m`: the Doppler tolerance grows by this speed × the sine of the angle
+    /// between the two detections' lines of sight — the Doppler of a body moving across the line
+    /// of sight changes along its length (a car at 3.5 m/s across, 20 m away: 0.6 m/s between its
+    /// ends). m/s (0 = a fixed tolerance, the default). Measured at 5 m/s (session 3): fusion
+    /// MOTA +0.05 on controlled-1 (0.76 → 0.81, seeds 1–4) and campus-street, but a walker next
+    /// to a car crossing in front of it joins the car's body and loses its track
+    /// (camera-failure, `tests/track_scenarios.rs`), so it is off by default.
+    pub radar_cluster_cross_mps: f32,
     /// Doppler in tracking: σ of a radar measurement's radial velocity as evidence of the
     /// object's velocity (Doppler noise plus the spread between an extended object's
     /// scatterers), m/s. A radar hit also updates the track's velocity along the line of sight
@@ -325,6 +333,7 @@ impl Default for TrackConfig {
             clutter_min_presence_s: 2.0,
             radar_cluster_m: 3.5,
             radar_cluster_dv_mps: 0.6,
+            radar_cluster_cross_mps: 0.0,
             doppler_std_mps: 0.12,
             doppler_gate_sigma: 3.0,
             doppler_gate_exempt_chi2: 4.0,
@@ -428,6 +437,7 @@ impl TrackConfig {
             ("clutter_min_presence_s", self.clutter_min_presence_s),
             ("radar_cluster_m", self.radar_cluster_m),
             ("radar_cluster_dv_mps", self.radar_cluster_dv_mps),
+            ("radar_cluster_cross_mps", self.radar_cluster_cross_mps),
             ("doppler_std_mps", self.doppler_std_mps),
             ("doppler_gate_sigma", self.doppler_gate_sigma),
             ("doppler_gate_exempt_chi2", self.doppler_gate_exempt_chi2),

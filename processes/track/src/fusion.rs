@@ -214,9 +214,24 @@ impl RadarClusterer {
                     let d = ((a.x_m - b.x_m) as f64).hypot((a.y_m - b.y_m) as f64);
                     // One rigid body: similar Doppler, and never a moving scatterer with a
                     // static one (a person passing a pole is not one object).
+                    // A body moving across the line of sight shows a Doppler that changes
+                    // along its length (each scatterer sees the velocity on its own line of
+                    // sight): allow `radar_cluster_cross_mps` × the sine of the angle between
+                    // the two lines of sight on top of `dv`.
                     let (va, vb) = (a.velocity_mps as f64, b.velocity_mps as f64);
+                    let (ra, rb) = (
+                        (a.x_m as f64).hypot(a.y_m as f64),
+                        (b.x_m as f64).hypot(b.y_m as f64),
+                    );
+                    let sin_ab = if ra > 1e-6 && rb > 1e-6 {
+                        ((a.x_m as f64 * b.y_m as f64 - a.y_m as f64 * b.x_m as f64) / (ra * rb))
+                            .abs()
+                    } else {
+                        0.0
+                    };
+                    let dv_ab = dv + cfg.radar_cluster_cross_mps as f64 * sin_ab;
                     let vel_ok = !(va.is_finite() && vb.is_finite())
-                        || ((va - vb).abs() <= dv && (va.abs() > vs) == (vb.abs() > vs));
+                        || ((va - vb).abs() <= dv_ab && (va.abs() > vs) == (vb.abs() > vs));
                     if d <= eps && vel_ok {
                         let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
                         if ri != rj {
