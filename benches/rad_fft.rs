@@ -7,25 +7,12 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use rcmot_radar::RadarConfig;
 use rcmot_radar_fft::{FftOptions, RadFft};
-use shm_types::{C32, CI16};
+use shm_types::C32;
 use std::hint::black_box;
 use std::mem::MaybeUninit;
 use std::time::Instant;
 
 const CFG: &str = include_str!("../configs/radar/awr1843_rad256.cfg");
-
-fn adc(cfg: &RadarConfig) -> Vec<CI16> {
-    let mut s = 1u32;
-    (0..cfg.adc_frame_len())
-        .map(|_| {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            CI16 {
-                re: (s >> 20) as i16 - 2048,
-                im: (s >> 8 & 0xfff) as i16 - 2048,
-            }
-        })
-        .collect()
-}
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
@@ -76,7 +63,7 @@ fn numpy_reference_ms() -> Option<f64> {
 
 fn bench(c: &mut Criterion) {
     let cfg = RadarConfig::parse(CFG, "awr1843_rad256.cfg").expect("shipped cfg parses");
-    let input = adc(&cfg);
+    let input = rcmot_radar_fft::test_frame(cfg.adc_frame_len());
     let mut fft = RadFft::new(&cfg, FftOptions::default()).expect("default options");
     let len = fft.output_len();
     let mut out: Vec<MaybeUninit<C32>> = Vec::with_capacity(len);

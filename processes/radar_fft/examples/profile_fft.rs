@@ -4,7 +4,7 @@
 
 use rcmot_radar::RadarConfig;
 use rcmot_radar_fft::{FftOptions, RadFft};
-use shm_types::{C32, CI16};
+use shm_types::C32;
 use std::mem::MaybeUninit;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -12,16 +12,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         include_str!("../../../configs/radar/awr1843_rad256.cfg"),
         "awr1843_rad256.cfg",
     )?;
-    let mut s = 1u32;
-    let adc: Vec<CI16> = (0..cfg.adc_frame_len())
-        .map(|_| {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            CI16 {
-                re: (s >> 20) as i16 - 2048,
-                im: (s >> 8 & 0xfff) as i16 - 2048,
-            }
-        })
-        .collect();
+    let adc = rcmot_radar_fft::test_frame(cfg.adc_frame_len());
     let mut floor = vec![0u8; 32 << 20];
     let t = std::time::Instant::now();
     for _ in 0..50 {

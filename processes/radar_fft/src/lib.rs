@@ -1026,6 +1026,22 @@ fn azimuth_generic(
     }
 }
 
+/// A deterministic pseudo-random ADC frame of `len` samples spanning the 12-bit range (a linear
+/// congruential generator, seed 1): the input of the FFT benchmarks and profiling examples.
+/// Allocates; not for the frame path.
+pub fn test_frame(len: usize) -> Vec<CI16> {
+    let mut s = 1u32;
+    (0..len)
+        .map(|_| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            CI16 {
+                re: (s >> 20) as i16 - 2048,
+                im: (s >> 8 & 0xfff) as i16 - 2048,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
