@@ -294,20 +294,16 @@ impl Tracker {
                         z = push_back(z, cfg.radar_depth_offset.of(class) as f64);
                     }
                     if s.kf.update(z, m.r) {
-                        if cfg.doppler_std_mps > 0.0 {
-                            // The line of sight is where the radar saw it (see
-                            // `Kalman::radial_velocity`); a NaN Doppler is no update.
-                            let var = (cfg.doppler_std_mps as f64).powi(2);
-                            if let Some((vr, var_pred)) = s.kf.radial_velocity(m.z()) {
-                                // A Doppler far off the prediction on a measurement this
-                                // close is a manoeuvre (a walker turning round): open the
-                                // velocity along the line of sight so the update takes it.
-                                let dv = m.vr_mps - vr;
-                                let lim = cfg.doppler_gate_sigma as f64 * (var_pred + var).sqrt();
-                                if cfg.doppler_gate_sigma > 0.0 && dv.abs() > lim {
-                                    s.kf.inflate_radial_velocity(m.z(), dv * dv);
-                                }
+                        // The line of sight is where the radar saw it (see
+                        // `Kalman::radial_velocity`).
+                        if let Some((dv, sigma)) = doppler_innovation(&s.kf, m, cfg) {
+                            // A Doppler far off the prediction on a measurement this close is
+                            // a manoeuvre (a walker turning round): open the velocity along the
+                            // line of sight so the update takes it.
+                            if doppler_outlier(dv, sigma, cfg) {
+                                s.kf.inflate_radial_velocity(m.z(), dv * dv);
                             }
+                            let var = (cfg.doppler_std_mps as f64).powi(2);
                             s.kf.update_radial(m.z(), m.vr_mps, var);
                         }
                         if m.vr_mps.is_finite() {
@@ -619,22 +615,33 @@ fn position_sensor(sources: u8) -> u8 {
 /// `doppler_gate_exempt_chi2`) never is: a manoeuvre (a walker turning round) changes the
 /// Doppler at once and the position only gradually.
 fn doppler_mismatch(s: &Slot, m: &Measurement, cfg: &TrackConfig, chi2: f64) -> Option<f64> {
-    if cfg.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
-        return Some(0.0);
-    }
-    let Some((vr, var)) = s.kf.radial_velocity(m.z()) else {
+    let Some((dv, sigma)) = doppler_innovation(&s.kf, m, cfg) else {
         return Some(0.0);
     };
-    let dv = (m.vr_mps - vr).abs();
-    let sigma = (var + (cfg.doppler_std_mps as f64).powi(2)).sqrt();
-    if cfg.doppler_gate_sigma > 0.0
-        && s.last_sources & Track::SRC_RADAR != 0
-        && dv > cfg.doppler_gate_sigma as f64 * sigma
+    if s.last_sources & Track::SRC_RADAR != 0
         && chi2 > cfg.doppler_gate_exempt_chi2 as f64
+        && doppler_outlier(dv, sigma, cfg)
     {
         return None;
     }
-    Some(dv)
+    Some(dv.abs())
+}
+
+/// Doppler innovation of a radar measurement against `kf`: `(m.vr − u·v, σ)`, σ the track's and
+/// the measurement's radial-velocity uncertainty together. `None` when the measurement has no
+/// Doppler, Doppler is off (`doppler_std_mps` = 0), or it lies at the radar.
+fn doppler_innovation(kf: &Kalman, m: &Measurement, cfg: &TrackConfig) -> Option<(f64, f64)> {
+    if cfg.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
+        return None;
+    }
+    let (vr, var) = kf.radial_velocity(m.z())?;
+    let sigma = (var + (cfg.doppler_std_mps as f64).powi(2)).sqrt();
+    Some((m.vr_mps - vr, sigma))
+}
+
+/// The innovation lies beyond the Doppler gate (`doppler_gate_sigma` σ; 0 = no gate).
+fn doppler_outlier(dv: f64, sigma: f64, cfg: &TrackConfig) -> bool {
+    cfg.doppler_gate_sigma > 0.0 && dv.abs() > cfg.doppler_gate_sigma as f64 * sigma
 }
 
 pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
