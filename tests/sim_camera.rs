@@ -180,6 +180,27 @@ fn scenario_errors_name_the_field() {
         e.contains("objects[0].waypoints") && e.contains("increase"),
         "{e}"
     );
+    for (extra, reason) in [
+        (
+            "path_m = [[0.0, 5.0], [4.0, 5.0]]\nspeed_mps = 1.0\nturn_radius_m = -1.0",
+            "[0, 1000]",
+        ),
+        (
+            "waypoints = [[0.0, 0.0, 5.0]]\nturn_radius_m = 2.0",
+            "path_m",
+        ),
+    ] {
+        let e = Scenario::parse(
+            &format!("duration_s = 1.0\n[[objects]]\nclass = \"car\"\n{extra}\n"),
+            "t.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("objects[0].turn_radius_m") && e.contains(reason),
+            "{e}"
+        );
+    }
     let e = Scenario::parse(
         "duration_s = 1.0\n[[objects]]\nclass = \"dog\"\nwaypoints = [[0.0, 0.0, 5.0]]\n",
         "c.toml",

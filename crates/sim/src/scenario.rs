@@ -138,6 +138,17 @@ impl SimClass {
         }
     }
 
+    /// Default radius (m) of a `path_m` corner: people turn on the spot, vehicles cannot (a
+    /// car's kerb-to-kerb turning circle is 10–12 m; the path is that of its centre).
+    pub fn default_turn_radius_m(self) -> f64 {
+        match self {
+            Self::Person => 0.0,
+            Self::Bicycle => 2.0,
+            Self::Car | Self::Motorcycle => 4.0,
+            Self::Bus | Self::Truck => 8.0,
+        }
+    }
+
     /// Default radar cross-section in m² (77 GHz, typical aspect).
     pub fn default_rcs_m2(self) -> f64 {
         match self {
@@ -393,6 +404,11 @@ pub struct ObjectSpec {
     /// Constant speed along the path (m/s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_mps: Option<f64>,
+    /// Radius (m) of the arc that replaces each corner of `path_m` (default by class: 0 for a
+    /// person, who can pivot; 4 m for a car). Clamped so an arc uses at most half of each
+    /// adjacent segment; a reversal (turn over 175°) stays a sharp turn.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn_radius_m: Option<f64>,
     /// Speed profile `[t_s, v_mps]` along the path (overrides `speed_mps`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub speed_profile: Vec<[f64; 2]>,
@@ -811,6 +827,14 @@ impl Scenario {
                 f("speed_mps"),
                 "`speed_mps`, `speed_profile` and `closed` apply to `path_m` only",
             ));
+        }
+        if let Some(r) = o.turn_radius_m {
+            if o.path_m.is_empty() {
+                return Err(self.invalid(f("turn_radius_m"), "applies to `path_m` only"));
+            }
+            if !(r.is_finite() && (0.0..=1000.0).contains(&r)) {
+                return Err(self.invalid(f("turn_radius_m"), "must be in [0, 1000] m"));
+            }
         }
         if let Some(v) = o.speed_mps
             && !(v.is_finite() && (0.0..=100.0).contains(&v))

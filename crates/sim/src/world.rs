@@ -52,9 +52,8 @@ impl ObjectState {
 enum Motion {
     Waypoints(Vec<[f64; 3]>),
     Path {
-        points: Vec<[f64; 2]>,
-        /// Cumulative length at each point (and at the closing point for closed paths).
-        cum_m: Vec<f64>,
+        /// The path as straight pieces and corner arcs, in travel order.
+        pieces: Vec<Piece>,
         total_m: f64,
         closed: bool,
         /// `[t, v]` knots; a single knot = constant speed.
@@ -63,6 +62,147 @@ enum Motion {
         cum_dist: Vec<f64>,
         start_s: f64,
     },
+}
+
+/// One piece of a path: a straight segment or the arc that rounds a corner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    /// Distance along the path where the piece starts (m).
+    start_m: f64,
+    len_m: f64,
+    shape: Shape,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    /// From `from` along the unit vector `dir` (zero for a repeated point).
+    Line { from: [f64; 2], dir: [f64; 2] },
+    /// Circle of `radius` about `centre`, from polar angle `angle0` (rad, from +x towards +y),
+    /// turning counter-clockwise for `ccw`.
+    Arc {
+        centre: [f64; 2],
+        radius: f64,
+        angle0: f64,
+        ccw: bool,
+    },
+}
+
+impl Piece {
+    /// Position and unit tangent `u` metres into the piece.
+    fn at(&self, u: f64) -> ([f64; 2], [f64; 2]) {
+        match self.shape {
+            Shape::Line { from, dir } => ([from[0] + u * dir[0], from[1] + u * dir[1]], dir),
+            Shape::Arc {
+                centre,
+                radius,
+                angle0,
+                ccw,
+            } => {
+                let sign = if ccw { 1.0 } else { -1.0 };
+                let (sin, cos) = (angle0 + sign * u / radius).sin_cos();
+                (
+                    [centre[0] + radius * cos, centre[1] + radius * sin],
+                    [-sign * sin, sign * cos],
+                )
+            }
+        }
+    }
+}
+
+/// Turns above this (rad) are reversals: no arc of finite radius fits, the object turns on the
+/// spot as before.
+const MAX_ROUNDED_TURN_RAD: f64 = 175.0 * std::f64::consts::PI / 180.0;
+
+/// Splits polyline `points` into straight pieces and corner arcs of radius at most `radius`
+/// (each arc takes at most half of either adjacent segment). A closed path starts where the
+/// arc of its first corner ends, so that every piece joins the next with the same tangent.
+fn path_pieces(points: &[[f64; 2]], closed: bool, radius: f64) -> (Vec<Piece>, f64) {
+    let n = points.len();
+    let segs = if closed { n } else { n.saturating_sub(1) };
+    let seg = |i: usize| {
+        let (a, b) = (points[i % n], points[(i + 1) % n]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let dir = if len > 1e-12 {
+            [(b[0] - a[0]) / len, (b[1] - a[1]) / len]
+        } else {
+            [0.0, 0.0]
+        };
+        (a, dir, len)
+    };
+    // Corner k (at points[k]): tangent length and the arc, if it is rounded.
+    let corner = |k: usize| -> (f64, Option<(Shape, f64)>) {
+        let interior = if closed { n >= 3 } else { k >= 1 && k + 1 < n };
+        if !interior || radius <= 0.0 {
+            return (0.0, None);
+        }
+        let (_, d_in, l_in) = seg((k + n - 1) % n);
+        let (_, d_out, l_out) = seg(k);
+        if l_in <= 1e-12 || l_out <= 1e-12 {
+            return (0.0, None);
+        }
+        let cross = d_in[0] * d_out[1] - d_in[1] * d_out[0];
+        let turn = cross.atan2(d_in[0] * d_out[0] + d_in[1] * d_out[1]).abs();
+        if !(1e-9..=MAX_ROUNDED_TURN_RAD).contains(&turn) {
+            return (0.0, None);
+        }
+        let half_tan = (0.5 * turn).tan();
+        let r = radius.min(0.5 * l_in.min(l_out) / half_tan);
+        if r < 1e-3 {
+            return (0.0, None);
+        }
+        let t = r * half_tan;
+        let p = points[k];
+        let t_in = [p[0] - t * d_in[0], p[1] - t * d_in[1]];
+        let ccw = cross > 0.0;
+        let normal = if ccw {
+            [-d_in[1], d_in[0]]
+        } else {
+            [d_in[1], -d_in[0]]
+        };
+        let centre = [t_in[0] + r * normal[0], t_in[1] + r * normal[1]];
+        let angle0 = (t_in[1] - centre[1]).atan2(t_in[0] - centre[0]);
+        let arc = Shape::Arc {
+            centre,
+            radius: r,
+            angle0,
+            ccw,
+        };
+        (t, Some((arc, r * turn)))
+    };
+    let mut pieces = Vec::with_capacity(2 * segs + 1);
+    let mut at = 0.0;
+    let mut push = |pieces: &mut Vec<Piece>, shape: Shape, len_m: f64| {
+        pieces.push(Piece {
+            start_m: at,
+            len_m,
+            shape,
+        });
+        at += len_m;
+    };
+    for i in 0..segs {
+        let (a, dir, len) = seg(i);
+        let (t0, _) = corner(i);
+        let end = (i + 1) % n;
+        let (t1, arc) = corner(end);
+        let from = [a[0] + t0 * dir[0], a[1] + t0 * dir[1]];
+        push(&mut pieces, Shape::Line { from, dir }, (len - t0 - t1).max(0.0));
+        if let Some((shape, len_m)) = arc {
+            push(&mut pieces, shape, len_m);
+        }
+    }
+    if pieces.is_empty()
+        && let Some(&p0) = points.first()
+    {
+        push(
+            &mut pieces,
+            Shape::Line {
+                from: p0,
+                dir: [0.0, 0.0],
+            },
+            0.0,
+        );
+    }
+    (pieces, at)
 }
 
 #[derive(Debug, Clone)]
@@ -96,17 +236,10 @@ impl Motion {
         if !o.waypoints.is_empty() {
             return Motion::Waypoints(o.waypoints.clone());
         }
-        let points = o.path_m.clone();
-        let mut cum_m = vec![0.0];
-        let n = points.len();
-        let segs = if o.closed { n } else { n.saturating_sub(1) };
-        for i in 0..segs {
-            let a = points[i];
-            let b = points[(i + 1) % n];
-            let last = cum_m.last().copied().unwrap_or(0.0);
-            cum_m.push(last + (b[0] - a[0]).hypot(b[1] - a[1]));
-        }
-        let total_m = cum_m.last().copied().unwrap_or(0.0);
+        let radius = o
+            .turn_radius_m
+            .unwrap_or_else(|| o.class.default_turn_radius_m());
+        let (pieces, total_m) = path_pieces(&o.path_m, o.closed, radius);
         let speed = if o.speed_profile.is_empty() {
             vec![[0.0, o.speed_mps.unwrap_or(0.0)]]
         } else {
@@ -118,8 +251,7 @@ impl Motion {
             cum_dist.push(last + 0.5 * (w[0][1] + w[1][1]) * (w[1][0] - w[0][0]));
         }
         Motion::Path {
-            points,
-            cum_m,
+            pieces,
             total_m,
             closed: o.closed,
             speed,
@@ -188,29 +320,28 @@ impl Body {
                 )
             }
             Motion::Path {
-                points,
-                cum_m,
+                pieces,
                 total_m,
                 closed,
                 speed,
                 cum_dist,
                 start_s,
             } => {
-                let n = points.len();
-                let Some(p0) = points.first().copied() else {
+                let Some(first) = pieces.first() else {
                     return ([0.0, 0.0], [0.0, 0.0], None);
                 };
-                let first_heading = points.get(1).and_then(|b| heading_of(b[0] - p0[0], b[1] - p0[1]));
-                if n == 1 || *total_m <= 1e-9 {
+                let (p0, d0) = first.at(0.0);
+                let first_heading = heading_of(d0[0], d0[1]);
+                if *total_m <= 1e-9 {
                     return (p0, [0.0, 0.0], None);
+                }
+                if t < *start_s {
+                    return (p0, [0.0, 0.0], first_heading);
                 }
                 let (v_now, f_now) = profile_at(speed, cum_dist, t);
                 let (_, f_start) = profile_at(speed, cum_dist, *start_s);
                 let mut s = f_now - f_start;
                 let mut v = v_now;
-                if t < *start_s {
-                    return (p0, [0.0, 0.0], first_heading);
-                }
                 if *closed {
                     s = s.rem_euclid(*total_m);
                 } else if s >= *total_m {
@@ -218,23 +349,12 @@ impl Body {
                     v = 0.0;
                 }
                 let s = s.max(0.0);
-                let segs = cum_m.len() - 1;
-                let i = (0..segs).find(|&i| s < cum_m[i + 1]).unwrap_or(segs - 1);
-                let a = points[i];
-                let b = points[(i + 1) % n];
-                let len = cum_m[i + 1] - cum_m[i];
-                let f = if len > 1e-12 { (s - cum_m[i]) / len } else { 0.0 };
-                let h = heading_of(b[0] - a[0], b[1] - a[1]);
-                let dir = if len > 1e-12 {
-                    [(b[0] - a[0]) / len, (b[1] - a[1]) / len]
-                } else {
-                    [0.0, 0.0]
-                };
-                (
-                    [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])],
-                    [dir[0] * v, dir[1] * v],
-                    h,
-                )
+                let piece = pieces
+                    .iter()
+                    .find(|p| s < p.start_m + p.len_m)
+                    .unwrap_or(&pieces[pieces.len() - 1]);
+                let (p, dir) = piece.at((s - piece.start_m).clamp(0.0, piece.len_m));
+                (p, [dir[0] * v, dir[1] * v], heading_of(dir[0], dir[1]))
             }
         }
     }
@@ -339,6 +459,76 @@ mod tests {
         w.states_at(3.0, &mut a);
         assert!((a[0].x_m - 2.0).abs() < 1e-9 && (a[0].y_m - 6.0).abs() < 1e-9);
         assert!((a[0].vy_mps - 1.0).abs() < 1e-9);
+    }
+
+    /// A car on a 10 m square at 2 m/s: corners become arcs of the class's 4 m radius, so the
+    /// loop is 4·(10 − 2·4) + 4·(π/2·4) m long, and position and heading change smoothly.
+    #[test]
+    fn a_car_rounds_its_corners() {
+        let w = world(
+            "[[objects]]\nclass = \"car\"\npath_m = [[0.0, 5.0], [10.0, 5.0], [10.0, 15.0], [0.0, 15.0]]\nclosed = true\nspeed_mps = 2.0\n",
+        );
+        let total = 4.0 * 2.0 + 4.0 * std::f64::consts::FRAC_PI_2 * 4.0;
+        let period = total / 2.0;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        w.states_at(0.0, &mut a);
+        // Starts where the first corner's arc ends, 4 m along the first side.
+        assert!((a[0].x_m - 4.0).abs() < 1e-9 && (a[0].y_m - 5.0).abs() < 1e-9, "{:?}", a[0]);
+        w.states_at(period, &mut b);
+        assert!((a[0].x_m - b[0].x_m).abs() < 1e-9 && (a[0].y_m - b[0].y_m).abs() < 1e-9);
+        let dt = 1e-3;
+        let mut prev = a[0];
+        let mut max_turn: f64 = 0.0;
+        let mut t = dt;
+        while t < period {
+            w.states_at(t, &mut a);
+            let s = a[0];
+            assert!((s.speed_mps() - 2.0).abs() < 1e-9, "speed at {t}: {s:?}");
+            let step = (s.x_m - prev.x_m).hypot(s.y_m - prev.y_m);
+            assert!(step <= 2.0 * dt * (1.0 + 1e-6), "jump at {t}: {step}");
+            let turn = (s.heading_rad - prev.heading_rad + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            max_turn = max_turn.max(turn.abs());
+            assert!(s.x_m > -1e-9 && s.x_m < 10.0 + 1e-9 && s.y_m > 5.0 - 1e-9 && s.y_m < 15.0 + 1e-9);
+            prev = s;
+            t += dt;
+        }
+        // Yaw rate v/r = 0.5 rad/s, never the instantaneous 90° of a sharp corner.
+        assert!(max_turn <= 0.5 * dt * 1.01 && max_turn > 0.4 * dt, "{max_turn}");
+    }
+
+    /// The arc is clamped to half of the shorter adjacent side (a 12 × 4 m loop gets 2 m
+    /// half-circle ends), a reversal stays sharp, and `turn_radius_m = 0` keeps sharp corners.
+    #[test]
+    fn corner_arcs_are_clamped_and_optional() {
+        let loop_of = |extra: &str| {
+            let w = world(&format!(
+                "[[objects]]\nclass = \"car\"\npath_m = [[-6.0, 16.0], [6.0, 16.0], [6.0, 20.0], [-6.0, 20.0]]\nclosed = true\nspeed_mps = 1.0\n{extra}"
+            ));
+            let mut st = Vec::new();
+            w.states_at(0.0, &mut st);
+            let start = st[0];
+            (w, start)
+        };
+        let (w, start) = loop_of("");
+        assert!((start.x_m + 4.0).abs() < 1e-9, "{start:?}");
+        let total = 2.0 * 8.0 + 4.0 * std::f64::consts::FRAC_PI_2 * 2.0;
+        let mut st = Vec::new();
+        w.states_at(8.0 + std::f64::consts::FRAC_PI_2 * 2.0, &mut st);
+        assert!((st[0].x_m - 6.0).abs() < 1e-9 && (st[0].y_m - 18.0).abs() < 1e-9, "{:?}", st[0]);
+        w.states_at(total, &mut st);
+        assert!((st[0].x_m - start.x_m).abs() < 1e-9 && (st[0].y_m - start.y_m).abs() < 1e-9);
+        let (w, start) = loop_of("turn_radius_m = 0.0\n");
+        assert_eq!((start.x_m, start.y_m), (-6.0, 16.0));
+        w.states_at(12.5, &mut st);
+        assert!((st[0].x_m - 6.0).abs() < 1e-9 && (st[0].y_m - 16.5).abs() < 1e-9);
+        // Back and forth: 180° turns cannot be rounded.
+        let w = world(
+            "[[objects]]\nclass = \"car\"\npath_m = [[0.0, 5.0], [4.0, 5.0]]\nclosed = true\nspeed_mps = 1.0\n",
+        );
+        w.states_at(5.0, &mut st);
+        assert!((st[0].x_m - 3.0).abs() < 1e-9 && (st[0].vx_mps + 1.0).abs() < 1e-9);
     }
 
     #[test]
