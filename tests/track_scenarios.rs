@@ -93,10 +93,8 @@ fn fusion_misses_less_than_radar_on_controlled_1() {
     );
 }
 
-/// For every pedestrian present just before and just after the outage, the fusion track matched
-/// to it (nearest within 2 m) before and after is the same track. Cars are reported, not
-/// asserted: on these presets (4.5 m long, 1–3 scatterers, instant 90° turns every 2–3 s) the
-/// car's fusion track id changes even without an outage — a known gap (issue 6 note).
+/// For every object present just before and just after the outage, pedestrian or car, the
+/// fusion track matched to it (nearest within 2 m) before and after is the same track.
 fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
     let d = tempfile::tempdir().unwrap();
     simulate(preset, end_s + 3.0, 1, d.path());
@@ -140,23 +138,28 @@ fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
                 eprintln!(
                     "{preset}: object {obj} ({class:?}): track {id} before, {id_after} after"
                 );
-                if class == shm_types::ObjectClass::Person {
-                    checked += 1;
-                    if id != id_after {
-                        changed.push(*obj);
-                    }
+                checked += 1;
+                if id != id_after {
+                    changed.push((*obj, class));
                 }
             }
-            None => eprintln!("{preset}: object {obj} ({class:?}): track {id} before, none after"),
+            None => {
+                eprintln!("{preset}: object {obj} ({class:?}): track {id} before, none after");
+                changed.push((*obj, class));
+            }
         }
     }
+    let cars = before
+        .keys()
+        .filter(|o| class_of[*o] == shm_types::ObjectClass::Car)
+        .count();
     assert!(
-        checked >= 1,
-        "{preset}: no pedestrian tracked before and after"
+        checked >= 2 && cars >= 1,
+        "{preset}: {checked} objects tracked before and after, {cars} cars before"
     );
     assert!(
         changed.is_empty(),
-        "{preset}: pedestrians {changed:?} changed track id across the outage"
+        "{preset}: objects {changed:?} changed track id across the outage (or lost it)"
     );
     assert!(
         !during.is_empty(),

@@ -271,6 +271,10 @@ pub struct TrackConfig {
     pub max_tracks: u32,
     /// Process noise: white acceleration σ, m/s².
     pub accel_std_mps2: f32,
+    /// Process noise of vehicle tracks (car, bus, truck by class vote, or of unknown class and
+    /// faster than `vehicle_speed_mps`), m/s²: a car rounding a 4 m corner at 3.5 m/s
+    /// accelerates sideways at 3 m/s², more than a walker does between its turns.
+    pub vehicle_accel_std_mps2: f32,
     /// Initial velocity σ of a new track, m/s.
     pub init_velocity_std_mps: f32,
     /// Radar measurement noise.
@@ -282,6 +286,13 @@ pub struct TrackConfig {
     /// Class prior of the object centre behind the mean of its radar scatterers (the radar sees
     /// the faces turned to it), applied to radar-sourced hits of tracks whose class is known.
     pub radar_depth_offset: DepthOffsets,
+    /// Spread (1σ, m, along the heading) of where on an object's outline a radar body's
+    /// position lies, by class. A vehicle's detections come from whichever of its corners and
+    /// faces the CFAR picks up this frame, metres apart from frame to frame; this is added to
+    /// the radar measurement covariance of tracks of known class (across the heading at 0.4 of
+    /// it; isotropic below `vehicle_speed_mps`), so the filter averages the jumps instead of
+    /// following them. 0 = off for that class.
+    pub radar_outline_std_m: DepthOffsets,
     /// Fusion stage 1: a radar–camera pair with a CFD score above this (and within
     /// `fusion_gate_m`) is matched first.
     pub cfd_threshold: f32,
@@ -344,6 +355,7 @@ impl Default for TrackConfig {
             moving_min_hits: 3,
             max_tracks: 128,
             accel_std_mps2: 2.0,
+            vehicle_accel_std_mps2: 4.0,
             init_velocity_std_mps: 4.0,
             radar: RadarNoise::default(),
             camera: CameraNoise::default(),
@@ -355,6 +367,14 @@ impl Default for TrackConfig {
                 motorcycle_m: 0.3,
                 bus_m: 1.2,
                 truck_m: 1.2,
+            },
+            radar_outline_std_m: DepthOffsets {
+                person_m: 0.0,
+                bicycle_m: 0.3,
+                car_m: 0.8,
+                motorcycle_m: 0.3,
+                bus_m: 2.1,
+                truck_m: 1.4,
             },
             cfd_threshold: 0.8,
             fusion_gate_m: 3.0,
@@ -411,6 +431,7 @@ impl TrackConfig {
                 self.birth_min_separation_vehicle_m,
             ),
             ("accel_std_mps2", self.accel_std_mps2),
+            ("vehicle_accel_std_mps2", self.vehicle_accel_std_mps2),
             ("init_velocity_std_mps", self.init_velocity_std_mps),
             ("pair_tolerance_ms", self.pair_tolerance_ms),
             ("pair_wait_ms", self.pair_wait_ms),
@@ -453,6 +474,12 @@ impl TrackConfig {
             return bad(
                 "camera_depth_offset",
                 "every offset must be a finite number ≥ 0",
+            );
+        }
+        if !self.radar_outline_std_m.all().into_iter().all(nonneg) {
+            return bad(
+                "radar_outline_std_m",
+                "every spread must be a finite number ≥ 0",
             );
         }
         if !self.radar_depth_offset.all().into_iter().all(nonneg) {

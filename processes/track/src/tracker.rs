@@ -230,9 +230,13 @@ impl Tracker {
         };
         self.t_ns = Some(self.t_ns.map_or(t_ns, |p| p.max(t_ns)));
         self.t_first_ns.get_or_insert(t_ns);
-        let accel = cfg.accel_std_mps2 as f64;
         for s in &mut self.slots {
-            s.kf.predict(dt_s, accel);
+            let accel = if is_vehicle(prior_class(s, cfg)) {
+                cfg.vehicle_accel_std_mps2
+            } else {
+                cfg.accel_std_mps2
+            };
+            s.kf.predict(dt_s, accel as f64);
         }
 
         // Association.
@@ -248,7 +252,7 @@ impl Tracker {
                     && (!cfg.category_check || s.class.compatible(m.class))
                     && d.is_finite();
                 let chi2 = if ok {
-                    position_chi2(s, m)
+                    position_chi2(s, m, cfg)
                 } else {
                     f64::INFINITY
                 };
@@ -293,7 +297,8 @@ impl Tracker {
                         };
                         z = push_back(z, cfg.radar_depth_offset.of(class) as f64);
                     }
-                    if s.kf.update(z, m.r) {
+                    let r = m.r + outline_cov(s, m, cfg).unwrap_or_else(Matrix2::zeros);
+                    if s.kf.update(z, r) {
                         // The line of sight is where the radar saw it (see
                         // `Kalman::radial_velocity`).
                         if let Some((dv, sigma)) = doppler_innovation(&s.kf, m, cfg) {
@@ -463,7 +468,7 @@ impl Tracker {
                         || same_body
                         || (cfg.birth_gate_chi2 > 0.0
                             && (!cfg.category_check || s.class.compatible(m.class))
-                            && position_chi2(s, m) < cfg.birth_gate_chi2 as f64))
+                            && position_chi2(s, m, cfg) < cfg.birth_gate_chi2 as f64))
             });
             if crowded {
                 continue;
@@ -582,19 +587,53 @@ impl Tracker {
 
 /// `z` moved `by_m` further from the sensor origin along its ray.
 /// Squared Mahalanobis distance of `m` to the track's predicted position (`gate_chi2`). The
-/// innovation covariance is widened by half the object's extent (the larger of the track's and
-/// the measurement's) for the spread of an extended object's scatterers, and, when the track
+/// innovation covariance is widened for the spread of an extended object's scatterers: by its
+/// class's radar outline (`outline_cov`) when it has one, else by half the object's extent
+/// (the larger of the track's and the measurement's), and, when the track
 /// was last updated by another sensor, by that sensor's measurement covariance: a sensor's
 /// error is largely a bias (a camera's ground-plane depth at 18 m is off by a metre for many
 /// frames), which the filter, assuming independent errors, averages into false confidence. A
 /// walker tracked on the camera alone through a radar outage meets its radar detections again.
-fn position_chi2(s: &Slot, m: &Measurement) -> f64 {
-    let half = 0.5 * s.extent_m.max(m.extent_m);
-    let mut r = m.r + Matrix2::identity() * (half * half);
+fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64 {
+    let spread = outline_cov(s, m, cfg).unwrap_or_else(|| {
+        let half = 0.5 * s.extent_m.max(m.extent_m);
+        Matrix2::identity() * (half * half)
+    });
+    let mut r = m.r + spread;
     if position_sensor(s.last_sources) != position_sensor(m.sources) {
         r += s.last_r;
     }
     s.kf.mahalanobis_sq(m.z(), r)
+}
+
+/// Covariance of where on the outline of track `s`'s object a radar measurement lies
+/// (`radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
+/// track may be a cyclist, and the spread measured on cars costs the filter on them): along the
+/// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `vehicle_speed_mps`
+/// (heading unknown). Used in the update and, in place of the half-extent, in the gate.
+/// `None` for a camera measurement or a class without a spread.
+fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f64>> {
+    if m.sources & Track::SRC_RADAR == 0 {
+        return None;
+    }
+    let sigma = cfg.radar_outline_std_m.of(s.class) as f64;
+    if sigma <= 0.0 {
+        return None;
+    }
+    let v = s.kf.velocity();
+    let speed = v.norm();
+    let var = sigma * sigma;
+    if speed.is_nan() || speed <= (cfg.vehicle_speed_mps as f64).max(1e-3) {
+        return Some(Matrix2::identity() * var);
+    }
+    let (c, sn) = (v.x / speed, v.y / speed);
+    let (along, across) = (var, var * 0.16);
+    Some(Matrix2::new(
+        along * c * c + across * sn * sn,
+        (along - across) * c * sn,
+        (along - across) * c * sn,
+        along * sn * sn + across * c * c,
+    ))
 }
 
 /// The sensor a measurement's position comes from: the radar's when it has a radar part (a
@@ -650,6 +689,20 @@ pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
         return z;
     }
     z * ((r + by_m) / r)
+}
+
+/// The class whose process noise a track gets: its voted class, or a
+/// car for a track of unknown class faster than `vehicle_speed_mps` (no camera class yet, as
+/// before the first calibration or through a camera outage of a track born in it).
+fn prior_class(s: &Slot, cfg: &TrackConfig) -> ObjectClass {
+    if s.class == ObjectClass::Unknown
+        && cfg.vehicle_speed_mps > 0.0
+        && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64
+    {
+        ObjectClass::Car
+    } else {
+        s.class
+    }
 }
 
 fn is_vehicle(c: ObjectClass) -> bool {
@@ -984,6 +1037,70 @@ mod tests {
         assert_eq!(tr.len(), 1, "{tr:?}");
         assert_eq!(tr[0].id, 1);
         assert!((tr[0].y_m as f64 - 19.0).abs() < 0.5, "{:?}", tr[0]);
+    }
+
+    /// A car (class from its first, camera-labelled hits) crosses at 16 m and 3.5 m/s; then the
+    /// radar alone sees it, each frame at its front or its rear corner, 4 m apart. Returns the
+    /// RMS error of the car track's velocity over the last two seconds, the largest distance of
+    /// it from the car's centre there, and the most tracks reported at once.
+    fn car_seen_at_either_end(cfg: &TrackConfig) -> (f64, f64, usize) {
+        let mut t = Tracker::new(TrackerKind::Fusion, cfg);
+        let mut out = Tracks::EMPTY;
+        let (mut sq, mut n, mut worst, mut most) = (0.0, 0, 0.0f64, 0);
+        let mut lcg = 12345u32;
+        for i in 0..120u64 {
+            let s = i as f64 / 30.0;
+            let cx = -6.0 + 3.5 * s;
+            let m = if i < 15 {
+                Measurement::isotropic(
+                    cx,
+                    15.3,
+                    0.3,
+                    ObjectClass::Car,
+                    Track::SRC_RADAR | Track::SRC_CAMERA,
+                )
+            } else {
+                lcg = lcg.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                let end = if (lcg >> 16) & 1 == 0 { 1.8 } else { -2.2 };
+                radar_doppler(cx + end, 15.1, 3.5, 0.0)
+            };
+            t.update(i * DT, &[m], cfg);
+            t.write(&mut out, cfg);
+            let tracks = out.as_slice();
+            most = most.max(tracks.len());
+            if i >= 60 {
+                let d = |tr: &Track| (tr.x_m as f64 - cx).hypot(tr.y_m as f64 - 16.0);
+                let Some(tr) = tracks.iter().min_by(|a, b| d(a).total_cmp(&d(b))) else {
+                    return (f64::INFINITY, f64::INFINITY, most);
+                };
+                sq += (tr.vx_mps as f64 - 3.5).powi(2) + (tr.vy_mps as f64).powi(2);
+                n += 1;
+                worst = worst.max(d(tr));
+            }
+        }
+        ((sq / n as f64).sqrt(), worst, most)
+    }
+
+    #[test]
+    fn a_car_seen_at_either_end_keeps_its_speed() {
+        let cfg = TrackConfig::default();
+        let (v_err, worst, most) = car_seen_at_either_end(&cfg);
+        assert!(
+            v_err < 0.4 && worst < 1.5 && most == 1,
+            "{v_err} m/s, {worst} m, {most} tracks"
+        );
+        // As a point target the filter follows each jump: the corners become tracks of their
+        // own (or the one track's speed is off).
+        let mut point = cfg;
+        point.radar_outline_std_m.car_m = 0.0;
+        let (v_err_point, _, most_point) = car_seen_at_either_end(&point);
+        eprintln!(
+            "outline: {v_err:.2} m/s, {worst:.2} m, {most} tracks; point: {v_err_point:.2} m/s, {most_point} tracks"
+        );
+        assert!(
+            most_point > 1 || v_err_point > 2.0 * v_err,
+            "{most_point} tracks, {v_err_point} m/s"
+        );
     }
 
     #[test]
