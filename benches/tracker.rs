@@ -3,7 +3,7 @@
 //!
 //! `cargo bench -p rcmot-workspace --bench tracker`
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use rcmot_track::FrameView;
 use rcmot_track::fusion::{Fuser, NoCfd};
 use rcmot_track::synthetic::SyntheticScene;
@@ -62,28 +62,51 @@ fn bench(c: &mut Criterion) {
     }
     tracker.write(&mut out, &cfg);
     assert!(out.count >= 45, "only {} tracks", out.count);
-    let mut t = scene.t_ns();
+    // Each iteration takes the next frame's measurements (generated and fused in the untimed
+    // setup), so the 50 tracks stay matched to their 50 objects however long criterion runs.
+    let mut next = |scene: &mut SyntheticScene, with_camera: bool| {
+        scene.step(&mut radar, &mut camera);
+        let cam = if with_camera { camera.as_slice() } else { &[] };
+        fuser.fuse(
+            &view(&radar, cam),
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut meas,
+        );
+        (scene.t_ns(), meas.clone(), radar.clone(), camera.clone())
+    };
     c.bench_function("fusion_tracker_update_50x50", |b| {
-        b.iter(|| {
-            t += scene.period_ns;
-            tracker.update(t, black_box(&meas), &cfg);
-        })
+        b.iter_batched_ref(
+            || next(&mut scene, false),
+            |(t, m, _, _)| tracker.update(*t, black_box(m), &cfg),
+            BatchSize::SmallInput,
+        )
     });
+    tracker.write(&mut out, &cfg);
+    assert!(out.count >= 45, "after the bench: {} tracks", out.count);
 
     // Fusion step including detection-level fusion of 50 radar + 50 camera detections.
+    let mut fuser2 = Fuser::new(&cfg);
+    let mut meas2 = Vec::with_capacity(MAX_MEASUREMENTS);
     c.bench_function("fuse_and_update_50r_50c_50tracks", |b| {
-        b.iter(|| {
-            t += scene.period_ns;
-            fuser.fuse(
-                &view(&radar, camera.as_slice()),
-                Some(&calib),
-                &mut NoCfd,
-                &cfg,
-                &mut meas,
-            );
-            tracker.update(t, black_box(&meas), &cfg);
-        })
+        b.iter_batched_ref(
+            || next(&mut scene, true),
+            |(t, _, r, cam)| {
+                fuser2.fuse(
+                    &view(r, cam.as_slice()),
+                    Some(&calib),
+                    &mut NoCfd,
+                    &cfg,
+                    &mut meas2,
+                );
+                tracker.update(*t, black_box(&meas2), &cfg);
+            },
+            BatchSize::SmallInput,
+        )
     });
+    tracker.write(&mut out, &cfg);
+    assert!(out.count >= 45, "after the bench: {} tracks", out.count);
 
     // Whole node step: radar, camera and fusion trackers on a moving 50-object scene.
     let mut node = TrackNode::new(cfg).unwrap_or_else(|e| panic!("{e}"));
@@ -101,6 +124,11 @@ fn bench(c: &mut Criterion) {
         step(&mut node);
     }
     c.bench_function("track_node_step_50_objects", |b| b.iter(|| step(&mut node)));
+    let n = outs.iter().map(|o| o.count).collect::<Vec<_>>();
+    assert!(
+        n[2] >= 45,
+        "after the bench: radar/camera/fusion {n:?} tracks"
+    );
 }
 
 criterion_group!(benches, bench);
