@@ -97,6 +97,45 @@ impl Default for DepthOffsets {
     }
 }
 
+/// A `DepthOffsets` table as written in a config file: the classes it leaves out keep the
+/// defaults of the field it configures (`[radar_outline_std_m] car_m = 1.0` leaves the person
+/// at that field's 0, not at `DepthOffsets::default()`'s camera prior of 0.15 m).
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialOffsets {
+    person_m: Option<f32>,
+    bicycle_m: Option<f32>,
+    car_m: Option<f32>,
+    motorcycle_m: Option<f32>,
+    bus_m: Option<f32>,
+    truck_m: Option<f32>,
+}
+
+impl PartialOffsets {
+    fn over(self, base: DepthOffsets) -> DepthOffsets {
+        DepthOffsets {
+            person_m: self.person_m.unwrap_or(base.person_m),
+            bicycle_m: self.bicycle_m.unwrap_or(base.bicycle_m),
+            car_m: self.car_m.unwrap_or(base.car_m),
+            motorcycle_m: self.motorcycle_m.unwrap_or(base.motorcycle_m),
+            bus_m: self.bus_m.unwrap_or(base.bus_m),
+            truck_m: self.truck_m.unwrap_or(base.truck_m),
+        }
+    }
+}
+
+fn radar_depth_offset_over_default<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<DepthOffsets, D::Error> {
+    Ok(PartialOffsets::deserialize(d)?.over(TrackConfig::default().radar_depth_offset))
+}
+
+fn radar_outline_over_default<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<DepthOffsets, D::Error> {
+    Ok(PartialOffsets::deserialize(d)?.over(TrackConfig::default().radar_outline_std_m))
+}
+
 impl DepthOffsets {
     /// The offset of `class` (0 for `Unknown`).
     pub fn of(&self, class: shm_types::ObjectClass) -> f32 {
@@ -285,6 +324,7 @@ pub struct TrackConfig {
     pub camera_depth_offset: DepthOffsets,
     /// Class prior of the object centre behind the mean of its radar scatterers (the radar sees
     /// the faces turned to it), applied to radar-sourced hits of tracks whose class is known.
+    #[serde(deserialize_with = "radar_depth_offset_over_default")]
     pub radar_depth_offset: DepthOffsets,
     /// Spread (1σ, m, along the heading) of where on an object's outline a radar body's
     /// position lies, by class. A vehicle's detections come from whichever of its corners and
@@ -292,6 +332,7 @@ pub struct TrackConfig {
     /// the radar measurement covariance of tracks of known class (across the heading at 0.4 of
     /// it; isotropic below `vehicle_speed_mps`), so the filter averages the jumps instead of
     /// following them. 0 = off for that class.
+    #[serde(deserialize_with = "radar_outline_over_default")]
     pub radar_outline_std_m: DepthOffsets,
     /// Fusion stage 1: a radar–camera pair with a CFD score above this (and within
     /// `fusion_gate_m`) is matched first.
@@ -520,5 +561,33 @@ mod tests {
         let e = TrackConfig::parse("confirm_hits = 9").unwrap_err();
         assert!(e.to_string().contains("confirm_hits"), "{e}");
         assert!(TrackConfig::parse("gate_m = -1.0").is_err());
+    }
+
+    /// A per-class table that names some classes keeps the field's own defaults for the rest.
+    #[test]
+    fn partial_class_tables_keep_the_fields_defaults() {
+        let d = TrackConfig::default();
+        let c = TrackConfig::parse(
+            "[radar_outline_std_m]\ncar_m = 1.0\n[radar_depth_offset]\nbus_m = 2.0\n[camera_depth_offset]\ncar_m = 1.5\n",
+        )
+        .unwrap();
+        assert_eq!(c.radar_outline_std_m.car_m, 1.0);
+        assert_eq!(
+            c.radar_outline_std_m.person_m,
+            d.radar_outline_std_m.person_m
+        );
+        assert_eq!(c.radar_outline_std_m.truck_m, d.radar_outline_std_m.truck_m);
+        assert_eq!(c.radar_depth_offset.bus_m, 2.0);
+        assert_eq!(c.radar_depth_offset.person_m, d.radar_depth_offset.person_m);
+        assert_eq!(c.radar_depth_offset.car_m, d.radar_depth_offset.car_m);
+        assert_eq!(c.camera_depth_offset.car_m, 1.5);
+        assert_eq!(
+            c.camera_depth_offset.person_m,
+            d.camera_depth_offset.person_m
+        );
+        let e = TrackConfig::parse("[radar_outline_std_m]\ncar = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("unknown field `car`"), "{e}");
+        let e = TrackConfig::parse("[radar_outline_std_m]\ncar_m = -1.0\n").unwrap_err();
+        assert!(e.to_string().contains("radar_outline_std_m"), "{e}");
     }
 }
