@@ -2,8 +2,9 @@
 //! ADC → FFT → CFAR → online calibration → TrackNode), scored with `rcmot_eval` against gt.csv.
 //!
 //! These simulate and replay several hundred radar frames each: they are `#[ignore]`d in the
-//! default (debug) run and meant for `cargo test --release -p rcmot-workspace --test
-//! track_scenarios -- --ignored` (CI's slow job). Same checks as issue 6.
+//! README test command and meant for `cargo test --release -p rcmot-workspace --test
+//! track_scenarios -- --ignored`, which `.ci/run` runs after the test command. Same checks as
+//! issue 6.
 
 use rcmot_eval::{EvalConfig, Object, evaluate};
 use rcmot_recording::{GtRow, read_gt_csv};
@@ -93,11 +94,18 @@ fn fusion_misses_less_than_radar_on_controlled_1() {
     );
 }
 
-/// For every object present just before and just after the outage, pedestrian or car, the
-/// fusion track matched to it (nearest within 2 m) before and after is the same track.
-fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
+/// What happened to each object tracked just before the outage.
+struct OutageIds {
+    /// `(object, class, kept)`: kept = the fusion track matched to it (nearest within 2 m)
+    /// 0.5 s before the outage is the one matched 1.5 s after it.
+    objects: Vec<(u64, shm_types::ObjectClass, bool)>,
+    /// Objects matched to a fusion track half-way through the outage.
+    during: usize,
+}
+
+fn outage_ids(preset: &str, start_s: f64, end_s: f64, seed: u64) -> OutageIds {
     let d = tempfile::tempdir().unwrap();
-    simulate(preset, end_s + 3.0, 1, d.path());
+    simulate(preset, end_s + 3.0, seed, d.path());
     // Warm start, as the calibrate process does from its persisted calibration.json: first
     // session estimates it, second session starts with it.
     let first = run(d.path(), None);
@@ -124,45 +132,46 @@ fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
         m
     };
     let before = matched(frame_at(start_s - 0.5));
-    let during = matched(frame_at(0.5 * (start_s + end_s)));
+    let during = matched(frame_at(0.5 * (start_s + end_s))).len();
     let after = matched(frame_at(end_s + 1.5));
     let class_of: HashMap<u64, _> = gt.iter().map(|g| (g.id, g.class)).collect();
-    let mut checked = 0;
-    let mut changed = Vec::new();
     let mut objs: Vec<_> = before.iter().collect();
     objs.sort();
-    for (obj, id) in objs {
-        let class = class_of[obj];
-        match after.get(obj) {
-            Some(id_after) => {
-                eprintln!(
-                    "{preset}: object {obj} ({class:?}): track {id} before, {id_after} after"
-                );
-                checked += 1;
-                if id != id_after {
-                    changed.push((*obj, class));
-                }
-            }
-            None => {
-                eprintln!("{preset}: object {obj} ({class:?}): track {id} before, none after");
-                changed.push((*obj, class));
-            }
-        }
-    }
-    let cars = before
-        .keys()
-        .filter(|o| class_of[*o] == shm_types::ObjectClass::Car)
+    let objects = objs
+        .into_iter()
+        .map(|(obj, id)| {
+            let class = class_of[obj];
+            let id_after = after.get(obj);
+            eprintln!(
+                "{preset} seed {seed}: object {obj} ({class:?}): track {id} before, {id_after:?} after"
+            );
+            (*obj, class, id_after == Some(id))
+        })
+        .collect();
+    OutageIds { objects, during }
+}
+
+/// For every object present just before and just after the outage, pedestrian or car, the
+/// fusion track matched to it (nearest within 2 m) before and after is the same track.
+fn keeps_ids_through_outage(preset: &str, start_s: f64, end_s: f64) {
+    let o = outage_ids(preset, start_s, end_s, 1);
+    let cars = o
+        .objects
+        .iter()
+        .filter(|(_, c, _)| *c == shm_types::ObjectClass::Car)
         .count();
     assert!(
-        checked >= 2 && cars >= 1,
-        "{preset}: {checked} objects tracked before and after, {cars} cars before"
+        o.objects.len() >= 2 && cars >= 1,
+        "{preset}: {} objects tracked before the outage, {cars} cars",
+        o.objects.len()
     );
+    let changed: Vec<_> = o.objects.iter().filter(|(_, _, kept)| !kept).collect();
     assert!(
         changed.is_empty(),
         "{preset}: objects {changed:?} changed track id across the outage (or lost it)"
     );
     assert!(
-        !during.is_empty(),
+        o.during > 0,
         "{preset}: fusion keeps tracking during the outage"
     );
 }
@@ -177,4 +186,38 @@ fn fusion_keeps_ids_through_a_camera_outage() {
 #[ignore = "slow: whole chain; run with --release -- --ignored"]
 fn fusion_keeps_ids_through_a_radar_outage() {
     keeps_ids_through_outage("radar-failure", 10.0, 20.0);
+}
+
+/// Seeds 1–5 of both outage presets (35 object–outage pairs): every car keeps its id, and at
+/// most one object in all loses it (on camera-failure seed 5 the third walker turns round 0.6 m
+/// from the passing car and the radar merges the two; docs/tracking.md).
+#[test]
+#[ignore = "slow: whole chain; run with --release -- --ignored"]
+fn ids_through_outages_over_five_seeds() {
+    let mut lost = Vec::new();
+    let mut pairs = 0;
+    for preset in ["camera-failure", "radar-failure"] {
+        for seed in 1..=5 {
+            for (obj, class, kept) in outage_ids(preset, 10.0, 20.0, seed).objects {
+                pairs += 1;
+                if !kept {
+                    lost.push((preset, seed, obj, class));
+                }
+            }
+        }
+    }
+    let cars: Vec<_> = lost
+        .iter()
+        .filter(|l| l.3 == shm_types::ObjectClass::Car)
+        .collect();
+    assert!(
+        pairs >= 30,
+        "only {pairs} objects tracked before the outages"
+    );
+    assert!(cars.is_empty(), "cars lost their id: {cars:?}");
+    assert!(
+        lost.len() <= 1,
+        "{} of {pairs} lost their id: {lost:?}",
+        lost.len()
+    );
 }

@@ -585,7 +585,6 @@ impl Tracker {
     }
 }
 
-/// `z` moved `by_m` further from the sensor origin along its ray.
 /// Squared Mahalanobis distance of `m` to the track's predicted position (`gate_chi2`). The
 /// innovation covariance is widened for the spread of an extended object's scatterers: by its
 /// class's radar outline (`outline_cov`) when it has one, else by half the object's extent
@@ -605,6 +604,10 @@ fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64 {
     }
     s.kf.mahalanobis_sq(m.z(), r)
 }
+
+/// The radar outline's σ across the heading relative to along it (a car's width over length,
+/// 1.8 / 4.5 m).
+const OUTLINE_ACROSS_RATIO: f64 = 0.4;
 
 /// Covariance of where on the outline of track `s`'s object a radar measurement lies
 /// (`radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
@@ -627,7 +630,7 @@ fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f
         return Some(Matrix2::identity() * var);
     }
     let (c, sn) = (v.x / speed, v.y / speed);
-    let (along, across) = (var, var * 0.16);
+    let (along, across) = (var, var * OUTLINE_ACROSS_RATIO * OUTLINE_ACROSS_RATIO);
     Some(Matrix2::new(
         along * c * c + across * sn * sn,
         (along - across) * c * sn,
@@ -683,6 +686,7 @@ fn doppler_outlier(dv: f64, sigma: f64, cfg: &TrackConfig) -> bool {
     cfg.doppler_gate_sigma > 0.0 && dv.abs() > cfg.doppler_gate_sigma as f64 * sigma
 }
 
+/// `z` moved `by_m` further from the sensor origin along its ray.
 pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
     let r = z.norm();
     if by_m <= 0.0 || r < 1e-6 {
