@@ -116,29 +116,45 @@ fn outage_ids(preset: &str, start_s: f64, end_s: f64, seed: u64) -> OutageIds {
     let gt = read_gt_csv(&d.path().join("gt.csv")).unwrap();
     let period_s = 1.0 / 30.0;
     let frame_at = |t: f64| (t / period_s).round() as u64;
+    // Object → fusion track, one-to-one, nearest pairs first, within 2 m: a walker next to
+    // the car cannot borrow the car's track.
     let matched = |frame: u64| -> HashMap<u64, u64> {
-        let mut m = HashMap::new();
+        let mut pairs: Vec<(f32, u64, u64)> = Vec::new();
         for g in gt.iter().filter(|g| g.frame == frame) {
-            let best = r.tracks[2]
-                .iter()
-                .filter(|t| t.frame == frame)
-                .map(|t| (t.id, (t.x - g.x).hypot(t.y - g.y)))
-                .filter(|(_, d)| *d < 2.0)
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((id, _)) = best {
-                m.insert(g.id, id);
+            for t in r.tracks[2].iter().filter(|t| t.frame == frame) {
+                let d = (t.x - g.x).hypot(t.y - g.y);
+                if d < 2.0 {
+                    pairs.push((d, g.id, t.id));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut m = HashMap::new();
+        let mut taken = std::collections::HashSet::new();
+        for (_, g, t) in pairs {
+            if !m.contains_key(&g) && taken.insert(t) {
+                m.insert(g, t);
             }
         }
         m
     };
     let before = matched(frame_at(start_s - 0.5));
     let during = matched(frame_at(0.5 * (start_s + end_s))).len();
-    let after = matched(frame_at(end_s + 1.5));
+    let after_frame = frame_at(end_s + 1.5);
+    let after = matched(after_frame);
     let class_of: HashMap<u64, _> = gt.iter().map(|g| (g.id, g.class)).collect();
     let mut objs: Vec<_> = before.iter().collect();
     objs.sort();
     let objects = objs
         .into_iter()
+        .filter(|(obj, _)| {
+            // An object gone from the scene by then is not a lost identity.
+            let present = gt.iter().any(|g| g.frame == after_frame && g.id == **obj);
+            if !present {
+                eprintln!("{preset} seed {seed}: object {obj} has left the scene after the outage");
+            }
+            present
+        })
         .map(|(obj, id)| {
             let class = class_of[obj];
             let id_after = after.get(obj);

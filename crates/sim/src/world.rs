@@ -117,6 +117,14 @@ const MAX_ROUNDED_TURN_RAD: f64 = 175.0 * std::f64::consts::PI / 180.0;
 /// (each arc takes at most half of either adjacent segment). A closed path starts where the
 /// arc of its first corner ends, so that every piece joins the next with the same tangent.
 fn path_pieces(points: &[[f64; 2]], closed: bool, radius: f64) -> (Vec<Piece>, f64) {
+    // A repeated point would make a zero-length side and leave both its corners sharp.
+    let same = |a: &[f64; 2], b: &[f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) <= 1e-9;
+    let mut points: Vec<[f64; 2]> = points.to_vec();
+    points.dedup_by(|b, a| same(a, b));
+    while closed && points.len() > 1 && same(&points[0], &points[points.len() - 1]) {
+        points.pop();
+    }
+    let points = &points[..];
     let n = points.len();
     let segs = if closed { n } else { n.saturating_sub(1) };
     let seg = |i: usize| {
@@ -523,6 +531,24 @@ mod tests {
         assert_eq!((start.x_m, start.y_m), (-6.0, 16.0));
         w.states_at(12.5, &mut st);
         assert!((st[0].x_m - 6.0).abs() < 1e-9 && (st[0].y_m - 16.5).abs() < 1e-9);
+        // A repeated point (and a closed path that repeats its first point) changes nothing.
+        let square = |pts: &str| {
+            let w = world(&format!(
+                "[[objects]]\nclass = \"car\"\npath_m = {pts}\nclosed = true\nspeed_mps = 1.0\n"
+            ));
+            let mut st = Vec::new();
+            w.states_at(7.3, &mut st);
+            (st[0].x_m, st[0].y_m, st[0].heading_rad)
+        };
+        let plain = square("[[0.0, 5.0], [10.0, 5.0], [10.0, 15.0], [0.0, 15.0]]");
+        let repeated =
+            square("[[0.0, 5.0], [10.0, 5.0], [10.0, 5.0], [10.0, 15.0], [0.0, 15.0], [0.0, 5.0]]");
+        assert!(
+            (plain.0 - repeated.0).abs() < 1e-9
+                && (plain.1 - repeated.1).abs() < 1e-9
+                && (plain.2 - repeated.2).abs() < 1e-9,
+            "{plain:?} vs {repeated:?}"
+        );
         // Back and forth: 180° turns cannot be rounded.
         let w = world(
             "[[objects]]\nclass = \"car\"\npath_m = [[0.0, 5.0], [4.0, 5.0]]\nclosed = true\nspeed_mps = 1.0\n",

@@ -287,16 +287,7 @@ impl Tracker {
                         continue;
                     }
                     let (m, s) = (&meas[j], &mut self.slots[i]);
-                    let mut z = m.z();
-                    if m.sources & Track::SRC_RADAR != 0 {
-                        // Radar sees the faces turned to it: the centre lies behind them.
-                        let class = if m.class != ObjectClass::Unknown {
-                            m.class
-                        } else {
-                            s.class
-                        };
-                        z = push_back(z, cfg.radar_depth_offset.of(class) as f64);
-                    }
+                    let z = centre_of(s, m, cfg);
                     let r = m.r + outline_cov(s, m, cfg).unwrap_or_else(Matrix2::zeros);
                     if s.kf.update(z, r) {
                         // The line of sight is where the radar saw it (see
@@ -585,24 +576,46 @@ impl Tracker {
     }
 }
 
-/// Squared Mahalanobis distance of `m` to the track's predicted position (`gate_chi2`). The
-/// innovation covariance is widened for the spread of an extended object's scatterers: by its
-/// class's radar outline (`outline_cov`) when it has one, else by half the object's extent
-/// (the larger of the track's and the measurement's), and, when the track
+/// Squared Mahalanobis distance of `m`'s object centre (`centre_of`, the position the update
+/// uses) to the track's predicted position (`gate_chi2`). The innovation covariance is widened
+/// for the spread of an extended object's scatterers: by its class's radar outline
+/// (`outline_cov`), isotropically up to half the object's extent (the larger of the track's and
+/// the measurement's) where that is wider, and, when the track
 /// was last updated by another sensor, by that sensor's measurement covariance: a sensor's
 /// error is largely a bias (a camera's ground-plane depth at 18 m is off by a metre for many
 /// frames), which the filter, assuming independent errors, averages into false confidence. A
 /// walker tracked on the camera alone through a radar outage meets its radar detections again.
 fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64 {
-    let spread = outline_cov(s, m, cfg).unwrap_or_else(|| {
-        let half = 0.5 * s.extent_m.max(m.extent_m);
-        Matrix2::identity() * (half * half)
-    });
-    let mut r = m.r + spread;
+    let half = 0.5 * s.extent_m.max(m.extent_m);
+    let mut r = m.r;
+    match outline_cov(s, m, cfg) {
+        // The outline, and the measured extent where it is wider (a long vehicle's cluster).
+        Some(o) => {
+            let widest = o.symmetric_eigenvalues().max();
+            r += o + Matrix2::identity() * (half * half - widest).max(0.0);
+        }
+        None => r += Matrix2::identity() * (half * half),
+    }
     if position_sensor(s.last_sources) != position_sensor(m.sources) {
         r += s.last_r;
     }
-    s.kf.mahalanobis_sq(m.z(), r)
+    s.kf.mahalanobis_sq(centre_of(s, m, cfg), r)
+}
+
+/// Where measurement `m` puts the centre of track `s`'s object: a radar measurement sees the
+/// faces turned to it, so the centre lies `radar_depth_offset` of the class (the measurement's,
+/// else the track's) behind it along the line of sight; a camera measurement is already pushed
+/// back by the fuser.
+fn centre_of(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Vector2<f64> {
+    if m.sources & Track::SRC_RADAR == 0 {
+        return m.z();
+    }
+    let class = if m.class != ObjectClass::Unknown {
+        m.class
+    } else {
+        s.class
+    };
+    push_back(m.z(), cfg.radar_depth_offset.of(class) as f64)
 }
 
 /// The radar outline's σ across the heading relative to along it (a car's width over length,
@@ -613,7 +626,7 @@ const OUTLINE_ACROSS_RATIO: f64 = 0.4;
 /// (`radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
 /// track may be a cyclist, and the spread measured on cars costs the filter on them): along the
 /// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `vehicle_speed_mps`
-/// (heading unknown). Used in the update and, in place of the half-extent, in the gate.
+/// (heading unknown, or `vehicle_speed_mps` = 0). Used in the update and in the gate.
 /// `None` for a camera measurement or a class without a spread.
 fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f64>> {
     if m.sources & Track::SRC_RADAR == 0 {
@@ -626,7 +639,7 @@ fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f
     let v = s.kf.velocity();
     let speed = v.norm();
     let var = sigma * sigma;
-    if speed.is_nan() || speed <= (cfg.vehicle_speed_mps as f64).max(1e-3) {
+    if !speed.is_finite() || cfg.vehicle_speed_mps <= 0.0 || speed <= cfg.vehicle_speed_mps as f64 {
         return Some(Matrix2::identity() * var);
     }
     let (c, sn) = (v.x / speed, v.y / speed);
