@@ -62,24 +62,21 @@ fn bench(c: &mut Criterion) {
     }
     tracker.write(&mut out, &cfg);
     assert!(out.count >= 45, "only {} tracks", out.count);
-    // Each iteration takes the next frame's measurements (generated and fused in the untimed
-    // setup), so the 50 tracks stay matched to their 50 objects however long criterion runs.
-    let mut next = |scene: &mut SyntheticScene, with_camera: bool| {
+    // Each iteration takes the next frame (generated, and for the update alone fused, in the
+    // untimed setup), so the 50 tracks stay matched to their 50 objects however long criterion
+    // runs.
+    let mut frame = |scene: &mut SyntheticScene| {
         scene.step(&mut radar, &mut camera);
-        let cam = if with_camera { camera.as_slice() } else { &[] };
-        fuser.fuse(
-            &view(&radar, cam),
-            Some(&calib),
-            &mut NoCfd,
-            &cfg,
-            &mut meas,
-        );
-        (scene.t_ns(), meas.clone(), radar.clone(), camera.clone())
+        (scene.t_ns(), radar.clone(), camera.clone())
     };
     c.bench_function("fusion_tracker_update_50x50", |b| {
         b.iter_batched_ref(
-            || next(&mut scene, false),
-            |(t, m, _, _)| tracker.update(*t, black_box(m), &cfg),
+            || {
+                let (t, r, _) = frame(&mut scene);
+                fuser.fuse(&view(&r, &[]), Some(&calib), &mut NoCfd, &cfg, &mut meas);
+                (t, meas.clone())
+            },
+            |(t, m)| tracker.update(*t, black_box(m), &cfg),
             BatchSize::SmallInput,
         )
     });
@@ -91,8 +88,8 @@ fn bench(c: &mut Criterion) {
     let mut meas2 = Vec::with_capacity(MAX_MEASUREMENTS);
     c.bench_function("fuse_and_update_50r_50c_50tracks", |b| {
         b.iter_batched_ref(
-            || next(&mut scene, true),
-            |(t, _, r, cam)| {
+            || frame(&mut scene),
+            |(t, r, cam)| {
                 fuser2.fuse(
                     &view(r, cam.as_slice()),
                     Some(&calib),

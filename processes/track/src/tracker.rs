@@ -288,7 +288,7 @@ impl Tracker {
                     }
                     let (m, s) = (&meas[j], &mut self.slots[i]);
                     let z = centre_of(s, m, cfg);
-                    let r = m.r + outline_cov(s, m, cfg).unwrap_or_else(Matrix2::zeros);
+                    let r = m.r + outline_cov(s, m, cfg).map_or_else(Matrix2::zeros, |o| o.0);
                     if s.kf.update(z, r) {
                         // The line of sight is where the radar saw it (see
                         // `Kalman::radial_velocity`).
@@ -590,10 +590,7 @@ fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64 {
     let mut r = m.r;
     match outline_cov(s, m, cfg) {
         // The outline, and the measured extent where it is wider (a long vehicle's cluster).
-        Some(o) => {
-            let widest = o.symmetric_eigenvalues().max();
-            r += o + Matrix2::identity() * (half * half - widest).max(0.0);
-        }
+        Some((o, widest)) => r += o + Matrix2::identity() * (half * half - widest).max(0.0),
         None => r += Matrix2::identity() * (half * half),
     }
     if position_sensor(s.last_sources) != position_sensor(m.sources) {
@@ -627,8 +624,9 @@ const OUTLINE_ACROSS_RATIO: f64 = 0.4;
 /// track may be a cyclist, and the spread measured on cars costs the filter on them): along the
 /// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `vehicle_speed_mps`
 /// (heading unknown, or `vehicle_speed_mps` = 0). Used in the update and in the gate.
-/// `None` for a camera measurement or a class without a spread.
-fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f64>> {
+/// Returns the covariance and its largest variance (σ², the along-heading one); `None` for a
+/// camera measurement or a class without a spread.
+fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<(Matrix2<f64>, f64)> {
     if m.sources & Track::SRC_RADAR == 0 {
         return None;
     }
@@ -640,16 +638,17 @@ fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<Matrix2<f
     let speed = v.norm();
     let var = sigma * sigma;
     if !speed.is_finite() || cfg.vehicle_speed_mps <= 0.0 || speed <= cfg.vehicle_speed_mps as f64 {
-        return Some(Matrix2::identity() * var);
+        return Some((Matrix2::identity() * var, var));
     }
     let (c, sn) = (v.x / speed, v.y / speed);
     let (along, across) = (var, var * OUTLINE_ACROSS_RATIO * OUTLINE_ACROSS_RATIO);
-    Some(Matrix2::new(
+    let cov = Matrix2::new(
         along * c * c + across * sn * sn,
         (along - across) * c * sn,
         (along - across) * c * sn,
         along * sn * sn + across * c * c,
-    ))
+    );
+    Some((cov, along))
 }
 
 /// The sensor a measurement's position comes from: the radar's when it has a radar part (a
