@@ -13,7 +13,7 @@ pub const TELEMETRY_MAX_BYTES: usize = 256 * 1024;
 /// Frame accounting and identity of one process, sent with its histograms.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("rcmot.TelemetryHeader.v1")]
+#[type_name("rcmot.TelemetryHeader.v2")]
 pub struct TelemetryHeader {
     /// Unused frame fields except `seq` (telemetry sequence) and `t_capture_ns` (send time).
     pub frame: FrameHeader,
@@ -35,9 +35,17 @@ pub struct TelemetryHeader {
     pub errors: u64,
     /// Sensor frames produced by a source (ingest/camera); 0 for other stages.
     pub produced: u64,
+    /// Frames published with part of their data missing (e.g. lost UDP packets, zero-filled).
+    pub incomplete: u64,
+    /// Bytes of sensor data missing from published frames (zero-filled), cumulative.
+    pub missing_bytes: u64,
+    /// Input units rejected before they became frames (forged or stray packets, bad rows).
+    pub rejected: u64,
+    /// Reserved, zero.
+    pub reserved2: u64,
 }
 
-const _: () = assert!(core::mem::size_of::<TelemetryHeader>() == 96 + 32 + 8 + 48);
+const _: () = assert!(core::mem::size_of::<TelemetryHeader>() == 96 + 32 + 8 + 48 + 32);
 const _: () = assert!(core::mem::align_of::<TelemetryHeader>() == 8);
 
 #[cfg(test)]
@@ -51,8 +59,11 @@ mod tests {
         assert_eq!(offset_of!(TelemetryHeader, pid), 128);
         assert_eq!(offset_of!(TelemetryHeader, received), 136);
         assert_eq!(offset_of!(TelemetryHeader, produced), 176);
+        assert_eq!(offset_of!(TelemetryHeader, incomplete), 184);
+        assert_eq!(offset_of!(TelemetryHeader, missing_bytes), 192);
+        assert_eq!(offset_of!(TelemetryHeader, rejected), 200);
         // SAFETY: type_name only reads a static string.
         let name = unsafe { TelemetryHeader::type_name() };
-        assert_eq!(name, "rcmot.TelemetryHeader.v1");
+        assert_eq!(name, "rcmot.TelemetryHeader.v2");
     }
 }

@@ -59,7 +59,10 @@ pub use node::{
     IpcNode, NodeError, file_prefix, iceoryx_config, namespace_leftovers, remove_namespace_segment,
     validate_namespace,
 };
-pub use process::{CommonArgs, PinError, ProcessContext, StartError, init_tracing, pin_to_core};
+pub use process::{
+    CommonArgs, PinError, ProcessContext, START_GENERATION_ENV, StartError, init_tracing,
+    pin_to_core, start_generation,
+};
 pub use service::{
     Inbox, OpenError, Pod, PublishError, ReceiveError, SliceLoan, SlicePublisher, SliceSample,
     SliceSubscriber, ValueLoan, ValuePublisher, ValueSample, ValueSubscriber, WaitError, Waker,

@@ -231,3 +231,17 @@ impl ProcessContext {
         );
     }
 }
+
+/// Environment variable the supervisor sets for every child it starts: how many times this
+/// process (by its name in the pipeline) was started before in this run, 0 for the first start.
+pub const START_GENERATION_ENV: &str = "RCMOT_START_GENERATION";
+
+/// This process's start generation ([`START_GENERATION_ENV`]); 0 when unset or malformed (a
+/// process started by hand). Stateful stages use it to keep what must be unique within a run
+/// (track ids) unique across their own restarts.
+pub fn start_generation() -> u64 {
+    std::env::var(START_GENERATION_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0)
+}

@@ -38,6 +38,12 @@ pub struct StageCounters {
     pub errors: u64,
     /// Frames produced by a source stage (ingest, camera); 0 elsewhere.
     pub produced: u64,
+    /// Frames published with part of their data missing (zero-filled), e.g. lost UDP packets.
+    pub incomplete: u64,
+    /// Bytes of sensor data missing from published frames (zero-filled), cumulative.
+    pub missing_bytes: u64,
+    /// Input units rejected before they became frames (forged or stray packets, bad rows).
+    pub rejected: u64,
 }
 
 /// Detects gaps in the sequence numbers of one input stream.

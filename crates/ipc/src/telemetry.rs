@@ -169,6 +169,10 @@ pub fn header_for(
         dropped_late: c.dropped_late,
         errors: c.errors,
         produced: c.produced,
+        incomplete: c.incomplete,
+        missing_bytes: c.missing_bytes,
+        rejected: c.rejected,
+        reserved2: 0,
     }
 }
 
@@ -329,6 +333,9 @@ pub fn decode_telemetry(
             dropped_late: header.dropped_late,
             errors: header.errors,
             produced: header.produced,
+            incomplete: header.incomplete,
+            missing_bytes: header.missing_bytes,
+            rejected: header.rejected,
         },
         histograms,
     })
@@ -518,6 +525,9 @@ mod tests {
             errors: 0,
             dropped_late: 0,
             produced: 0,
+            incomplete: 2,
+            missing_bytes: 2912,
+            rejected: 3,
         };
         let h = header_for("track", 42, 9, 200, &c);
         let r = decode_telemetry(&h, &buf).expect("decode");

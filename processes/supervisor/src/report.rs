@@ -211,6 +211,15 @@ pub struct Accounting {
     pub errors: u64,
     /// Frames produced by a source.
     pub produced: u64,
+    /// Frames published with missing (zero-filled) data.
+    #[serde(default)]
+    pub incomplete: u64,
+    /// Bytes of sensor data missing from published frames.
+    #[serde(default)]
+    pub missing_bytes: u64,
+    /// Input units (packets, rows) rejected before they became frames.
+    #[serde(default)]
+    pub rejected: u64,
 }
 
 impl Accounting {
@@ -223,6 +232,9 @@ impl Accounting {
             dropped_late: self.dropped_late + o.dropped_late,
             errors: self.errors + o.errors,
             produced: self.produced + o.produced,
+            incomplete: self.incomplete + o.incomplete,
+            missing_bytes: self.missing_bytes + o.missing_bytes,
+            rejected: self.rejected + o.rejected,
         }
     }
 

@@ -157,6 +157,9 @@ impl Slot {
             dropped_late: c.dropped_late,
             errors: c.errors,
             produced: c.produced,
+            incomplete: c.incomplete,
+            missing_bytes: c.missing_bytes,
+            rejected: c.rejected,
         };
         self.telemetry_samples += 1;
         for (name, h) in &r.histograms {
