@@ -39,6 +39,7 @@ pub mod offline;
 pub mod online;
 #[cfg(feature = "onnx")]
 pub mod onnx_cfd;
+pub mod pairs;
 pub mod persist;
 pub mod sampling;
 

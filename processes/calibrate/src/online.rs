@@ -373,7 +373,7 @@ impl OnlineCalibrator {
         let n_window = cfg.max_window_pairs;
         Ok(Self {
             ransac: Ransac::new(cfg.ransac),
-            sampler: BlockSampler::new(cfg.sampling, 0, 0),
+            sampler: BlockSampler::new(cfg.sampling, 0, 0).with_capacity(n_window),
             cfd,
             radar: vec![RadarDetections::EMPTY; RADAR_RING].into_boxed_slice(),
             radar_head: 0,

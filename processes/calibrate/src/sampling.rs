@@ -58,54 +58,56 @@ pub fn part_of(v: f32, split_v_px: f32) -> Part {
     }
 }
 
-/// Block sampler with a reusable per-block table (allocates only when the image grows).
+/// Block sampler with reusable buffers. Its memory grows with the number of points it is given,
+/// never with the image size or the point coordinates (a pair at u = 1e7 costs what any other
+/// pair costs): candidates are sorted by block instead of being binned into a per-block table.
 #[derive(Debug, Clone)]
 pub struct BlockSampler {
     cfg: SamplingConfig,
     width: u32,
     height: u32,
-    /// For each kept block: (index of the best pair, squared distance to the centre).
-    best: Vec<(usize, f32)>,
-    touched: Vec<u32>,
+    /// Candidates of the current call: (block key, squared distance to the block centre,
+    /// arrival order, index of the pair).
+    cand: Vec<(u64, f32, u32, usize)>,
 }
 
 impl BlockSampler {
     /// A sampler for a `width × height` image.
     pub fn new(cfg: SamplingConfig, width: u32, height: u32) -> Self {
-        let mut s = Self {
+        Self {
             cfg,
-            width: 0,
-            height: 0,
-            best: Vec::new(),
-            touched: Vec::new(),
-        };
-        s.resize(width, height);
-        s
+            width,
+            height,
+            cand: Vec::new(),
+        }
     }
 
-    /// Adapts to a new image size.
+    /// The same sampler with room for `points` points per call, so calls with up to that many
+    /// points allocate nothing.
+    pub fn with_capacity(mut self, points: usize) -> Self {
+        self.cand.reserve(points);
+        self
+    }
+
+    /// Adapts to a new image size (allocates nothing).
     pub fn resize(&mut self, width: u32, height: u32) {
         self.width = width;
         self.height = height;
-        let (bu, bv) = self.kept_dims();
-        self.best.clear();
-        self.best.resize(bu * bv, (usize::MAX, f32::INFINITY));
-        self.touched.clear();
-        self.touched.reserve(bu * bv);
     }
 
     /// Number of kept blocks along u and v.
-    fn kept_dims(&self) -> (usize, usize) {
+    fn kept_dims(&self) -> (u64, u64) {
         let b = self.cfg.block_px.max(1);
         let s = self.cfg.stride.max(1);
         let nu = self.width.div_ceil(b);
         let nv = self.height.div_ceil(b);
-        (nu.div_ceil(s) as usize, nv.div_ceil(s) as usize)
+        (u64::from(nu.div_ceil(s)), u64::from(nv.div_ceil(s)))
     }
 
     /// Number of kept blocks (an upper bound of the sample size).
     pub fn capacity(&self) -> usize {
-        self.best.len()
+        let (ku, kv) = self.kept_dims();
+        usize::try_from(ku.saturating_mul(kv)).unwrap_or(usize::MAX)
     }
 
     /// Selects from `points` (index, u, v) at most one per kept block: the one nearest the block
@@ -117,10 +119,11 @@ impl BlockSampler {
         out: &mut Vec<usize>,
     ) {
         out.clear();
+        self.cand.clear();
         let b = self.cfg.block_px.max(1);
         let s = self.cfg.stride.max(1);
         let (ku, _) = self.kept_dims();
-        for (idx, u, v) in points {
+        for (order, (idx, u, v)) in points.enumerate() {
             if !(u.is_finite() && v.is_finite()) || u < 0.0 || v < 0.0 {
                 continue;
             }
@@ -135,25 +138,20 @@ impl BlockSampler {
             let cu = (bu * b) as f32 + 0.5 * b as f32;
             let cv = (bv * b) as f32 + 0.5 * b as f32;
             let d2 = (u - cu).powi(2) + (v - cv).powi(2);
-            let k = (bv / s) as usize * ku + (bu / s) as usize;
-            let Some(slot) = self.best.get_mut(k) else {
-                continue;
-            };
-            if slot.0 == usize::MAX {
-                self.touched.push(k as u32);
-            }
-            if d2 < slot.1 {
-                *slot = (idx, d2);
+            let key = u64::from(bv / s) * ku + u64::from(bu / s);
+            let order = u32::try_from(order).unwrap_or(u32::MAX);
+            self.cand.push((key, d2, order, idx));
+        }
+        // Row-major block order; inside a block the nearest, the first on ties.
+        self.cand
+            .sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut last = None;
+        for &(key, _, _, idx) in &self.cand {
+            if last != Some(key) {
+                out.push(idx);
+                last = Some(key);
             }
         }
-        self.touched.sort_unstable();
-        for &k in &self.touched {
-            if let Some(slot) = self.best.get_mut(k as usize) {
-                out.push(slot.0);
-                *slot = (usize::MAX, f32::INFINITY);
-            }
-        }
-        self.touched.clear();
     }
 }
 
@@ -187,6 +185,20 @@ mod tests {
         s.sample([(0usize, 1.0f32, 1.0f32)].into_iter(), &mut out);
         assert_eq!(out, vec![0]);
         assert_eq!(s.capacity(), 9);
+    }
+
+    #[test]
+    fn memory_does_not_follow_the_image_size_or_the_coordinates() {
+        // A 10^7 × 10^7 px "image" (one pair at u = v = 1e7 used to size it) used to need a
+        // 10^12-entry block table: an abort on allocation. Now it costs one entry per point.
+        let mut s = BlockSampler::new(SamplingConfig::default(), 10_000_001, 10_000_001);
+        let mut out = Vec::new();
+        s.sample(
+            [(0, 1.0, 1.0), (1, 1e7, 1e7), (2, 12.0, 2.0)].into_iter(),
+            &mut out,
+        );
+        assert_eq!(out, vec![0, 2, 1]);
+        assert!(s.capacity() > 1 << 30);
     }
 
     #[test]

@@ -32,10 +32,12 @@ pub struct Args {
     /// Use every pair, no block sampling (`--pairs`).
     #[arg(long)]
     pub no_sampling: bool,
-    /// Image height in pixels (`--pairs`; default: from the data, max v + 1).
+    /// Image height in pixels (`--pairs`; default: the config's `image_height_px`, else from the
+    /// data, max v + 1 ≤ 16384). Pairs outside the image are refused with their line.
     #[arg(long)]
     pub image_height: Option<u32>,
-    /// Image width in pixels (`--pairs`; default: from the data, max u + 1).
+    /// Image width in pixels (`--pairs`; default: the config's `image_width_px`, else from the
+    /// data, max u + 1 ≤ 16384).
     #[arg(long)]
     pub image_width: Option<u32>,
     /// Calibration config TOML (`CalibConfig`); command-line flags override it.
@@ -86,61 +88,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
 }
 
-fn parse_pairs(path: &Path, polar: bool) -> anyhow::Result<Vec<PairSample>> {
+fn parse_pairs(
+    path: &Path,
+    polar: bool,
+    width: Option<u32>,
+    height: Option<u32>,
+) -> anyhow::Result<rcmot_calibrate::pairs::Pairs> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut out = Vec::new();
-    let mut polar = polar;
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() < 4 {
-            bail!(
-                "{}:{}: expected 4 columns u,v,x,y, got {}",
-                path.display(),
-                i + 1,
-                f.len()
-            );
-        }
-        let nums: Result<Vec<f64>, _> = f[..4].iter().map(|s| s.parse::<f64>()).collect();
-        let Ok(n) = nums else {
-            if out.is_empty() {
-                // Header: column names decide the plane.
-                if f.iter().any(|c| c.starts_with("range")) {
-                    polar = true;
-                } else if f.contains(&"x") {
-                    polar = false;
-                }
-                continue;
-            }
-            bail!("{}:{}: not a number in `{line}`", path.display(), i + 1);
-        };
-        if n.iter().any(|x| !x.is_finite()) {
-            bail!("{}:{}: non-finite value", path.display(), i + 1);
-        }
-        let (x, y, r, az) = if polar {
-            (n[2] * n[3].sin(), n[2] * n[3].cos(), n[2], n[3])
-        } else {
-            (n[2], n[3], n[2].hypot(n[3]), n[2].atan2(n[3]))
-        };
-        out.push(PairSample {
-            t_ns: 0,
-            u: n[0] as f32,
-            v: n[1] as f32,
-            x_m: x as f32,
-            y_m: y as f32,
-            range_m: r as f32,
-            azimuth_rad: az as f32,
-            score: 1.0,
-        });
-    }
-    if out.is_empty() {
-        bail!("{}: no pairs", path.display());
-    }
-    Ok(out)
+    Ok(rcmot_calibrate::pairs::parse_pairs_sized(
+        &text,
+        &path.display().to_string(),
+        polar,
+        width,
+        height,
+    )?)
 }
 
 fn cal_json(c: &Calibration) -> serde_json::Value {
@@ -163,7 +125,17 @@ fn cal_json(c: &Calibration) -> serde_json::Value {
 
 fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<()> {
     let polar = args.mode == Mode::Polar;
-    let pairs = parse_pairs(path, polar)?;
+    // The image size: command line, then the calibration config; an unknown edge is bounded by
+    // the largest supported image and taken from the data. Pairs outside it are refused (line).
+    let nonzero = |v: u32| (v > 0).then_some(v);
+    let parsed = parse_pairs(
+        path,
+        polar,
+        args.image_width.or(nonzero(cfg.image_width_px)),
+        args.image_height.or(nonzero(cfg.image_height_px)),
+    )?;
+    let pairs = parsed.pairs;
+    let (w, h) = parsed.image_size;
     cfg.mode = if polar {
         TargetPlane::Polar
     } else {
@@ -176,12 +148,6 @@ fn run_pairs(args: &Args, mut cfg: CalibConfig, path: &Path) -> anyhow::Result<(
         cfg.sampling.block_px = 1;
         cfg.sampling.stride = 1;
     }
-    let max_u = pairs.iter().map(|p| p.u).fold(0.0f32, f32::max);
-    let max_v = pairs.iter().map(|p| p.v).fold(0.0f32, f32::max);
-    let w = args.image_width.unwrap_or(max_u.max(0.0).ceil() as u32 + 1);
-    let h = args
-        .image_height
-        .unwrap_or(max_v.max(0.0).ceil() as u32 + 1);
     cfg.min_spread_fraction = 0.0;
     let mut cal = OnlineCalibrator::new(cfg).context("calibration config")?;
     let fit = cal
