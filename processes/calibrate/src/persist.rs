@@ -45,9 +45,12 @@ pub struct CalibrationFile {
     pub inliers_upper: u32,
     /// RANSAC inliers of `lower`.
     pub inliers_lower: u32,
-    /// Median RadToCam error (px).
+    /// Median RadToCam error (px); `null` when unknown (NaN: JSON has no NaN, and serde_json
+    /// writes a non-finite float as `null`).
+    #[serde(deserialize_with = "nan_if_null")]
     pub reproj_error_px: f32,
-    /// Median CamToRad error (m).
+    /// Median CamToRad error (m); `null` when unknown.
+    #[serde(deserialize_with = "nan_if_null")]
     pub reproj_error_m: f32,
     /// Pairs in the window at estimation time.
     pub window_pairs: u32,
@@ -56,6 +59,15 @@ pub struct CalibrationFile {
     /// Wall-clock time of saving (ns since the Unix epoch).
     pub saved_wall_ns: u64,
 }
+
+/// Reads a float that may be `null` (how serde_json writes NaN) as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    let v: Option<f32> = serde::Deserialize::deserialize(d)?;
+    Ok(v.unwrap_or(f32::NAN))
+}
+
+/// Largest image height (px) a calibration file may name (the largest image rcmot supports).
+pub const MAX_IMAGE_HEIGHT_PX: f32 = crate::pairs::MAX_IMAGE_PX as f32;
 
 impl CalibrationFile {
     /// The file form of `c`.
@@ -204,11 +216,27 @@ pub fn parse(path: &Path, text: &str) -> Result<Calibration, LoadError> {
     if f.split && !valid_matrix(&f.lower) {
         return Err(field("lower", "matrix is zero or not finite".into()));
     }
-    if f.split && !(f.split_v_px.is_finite() && f.split_v_px >= 0.0) {
+    if !(f.image_height_px.is_finite() && (0.0..=MAX_IMAGE_HEIGHT_PX).contains(&f.image_height_px))
+    {
+        return Err(field(
+            "image_height_px",
+            format!("{} is not in [0, {MAX_IMAGE_HEIGHT_PX}]", f.image_height_px),
+        ));
+    }
+    if f.split && !(f.split_v_px.is_finite() && (0.0..=MAX_IMAGE_HEIGHT_PX).contains(&f.split_v_px))
+    {
         return Err(field(
             "split_v_px",
             format!("{} is not a valid row", f.split_v_px),
         ));
+    }
+    for (name, v) in [
+        ("reproj_error_px", f.reproj_error_px),
+        ("reproj_error_m", f.reproj_error_m),
+    ] {
+        if v < 0.0 || v == f32::INFINITY {
+            return Err(field(name, format!("{v} is not an error ≥ 0 (or null)")));
+        }
     }
     Ok(Calibration {
         epoch: f.epoch,
@@ -300,5 +328,86 @@ mod tests {
         assert!(e.contains("line"), "{e}");
         let bad = text.replace("\"epoch\": 7", "\"epoch\": 0");
         assert!(parse(&p, &bad).unwrap_err().to_string().contains("epoch"));
+        let bad = text.replace("\"image_height_px\": 480.0", "\"image_height_px\": -1.0");
+        let e = parse(&p, &bad).unwrap_err().to_string();
+        assert!(e.contains("field `image_height_px`"), "{e}");
+        let bad = text.replace("\"split_v_px\": 320.0", "\"split_v_px\": 1e30");
+        assert!(
+            parse(&p, &bad)
+                .unwrap_err()
+                .to_string()
+                .contains("split_v_px")
+        );
+    }
+
+    /// Fuzz finding: a calibration whose median error is NaN (an estimate without an error
+    /// sample) was saved with `"reproj_error_px": null` and then refused at load ("invalid
+    /// type: null, expected f32"), so a restarted calibrator lost its calibration.
+    #[test]
+    fn a_saved_calibration_with_an_unknown_error_loads_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("calibration.json");
+        let c = Calibration {
+            epoch: 1,
+            upper: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            image_height_px: 480.0,
+            reproj_error_px: f32::NAN,
+            reproj_error_m: f32::NAN,
+            ..Default::default()
+        };
+        save(&p, &c).unwrap();
+        let b = load(&p).unwrap();
+        assert!(b.reproj_error_px.is_nan() && b.reproj_error_m.is_nan());
+        assert_eq!(b.upper, c.upper);
+    }
+
+    fn valid_text() -> String {
+        let c = Calibration {
+            epoch: 2,
+            split: 1,
+            split_v_px: 320.0,
+            image_height_px: 480.0,
+            upper: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 1.0],
+            lower: [2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0],
+            ..Default::default()
+        };
+        serde_json::to_string_pretty(&CalibrationFile::from_calibration(&c)).unwrap()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        /// Arbitrary bytes, a valid file with one byte changed, or one value replaced: a clear
+        /// error or a calibration that satisfies every documented check.
+        #[test]
+        fn parse_gives_an_error_or_a_checked_calibration(
+            bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..300),
+            pos in 0usize..2000,
+            byte in proptest::num::u8::ANY,
+            value in "[-+0-9.eE]{1,24}|null|true|\"[a-z]{0,8}\"",
+        ) {
+            let p = Path::new("calibration.json");
+            let check = |r: Result<Calibration, LoadError>| {
+                if let Ok(c) = r {
+                    assert!(c.epoch > 0 && c.upper.iter().all(|x| x.is_finite()));
+                    assert!(c.image_height_px.is_finite() && c.split_v_px.is_finite());
+                }
+            };
+            check(parse(p, &String::from_utf8_lossy(&bytes)));
+            let text = valid_text();
+            let mut b = text.clone().into_bytes();
+            let k = pos % b.len();
+            b[k] = byte;
+            check(parse(p, &String::from_utf8_lossy(&b)));
+            let lines: Vec<&str> = text.lines().collect();
+            let k = pos % lines.len();
+            let mutated: Vec<String> = lines.iter().enumerate().map(|(i, l)| match l.split_once(": ") {
+                Some((key, rest)) if i == k && !rest.ends_with('[') => {
+                    let comma = if rest.ends_with(',') { "," } else { "" };
+                    format!("{key}: {value}{comma}")
+                }
+                _ => (*l).to_owned(),
+            }).collect();
+            check(parse(p, &mutated.join("\n")));
+        }
     }
 }
