@@ -93,6 +93,8 @@ pub fn write_recording(
     }
     s.validate()?;
     let cfg = s.radar_config()?;
+    // Before anything is created or written: a 1e12 s scenario once filled the disk.
+    s.check_recording_size(&cfg)?;
     std::fs::create_dir_all(dir).map_err(|source| RecordError::Io {
         path: dir.to_path_buf(),
         source,

@@ -48,6 +48,19 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("decalibration", include_str!("../../../scenarios/decalibration.toml")),
 ];
 
+/// Largest scenario file (bytes), checked before the TOML is parsed: parsing builds every
+/// value, so a 60 MB file of 10^6 objects cost 3.9 GB before the object count was looked at.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+/// Most objects in a scenario (also checked on the raw text, before parsing).
+pub const MAX_OBJECTS: usize = 256;
+/// Longest scenario (s). Live generators loop it; `rcmot sim` writes it.
+pub const MAX_DURATION_S: f64 = 3600.0;
+/// Most entries of one list in a scenario (`waypoints`, `path_m`, `speed_profile`,
+/// `clutter.points`, `outages`, `decalibrations`).
+pub const MAX_LIST_LEN: usize = 10_000;
+/// Largest recording `rcmot sim` writes (bytes, `adc.bin` + CSVs, estimated before writing).
+pub const MAX_RECORDING_BYTES: u64 = 8 << 30;
+
 /// Errors of loading or validating a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -543,26 +556,97 @@ impl Scenario {
     }
 
     /// Reads and validates a scenario file; relative `cfg` paths resolve against its directory.
+    /// A file over [`MAX_SCENARIO_BYTES`] is refused before it is read.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let io = |source| ScenarioError::Io {
             path: path.display().to_string(),
             source,
-        })?;
+        };
+        let len = std::fs::metadata(path).map_err(io)?.len();
+        if len > MAX_SCENARIO_BYTES {
+            return Err(too_big(&path.display().to_string(), len));
+        }
+        let text = std::fs::read_to_string(path).map_err(io)?;
         let mut s = Self::parse(&text, &path.display().to_string())?;
         s.base_dir = path.parent().map(Path::to_path_buf);
         Ok(s)
     }
 
-    /// Parses and validates scenario TOML; `origin` labels messages.
+    /// Parses and validates scenario TOML (through `rcmot_config`); `origin` labels messages.
+    /// Size and object count are checked on the text before it is parsed.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Toml {
-            origin: origin.to_string(),
-            message: e.to_string(),
+        if text.len() as u64 > MAX_SCENARIO_BYTES {
+            return Err(too_big(origin, text.len() as u64));
+        }
+        let objects = text
+            .lines()
+            .filter(|l| l.trim_start().starts_with("[[objects]]"))
+            .count();
+        if objects > MAX_OBJECTS {
+            return Err(ScenarioError::Invalid {
+                origin: origin.to_string(),
+                field: "objects".into(),
+                reason: format!("{objects} objects, at most {MAX_OBJECTS}"),
+            });
+        }
+        let mut s: Scenario = rcmot_config::parse_unvalidated(text, origin).map_err(|e| match e {
+            rcmot_config::ConfigError::Parse {
+                line,
+                column,
+                message,
+                ..
+            } => ScenarioError::Toml {
+                origin: origin.to_string(),
+                message: format!("line {line}, column {column}: {message}"),
+            },
+            other => ScenarioError::Toml {
+                origin: origin.to_string(),
+                message: other.to_string(),
+            },
         })?;
         s.origin = origin.to_string();
         s.validate()?;
         Ok(s)
+    }
+
+    /// Bytes `rcmot sim` would write for this scenario with radar profile `radar` (an upper
+    /// estimate: `adc.bin` exactly, the CSVs at their widest row per object and frame).
+    pub fn recording_bytes(&self, radar: &RadarConfig) -> u64 {
+        let period_ns = radar.frame_period_ns().max(1);
+        let radar_frames = (self.duration_s.max(0.0) * 1e9 / period_ns as f64).ceil();
+        let camera_frames = (self.duration_s.max(0.0) * self.camera.rate_hz).ceil();
+        let adc = radar_frames * radar.adc_frame_len() as f64 * 4.0;
+        let objects = self.objects.len() as f64 + 1.0;
+        let fps = self.camera.detector.false_positives_per_frame;
+        let csv = radar_frames * objects * 96.0 + camera_frames * (objects + fps + 1.0) * 96.0;
+        let total = adc + csv;
+        if total >= u64::MAX as f64 {
+            u64::MAX
+        } else {
+            total as u64
+        }
+    }
+
+    /// Refuses a scenario whose recording would exceed [`MAX_RECORDING_BYTES`] (field
+    /// `duration_s`); `rcmot sim` and `rcmot validate` call it before anything is written.
+    pub fn check_recording_size(&self, radar: &RadarConfig) -> Result<(), ScenarioError> {
+        let bytes = self.recording_bytes(radar);
+        if bytes > MAX_RECORDING_BYTES {
+            return Err(self.invalid(
+                "duration_s",
+                format!(
+                    "{} s would make a {:.1} GB recording ({} ADC bytes per frame at {:.1} fps), \
+                     more than the {:.1} GB limit: shorten duration_s or pass --seconds",
+                    self.duration_s,
+                    bytes as f64 / 1e9,
+                    radar.adc_frame_len() * 4,
+                    radar.frame_rate_hz(),
+                    MAX_RECORDING_BYTES as f64 / 1e9
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The resolved scenario as TOML (defaults filled in).
@@ -637,6 +721,21 @@ impl Scenario {
         let finite_pos = |v: f64| v.is_finite() && v > 0.0;
         if !finite_pos(self.duration_s) {
             return Err(self.invalid("duration_s", "must be a positive number of seconds"));
+        }
+        if self.duration_s > MAX_DURATION_S {
+            return Err(self.invalid(
+                "duration_s",
+                format!("{} s is longer than the {MAX_DURATION_S} s limit", self.duration_s),
+            ));
+        }
+        for (f, n) in [
+            ("clutter.points", self.clutter.points.len()),
+            ("outages", self.outages.len()),
+            ("decalibrations", self.decalibrations.len()),
+        ] {
+            if n > MAX_LIST_LEN {
+                return Err(self.invalid(f, format!("{n} entries, at most {MAX_LIST_LEN}")));
+            }
         }
         let r = &self.radar;
         for (f, v) in [
@@ -751,8 +850,11 @@ impl Scenario {
                 "must be [x_min, x_max, y_min, y_max] with min ≤ max",
             ));
         }
-        if self.objects.len() > 256 {
-            return Err(self.invalid("objects", "at most 256 objects"));
+        if self.objects.len() > MAX_OBJECTS {
+            return Err(self.invalid(
+                "objects",
+                format!("{} objects, at most {MAX_OBJECTS}", self.objects.len()),
+            ));
         }
         let mut ids: Vec<u32> = Vec::with_capacity(self.objects.len());
         for (i, o) in self.objects.iter().enumerate() {
@@ -787,6 +889,15 @@ impl Scenario {
 
     fn validate_object(&self, i: usize, o: &ObjectSpec) -> Result<(), ScenarioError> {
         let f = |name: &str| format!("objects[{i}].{name}");
+        for (name, n) in [
+            ("waypoints", o.waypoints.len()),
+            ("path_m", o.path_m.len()),
+            ("speed_profile", o.speed_profile.len()),
+        ] {
+            if n > MAX_LIST_LEN {
+                return Err(self.invalid(f(name), format!("{n} entries, at most {MAX_LIST_LEN}")));
+            }
+        }
         if let Some(e) = o.extent_m
             && !e.iter().all(|v| v.is_finite() && *v > 0.0 && *v < 100.0)
         {
@@ -869,5 +980,146 @@ impl Scenario {
             return Err(self.invalid(f("disappear_s"), "must be after appear_s"));
         }
         Ok(())
+    }
+}
+
+fn too_big(origin: &str, len: u64) -> ScenarioError {
+    ScenarioError::Invalid {
+        origin: origin.to_string(),
+        field: "(file)".into(),
+        reason: format!(
+            "{len} bytes, scenario files are limited to {MAX_SCENARIO_BYTES} bytes \
+             (at most {MAX_OBJECTS} objects)"
+        ),
+    }
+}
+
+impl rcmot_config::Validate for Scenario {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        Scenario::validate(self).map_err(|e| match e {
+            ScenarioError::Invalid { field, reason, .. } => rcmot_config::Invalid::new(field, reason),
+            other => rcmot_config::Invalid::new("(scenario)", other.to_string()),
+        })
+    }
+}
+
+#[cfg(all(test, feature = "truth"))]
+mod tests {
+    use super::*;
+
+    const ONE_CAR: &str = "[[objects]]\nclass = \"car\"\nwaypoints = [[0.0, -4.0, 10.0], [5.0, 4.0, 10.0]]\n";
+
+    fn field_of(e: &ScenarioError) -> &str {
+        match e {
+            ScenarioError::Invalid { field, .. } => field,
+            _ => "",
+        }
+    }
+
+    #[test]
+    fn an_absurd_duration_is_refused_naming_the_field() {
+        // Issue 14: `duration_s = 1e12` passed `validate`; `rcmot sim` then wrote 1.4 GB in 8 s.
+        let e = Scenario::parse(&format!("duration_s = 1e12\n{ONE_CAR}"), "d.toml").unwrap_err();
+        assert_eq!(field_of(&e), "duration_s", "{e}");
+        assert!(e.to_string().starts_with("d.toml: duration_s: "), "{e}");
+        assert!(Scenario::parse(&format!("duration_s = 3600.0\n{ONE_CAR}"), "d.toml").is_ok());
+    }
+
+    #[test]
+    fn the_recording_size_is_bounded_before_writing() {
+        let s = Scenario::parse(&format!("duration_s = 3600.0\n{ONE_CAR}"), "d.toml").unwrap();
+        let radar = s.radar_config().unwrap();
+        // 30 fps × 786 432 ADC bytes per frame × 3600 s ≈ 85 GB.
+        assert!(s.recording_bytes(&radar) > 80_000_000_000);
+        let e = s.check_recording_size(&radar).unwrap_err();
+        assert_eq!(field_of(&e), "duration_s", "{e}");
+        assert!(e.to_string().contains("GB limit"), "{e}");
+        // `rcmot sim` refuses it before it creates the directory.
+        let dir = std::env::temp_dir().join(format!("rcmot-sim-size-{}", std::process::id()));
+        let r = crate::write_recording(&s, &dir, &Default::default(), &mut |_, _| {});
+        assert!(matches!(r, Err(crate::RecordError::Scenario(_))), "{r:?}");
+        assert!(!dir.exists(), "nothing is written for a refused scenario");
+        // Every preset fits.
+        for (name, text) in PRESETS {
+            let p = Scenario::parse(text, name).unwrap();
+            p.check_recording_size(&p.radar_config().unwrap()).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_million_objects_are_refused_before_parsing() {
+        // Issue 14: 10^6 objects cost 3.9 GB before the error. The text limit and the object
+        // count on the raw text answer before TOML builds a single value.
+        let many = ONE_CAR.repeat(300);
+        let e = Scenario::parse(&format!("duration_s = 5.0\n{many}"), "o.toml").unwrap_err();
+        assert_eq!(field_of(&e), "objects", "{e}");
+        assert!(e.to_string().contains("300 objects, at most 256"), "{e}");
+        let huge = "[[objects]]\nclass=\"car\"\nwaypoints=[[0.0,0.0,1.0]]\n".repeat(1_000_000);
+        let e = Scenario::parse(&format!("duration_s = 5.0\n{huge}"), "o.toml").unwrap_err();
+        assert!(e.to_string().contains("bytes, scenario files are limited to"), "{e}");
+        // An inline list of many waypoints is bounded by the same text limit.
+        let pts = "[0.0, 1.0, 2.0],".repeat(100_000);
+        let text = format!("duration_s = 5.0\n[[objects]]\nclass = \"car\"\nwaypoints = [{pts}]\n");
+        let e = Scenario::parse(&text, "w.toml").unwrap_err();
+        assert_eq!(field_of(&e), "(file)", "{e}");
+    }
+
+    #[test]
+    fn long_lists_are_refused_naming_the_field() {
+        let pts: String = (0..10_001).map(|i| format!("[{i}.0,0,1],")).collect();
+        let text = format!("duration_s = 5.0\n[[objects]]\nclass = \"car\"\nwaypoints = [{pts}]\n");
+        let e = Scenario::parse(&text, "w.toml").unwrap_err();
+        assert_eq!(field_of(&e), "objects[0].waypoints", "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_keep_line_and_column() {
+        let e = Scenario::parse("duration_s = 1.0\n[radar]\nheigth_m = 1.0\n", "bad.toml")
+            .unwrap_err();
+        assert!(matches!(e, ScenarioError::Toml { .. }), "{e}");
+        assert!(e.to_string().starts_with("bad.toml: line 3, column 1: unknown field `heigth_m`"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+        /// Arbitrary text: an error or a scenario that validates, never a panic.
+        #[test]
+        fn arbitrary_text_never_panics(text in "(?s).{0,300}") {
+            if let Ok(s) = Scenario::parse(&text, "fuzz.toml") {
+                proptest::prop_assert!(s.validate().is_ok());
+            }
+        }
+
+        /// A preset with one line replaced, or one number changed to an arbitrary value:
+        /// an error or a valid scenario whose recording size can be computed.
+        #[test]
+        fn mutated_presets_never_panic(
+            preset in 0usize..PRESETS.len(),
+            line in 0usize..200,
+            value in proptest::num::f64::ANY,
+            junk in "[\\[\\]a-z_=.0-9\" ]{0,30}",
+            replace_number in proptest::bool::ANY,
+        ) {
+            let text = PRESETS[preset].1;
+            let lines: Vec<&str> = text.lines().collect();
+            let k = line % lines.len();
+            let mutated: Vec<String> = lines.iter().enumerate().map(|(i, l)| {
+                if i != k {
+                    (*l).to_owned()
+                } else if replace_number {
+                    match l.split_once('=') {
+                        Some((key, _)) => format!("{key}= {value:?}"),
+                        None => (*l).to_owned(),
+                    }
+                } else {
+                    junk.clone()
+                }
+            }).collect();
+            if let Ok(s) = Scenario::parse(&mutated.join("\n"), "fuzz.toml")
+                && let Ok(radar) = s.radar_config()
+            {
+                let _ = s.check_recording_size(&radar);
+            }
+        }
     }
 }
