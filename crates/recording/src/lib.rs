@@ -33,6 +33,16 @@ pub const CAMERA_HEADER: &str = "frame,t_ns,class,conf,u0,v0,u1,v1";
 /// Header line of `gt.csv` and of tracks CSV files.
 pub const GT_HEADER: &str = "frame,t_ns,id,class,x,y,vx,vy";
 
+/// Largest CSV or `meta.json` file the readers accept (bytes; an hour of 30 fps camera
+/// detections with 20 boxes a frame is about 110 MB).
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+/// Largest box coordinate magnitude in `camera.csv` (px; images are at most 16384 px a side,
+/// boxes may reach somewhat beyond the image).
+pub const MAX_BOX_PX: f32 = 65_536.0;
+/// Largest step of `t_ns` from one camera frame to the next in `camera.csv` (ns, 60 s): a longer
+/// gap is a broken timestamp (e.g. `t_ns = 1e18` among scenario times), not an outage.
+pub const MAX_T_JUMP_NS: u64 = 60_000_000_000;
+
 /// Errors reading or writing recording files.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
@@ -71,6 +81,16 @@ pub enum RecordingError {
         line: usize,
         /// Column name.
         column: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A `meta.json` value makes no sense.
+    #[error("{path}: {field}: {reason}")]
+    Meta {
+        /// The file.
+        path: PathBuf,
+        /// The field.
+        field: &'static str,
         /// What is wrong.
         reason: String,
     },
@@ -233,13 +253,49 @@ impl Recording {
     }
 }
 
-/// Reads a `meta.json`.
+/// Reads a `meta.json` ([`parse_meta`]).
 pub fn read_meta(path: &Path) -> Result<Meta, RecordingError> {
-    let text = read_text(path)?;
-    serde_json::from_str(&text).map_err(|source| RecordingError::Json {
+    parse_meta(&read_text(path)?, path)
+}
+
+/// Parses the text of a `meta.json` (`path` names it in errors).
+/// Besides the JSON shape: `duration_s` finite and ≥ 0, image edges ≤ 16384 px, no more outage
+/// frames than radar frames.
+pub fn parse_meta(text: &str, path: &Path) -> Result<Meta, RecordingError> {
+    let m: Meta = serde_json::from_str(text).map_err(|source| RecordingError::Json {
         path: path.to_path_buf(),
         source,
-    })
+    })?;
+    let bad = |field, reason: String| RecordingError::Meta {
+        path: path.to_path_buf(),
+        field,
+        reason,
+    };
+    if !(m.duration_s.is_finite() && m.duration_s >= 0.0) {
+        return Err(bad(
+            "duration_s",
+            format!("{} is not a finite number ≥ 0", m.duration_s),
+        ));
+    }
+    for (field, v) in [
+        ("image_width", m.image_width),
+        ("image_height", m.image_height),
+    ] {
+        if v > 16_384 {
+            return Err(bad(field, format!("{v} px is more than 16384")));
+        }
+    }
+    if m.radar_outage_frames.len() as u64 > m.radar_frames {
+        return Err(bad(
+            "radar_outage_frames",
+            format!(
+                "{} outage frames but only {} radar frames",
+                m.radar_outage_frames.len(),
+                m.radar_frames
+            ),
+        ));
+    }
+    Ok(m)
 }
 
 /// Writes a `meta.json` (pretty-printed).
@@ -252,10 +308,18 @@ pub fn write_meta(path: &Path, meta: &Meta) -> Result<(), RecordingError> {
 }
 
 fn read_text(path: &Path) -> Result<String, RecordingError> {
-    std::fs::read_to_string(path).map_err(|source| RecordingError::Io {
+    let io = |source| RecordingError::Io {
         path: path.to_path_buf(),
         source,
-    })
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{len} bytes, more than the {MAX_FILE_BYTES} bytes a recording file may have"),
+        )));
+    }
+    std::fs::read_to_string(path).map_err(io)
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), RecordingError> {
@@ -311,10 +375,10 @@ impl Rows<'_> {
 
 fn parse_csv<T>(
     path: &Path,
+    text: &str,
     header: &'static str,
     mut row: impl FnMut(&Rows<'_>) -> Result<T, RecordingError>,
 ) -> Result<Vec<T>, RecordingError> {
-    let text = read_text(path)?;
     let columns: &'static [&'static str] = if header == CAMERA_HEADER {
         &["frame", "t_ns", "class", "conf", "u0", "v0", "u1", "v1"]
     } else {
@@ -358,10 +422,21 @@ fn parse_csv<T>(
     Ok(out)
 }
 
-/// Reads `camera.csv`.
+/// Reads `camera.csv` ([`parse_camera_csv`]).
 pub fn read_camera_csv(path: &Path) -> Result<Vec<CameraRow>, RecordingError> {
-    parse_csv(path, CAMERA_HEADER, |r| {
-        Ok(CameraRow {
+    parse_camera_csv(&read_text(path)?, path)
+}
+
+/// Parses the text of a `camera.csv` (`path` names it in errors). Besides the format, each row
+/// is checked, and an error names its line: finite numbers, `conf` in [0, 1], a box with
+/// `u0 ≤ u1`, `v0 ≤ v1` and every coordinate within ±[`MAX_BOX_PX`]; rows ordered by frame (the
+/// rows of one frame together, one `t_ns` per frame), `t_ns` never going backwards and never
+/// jumping more than [`MAX_T_JUMP_NS`] from one frame to the next. Replay and the live CSV
+/// source read the same rows in the same order.
+pub fn parse_camera_csv(text: &str, path: &Path) -> Result<Vec<CameraRow>, RecordingError> {
+    let mut prev: Option<CameraRow> = None;
+    parse_csv(path, text, CAMERA_HEADER, |r| {
+        let row = CameraRow {
             frame: r.u64(0)?,
             t_ns: r.u64(1)?,
             class: r.class(2)?,
@@ -370,7 +445,61 @@ pub fn read_camera_csv(path: &Path) -> Result<Vec<CameraRow>, RecordingError> {
             v0: r.f32(5)?,
             u1: r.f32(6)?,
             v1: r.f32(7)?,
-        })
+        };
+        if !(0.0..=1.0).contains(&row.conf) {
+            return Err(r.err(3, format!("{} is not in [0, 1]", row.conf)));
+        }
+        for (col, v) in [(4, row.u0), (5, row.v0), (6, row.u1), (7, row.v1)] {
+            if v.abs() > MAX_BOX_PX {
+                return Err(r.err(col, format!("{v} px is beyond ±{MAX_BOX_PX} px")));
+            }
+        }
+        if row.u1 < row.u0 {
+            return Err(r.err(6, format!("u1 {} is left of u0 {}", row.u1, row.u0)));
+        }
+        if row.v1 < row.v0 {
+            return Err(r.err(7, format!("v1 {} is above v0 {}", row.v1, row.v0)));
+        }
+        if let Some(p) = prev {
+            if row.frame < p.frame {
+                return Err(r.err(
+                    0,
+                    format!(
+                        "frame {} after frame {}: rows must be ordered by frame",
+                        row.frame, p.frame
+                    ),
+                ));
+            }
+            if row.frame == p.frame && row.t_ns != p.t_ns {
+                return Err(r.err(
+                    1,
+                    format!(
+                        "{} differs from {} of the previous row of frame {}",
+                        row.t_ns, p.t_ns, row.frame
+                    ),
+                ));
+            }
+            if row.t_ns < p.t_ns {
+                return Err(r.err(
+                    1,
+                    format!("{} goes backwards (previous frame at {})", row.t_ns, p.t_ns),
+                ));
+            }
+            if row.t_ns - p.t_ns > MAX_T_JUMP_NS {
+                return Err(r.err(
+                    1,
+                    format!(
+                        "{} jumps {:.1} s after the previous frame at {} (at most {} s)",
+                        row.t_ns,
+                        (row.t_ns - p.t_ns) as f64 * 1e-9,
+                        p.t_ns,
+                        MAX_T_JUMP_NS / 1_000_000_000
+                    ),
+                ));
+            }
+        }
+        prev = Some(row);
+        Ok(row)
     })
 }
 
@@ -396,9 +525,14 @@ pub fn write_camera_csv(path: &Path, rows: &[CameraRow]) -> Result<(), Recording
     write_text(path, &s)
 }
 
-/// Reads `gt.csv`.
+/// Reads `gt.csv` ([`parse_gt_csv`]).
 pub fn read_gt_csv(path: &Path) -> Result<Vec<GtRow>, RecordingError> {
-    parse_csv(path, GT_HEADER, |r| {
+    parse_gt_csv(&read_text(path)?, path)
+}
+
+/// Parses the text of a `gt.csv` or tracks CSV (`path` names it in errors).
+pub fn parse_gt_csv(text: &str, path: &Path) -> Result<Vec<GtRow>, RecordingError> {
+    parse_csv(path, text, GT_HEADER, |r| {
         Ok(GtRow {
             frame: r.u64(0)?,
             t_ns: r.u64(1)?,
@@ -570,15 +704,180 @@ mod tests {
         assert!(read_meta(&p).unwrap_err().to_string().contains("meta.json"));
     }
 
+    fn camera(body: &str) -> Result<Vec<CameraRow>, RecordingError> {
+        parse_camera_csv(&format!("{CAMERA_HEADER}\n{body}"), Path::new("camera.csv"))
+    }
+
+    #[test]
+    fn camera_rows_that_make_no_sense_are_refused_with_the_line() {
+        // Issue 14: a camera.csv with one `t_ns = 1e18` was accepted; camera_detect then
+        // published 3 frames and waited (forever, in realtime pacing) for the next one.
+        let ok =
+            "0,0,car,0.9,10,20,30,40\n0,0,person,0.8,50,60,70,80\n1,33333333,car,0.9,10,20,30,40\n";
+        assert_eq!(camera(ok).unwrap().len(), 3);
+        for (body, want) in [
+            (
+                "0,0,car,0.9,10,20,30,40\n1,1000000000000000000,car,0.9,10,20,30,40\n",
+                "camera.csv:3: column `t_ns`: 1000000000000000000 jumps",
+            ),
+            (
+                "1,33333333,car,0.9,10,20,30,40\n0,0,car,0.9,10,20,30,40\n",
+                "camera.csv:3: column `frame`: frame 0 after frame 1: rows must be ordered by frame",
+            ),
+            (
+                "0,50,car,0.9,10,20,30,40\n1,10,car,0.9,10,20,30,40\n",
+                "camera.csv:3: column `t_ns`: 10 goes backwards",
+            ),
+            (
+                "0,50,car,0.9,10,20,30,40\n0,60,car,0.9,10,20,30,40\n",
+                "camera.csv:3: column `t_ns`: 60 differs from 50",
+            ),
+            (
+                "0,0,car,inf,10,20,30,40\n",
+                "camera.csv:2: column `conf`: \"inf\" is not a finite number",
+            ),
+            (
+                "0,0,car,1.5,10,20,30,40\n",
+                "camera.csv:2: column `conf`: 1.5 is not in [0, 1]",
+            ),
+            (
+                "0,0,car,0.5,NaN,20,30,40\n",
+                "camera.csv:2: column `u0`: \"NaN\" is not a finite number",
+            ),
+            (
+                "0,0,car,0.5,10,20,1e7,40\n",
+                "camera.csv:2: column `u1`: 10000000 px is beyond",
+            ),
+            (
+                "0,0,car,0.5,30,20,10,40\n",
+                "camera.csv:2: column `u1`: u1 10 is left of u0 30",
+            ),
+            (
+                "0,0,car,0.5,10,40,30,20\n",
+                "camera.csv:2: column `v1`: v1 20 is above v0 40",
+            ),
+        ] {
+            let e = camera(body).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{body:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn meta_values_that_make_no_sense_are_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("meta.json");
+        let m = Meta {
+            producer: "t".into(),
+            scenario: "s".into(),
+            seed: 1,
+            radar_frames: 2,
+            radar_period_ns: 1,
+            camera_frames: 2,
+            camera_period_ns: 1,
+            image_width: 640,
+            image_height: 480,
+            t0_wall_ns: 0,
+            duration_s: 1.0,
+            radar_outage_frames: vec![0, 1, 2],
+        };
+        write_meta(&p, &m).unwrap();
+        let e = read_meta(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("radar_outage_frames: 3 outage frames but only 2"),
+            "{e}"
+        );
+        write_meta(
+            &p,
+            &Meta {
+                image_width: 100_000,
+                radar_outage_frames: vec![],
+                ..m
+            },
+        )
+        .unwrap();
+        assert!(
+            read_meta(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("image_width")
+        );
+    }
+
+    /// A valid camera.csv / gt.csv body of `n` frames.
+    fn valid_bodies(n: u64) -> (String, String) {
+        let mut cam = String::new();
+        let mut gt = String::new();
+        for k in 0..n {
+            let t = k * 33_333_333;
+            cam.push_str(&format!(
+                "{k},{t},car,0.9,{}.5,20,{}.5,90\n",
+                10 + k,
+                40 + k
+            ));
+            gt.push_str(&format!("{k},{t},1,car,{}.25,10,0.5,-1\n", k as f32 * 0.1));
+        }
+        (cam, gt)
+    }
+
     proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        /// Arbitrary text after the header: an error, or rows that pass every documented check.
         #[test]
-        fn reader_never_panics(body in "[0-9a-z,.\\-\n]{0,300}") {
-            let d = tempfile::tempdir().unwrap();
-            let p = d.path().join("c.csv");
-            std::fs::write(&p, format!("{CAMERA_HEADER}\n{body}")).unwrap();
-            let _ = read_camera_csv(&p);
-            std::fs::write(&p, format!("{GT_HEADER}\n{body}")).unwrap();
-            let _ = read_gt_csv(&p);
+        fn arbitrary_rows_give_an_error_or_checked_rows(body in "[0-9a-z,.\\-+\n]{0,300}") {
+            if let Ok(rows) = camera(&body) {
+                for w in rows.windows(2) {
+                    proptest::prop_assert!(w[1].frame >= w[0].frame && w[1].t_ns >= w[0].t_ns);
+                }
+                for r in &rows {
+                    proptest::prop_assert!((0.0..=1.0).contains(&r.conf) && r.u0 <= r.u1 && r.v0 <= r.v1);
+                }
+            }
+            let _ = parse_gt_csv(&format!("{GT_HEADER}\n{body}"), Path::new("gt.csv"));
+        }
+
+        /// Arbitrary bytes, header included.
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..400)) {
+            let text = String::from_utf8_lossy(&bytes);
+            let _ = parse_camera_csv(&text, Path::new("c.csv"));
+            let _ = parse_gt_csv(&text, Path::new("g.csv"));
+            let _ = parse_meta(&text, Path::new("m.json"));
+        }
+
+        /// A valid file with one field replaced by arbitrary text, or one byte changed.
+        #[test]
+        fn mutated_valid_files_never_panic(
+            line in 0usize..10,
+            col in 0usize..8,
+            field in "[-+0-9a-zA-Z.eE]{0,22}",
+            pos in 0usize..1000,
+            byte in proptest::num::u8::ANY,
+        ) {
+            let (cam, gt) = valid_bodies(10);
+            for (header, body) in [(CAMERA_HEADER, &cam), (GT_HEADER, &gt)] {
+                let mut lines: Vec<String> = body.lines().map(str::to_owned).collect();
+                let mut f: Vec<String> = lines[line].split(',').map(str::to_owned).collect();
+                f[col] = field.clone();
+                lines[line] = f.join(",");
+                let text = format!("{header}\n{}\n", lines.join("\n"));
+                let _ = parse_camera_csv(&text, Path::new("c.csv"));
+                let _ = parse_gt_csv(&text, Path::new("g.csv"));
+                let mut bytes = format!("{header}\n{body}").into_bytes();
+                let k = pos % bytes.len();
+                bytes[k] = byte;
+                let text = String::from_utf8_lossy(&bytes);
+                let _ = parse_camera_csv(&text, Path::new("c.csv"));
+                let _ = parse_gt_csv(&text, Path::new("g.csv"));
+            }
+            let meta = serde_json::to_string(&Meta {
+                producer: "p".into(), scenario: "s".into(), seed: 1, radar_frames: 9,
+                radar_period_ns: 1, camera_frames: 9, camera_period_ns: 1, image_width: 640,
+                image_height: 480, t0_wall_ns: 0, duration_s: 1.0, radar_outage_frames: vec![1],
+            }).unwrap();
+            let mut bytes = meta.into_bytes();
+            let k = pos % bytes.len();
+            bytes[k] = byte;
+            let _ = parse_meta(&String::from_utf8_lossy(&bytes), Path::new("m.json"));
         }
     }
 }
