@@ -717,6 +717,59 @@ pub enum SourceConfig {
     Images(ImageSourceConfig),
 }
 
+impl ImageSourceConfig {
+    /// Reads an `images` source config from TOML (`rcmot_config::load`).
+    pub fn load(path: &Path) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::load(path)
+    }
+
+    /// Parses an `images` source config; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::parse(text, origin)
+    }
+}
+
+impl rcmot_config::Validate for ImageSourceConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        use rcmot_config::check;
+        check::in_range("period_ms", self.period_ms, 0.001, 60_000.0)?;
+        check::in_range("conf_threshold", f64::from(self.conf_threshold), 0.0, 1.0)?;
+        check::in_range("iou_threshold", f64::from(self.iou_threshold), 0.0, 1.0)?;
+        Ok(())
+    }
+}
+
+impl SourceConfig {
+    /// Reads a `[source]`-style config (`kind = "csv" | "sim" | "images"`) from TOML.
+    pub fn load(path: &Path) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::load(path)
+    }
+
+    /// Parses a source config; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::parse(text, origin)
+    }
+}
+
+impl rcmot_config::Validate for SourceConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        match self {
+            Self::Csv { .. } => Ok(()),
+            Self::Sim { scenario, .. } => {
+                if scenario.trim().is_empty() {
+                    Err(rcmot_config::Invalid::new(
+                        "scenario",
+                        "needs a preset name or a scenario file",
+                    ))
+                } else {
+                    Ok(())
+                }
+            }
+            Self::Images(c) => c.validate(),
+        }
+    }
+}
+
 /// Opens the configured source (`epoch_ns`: the supervisor's sim epoch, for `sim`).
 pub fn open_source(
     cfg: &SourceConfig,
@@ -734,6 +787,32 @@ pub fn open_source(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn source_configs_load_through_rcmot_config() {
+        let c = SourceConfig::parse("kind = \"sim\"\nscenario = \"controlled-1\"\n", "cam.toml")
+            .unwrap();
+        assert!(matches!(c, SourceConfig::Sim { seed: 0, .. }));
+        let text = "kind = \"images\"\ndir = \"frames\"\nmodel = \"m.onnx\"\nperiod_ms = 0\n";
+        let e = SourceConfig::parse(text, "cam.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "cam.toml: period_ms: must be in [0.001, 60000], got 0"
+        );
+        let e = ImageSourceConfig::parse(
+            "dir = \"d\"\nmodel = \"m\"\nconf_threshold = 7\n",
+            "img.toml",
+        )
+        .unwrap_err();
+        assert_eq!(e.field(), Some("conf_threshold"), "{e}");
+        let e = ImageSourceConfig::parse("dir = \"d\"\nmodel = \"m\"\nmodle = 1\n", "img.toml")
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("img.toml:3:1: unknown field `modle`"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn builtin_feature_encodes_class_and_geometry() {

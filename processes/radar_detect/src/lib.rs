@@ -164,92 +164,102 @@ pub struct DetectorConfig {
 /// Errors of [`DetectorConfig::from_file`] / [`DetectorConfig::parse`] / validation.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("reading detector config {path}: {source}")]
-    Io {
-        /// File.
-        path: String,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// TOML syntax or an unknown/mistyped field.
-    #[error("parsing detector config {origin}: {source}")]
-    Toml {
-        /// File or description.
-        origin: String,
-        /// Cause (names line and field).
-        source: toml::de::Error,
-    },
-    /// A field value is out of range.
-    #[error("detector config field `{field}`: {reason}")]
-    Invalid {
-        /// Field path.
-        field: &'static str,
-        /// What is wrong.
-        reason: String,
-    },
+    /// Reading or parsing the file failed, or a value is out of range (through
+    /// `rcmot_config`: names the file and the line and column, or the dotted field).
+    #[error("detector config: {0}")]
+    Load(#[from] rcmot_config::ConfigError),
+    /// A field value is out of range (a config built in code, checked by
+    /// [`DetectorConfig::validate`]).
+    #[error("detector config: {0}")]
+    Invalid(#[from] rcmot_config::Invalid),
 }
 
+/// Largest CFAR guard/training or grouping window half-width, cells (RA maps are at most
+/// 65536 bins a side; wider windows only cost time and overflow index arithmetic).
+pub const MAX_WINDOW_CELLS: usize = 4096;
+
 impl DetectorConfig {
-    /// Reads a TOML detector config.
+    /// Reads a TOML detector config (`rcmot_config::load`).
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::parse(&text, &path.display().to_string())
+        Ok(rcmot_config::load(path.as_ref())?)
     }
 
-    /// Parses TOML text; `origin` names it in errors.
+    /// Parses TOML text; `origin` names it in errors (`rcmot_config::parse`).
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(text).map_err(|source| ConfigError::Toml {
-            origin: origin.to_string(),
-            source,
-        })?;
-        c.validate()?;
-        Ok(c)
+        Ok(rcmot_config::parse(text, origin)?)
     }
 
-    /// Checks value ranges.
+    /// Checks value ranges ([`rcmot_config::Validate`]).
     pub fn validate(&self) -> Result<(), ConfigError> {
+        Ok(rcmot_config::Validate::validate(self)?)
+    }
+}
+
+impl rcmot_config::Validate for DetectorConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        use rcmot_config::{Invalid, check};
         let c = &self.cfar;
         if !(c.pfa > 0.0 && c.pfa < 0.5) {
-            return Err(invalid("cfar.pfa", format!("{} is not in (0, 0.5)", c.pfa)));
+            return Err(Invalid::new(
+                "cfar.pfa",
+                format!("{} is not in (0, 0.5)", c.pfa),
+            ));
         }
         if !(c.os_rank_fraction > 0.0 && c.os_rank_fraction <= 1.0) {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "cfar.os_rank_fraction",
                 format!("{} is not in (0, 1]", c.os_rank_fraction),
             ));
         }
         if c.training_range_cells == 0 && c.training_azimuth_cells == 0 {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "cfar.training_range_cells",
-                "training range and azimuth cells are both 0".into(),
+                "training range and azimuth cells are both 0",
             ));
+        }
+        let g = &self.grouping;
+        for (field, v) in [
+            ("cfar.guard_range_cells", c.guard_range_cells),
+            ("cfar.guard_azimuth_cells", c.guard_azimuth_cells),
+            ("cfar.training_range_cells", c.training_range_cells),
+            ("cfar.training_azimuth_cells", c.training_azimuth_cells),
+            ("grouping.peak_range_cells", g.peak_range_cells),
+            ("grouping.peak_azimuth_cells", g.peak_azimuth_cells),
+            ("grouping.sidelobe_range_cells", g.sidelobe_range_cells),
+            ("grouping.crop_range_cells", g.crop_range_cells),
+            ("grouping.crop_azimuth_cells", g.crop_azimuth_cells),
+        ] {
+            check::int_in_range(field, v as u64, 0, MAX_WINDOW_CELLS as u64)?;
         }
         if !(c.noise_looks >= 0.0 && c.noise_looks.is_finite()) {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "cfar.noise_looks",
-                format!("{} < 0", c.noise_looks),
+                format!("{} is not a finite number ≥ 0", c.noise_looks),
             ));
         }
-        if !(c.min_range_m >= 0.0 && c.max_range_m >= 0.0) {
-            return Err(invalid("cfar.min_range_m", "ranges must be ≥ 0".into()));
-        }
+        check::in_range("cfar.min_range_m", f64::from(c.min_range_m), 0.0, 1e4)?;
+        check::in_range("cfar.max_range_m", f64::from(c.max_range_m), 0.0, 1e4)?;
+        check::in_range("cfar.min_snr_db", f64::from(c.min_snr_db), -100.0, 300.0)?;
+        check::in_range(
+            "grouping.sidelobe_suppression_db",
+            f64::from(g.sidelobe_suppression_db),
+            0.0,
+            300.0,
+        )?;
         if self.backend == Backend::Yolo && self.yolo.is_none() {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "yolo",
-                "backend = \"yolo\" needs a [yolo] table (model path)".into(),
+                "backend = \"yolo\" needs a [yolo] table (model path)",
             ));
+        }
+        if let Some(y) = &self.yolo {
+            check::in_range("yolo.conf_threshold", f64::from(y.conf_threshold), 0.0, 1.0)?;
+            check::in_range("yolo.iou_threshold", f64::from(y.iou_threshold), 0.0, 1.0)?;
+            check::in_range("yolo.db_min_db", f64::from(y.db_min_db), -1000.0, 1000.0)?;
+            check::in_range("yolo.db_max_db", f64::from(y.db_max_db), -1000.0, 1000.0)?;
         }
         Ok(())
     }
-}
-
-fn invalid(field: &'static str, reason: String) -> ConfigError {
-    ConfigError::Invalid { field, reason }
 }
 
 /// Errors of [`RadarDetector::new`].
@@ -1115,6 +1125,49 @@ mod tests {
         assert!(e.to_string().contains("yolo"), "{e}");
         let c = DetectorConfig::parse("[cfar]\nkind = \"os\"\npfa = 1e-4\n", "t.toml").unwrap();
         assert_eq!(c.cfar.kind, CfarKind::Os);
+        // Through rcmot_config: file, line and column for syntax, dotted field for values.
+        let e = DetectorConfig::parse("\n[cfar]\npfaa = 1e-3\n", "t.toml").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("detector config: t.toml:3:1: unknown field `pfaa`"),
+            "{e}"
+        );
+        let e = DetectorConfig::parse("[cfar]\nguard_range_cells = 1000000000\n", "t.toml")
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("t.toml: cfar.guard_range_cells: must be in 0..=4096"),
+            "{e}"
+        );
+        let e = DetectorConfig::parse("[cfar]\nmin_snr_db = nan\n", "t.toml").unwrap_err();
+        assert!(e.to_string().contains("cfar.min_snr_db"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+        /// Arbitrary text and mutated valid configs: an error or a config that validates.
+        #[test]
+        fn parse_never_panics(
+            text in "(?s).{0,200}",
+            key in proptest::sample::select(vec![
+                "cfar.pfa", "cfar.guard_range_cells", "cfar.training_azimuth_cells",
+                "cfar.noise_looks", "cfar.max_range_m", "grouping.crop_range_cells",
+                "grouping.sidelobe_suppression_db", "cfar.os_rank_fraction",
+            ]),
+            value in proptest::num::f64::ANY,
+            int in proptest::num::i64::ANY,
+        ) {
+            if let Ok(c) = DetectorConfig::parse(&text, "fuzz.toml") {
+                proptest::prop_assert!(c.validate().is_ok());
+            }
+            let (table, field) = key.split_once('.').unwrap_or(("cfar", key));
+            for v in [format!("{value:?}").to_lowercase(), int.to_string()] {
+                let text = format!("[{table}]\n{field} = {v}\n");
+                if let Ok(c) = DetectorConfig::parse(&text, "fuzz.toml") {
+                    proptest::prop_assert!(c.validate().is_ok());
+                }
+            }
+        }
     }
 
     #[test]

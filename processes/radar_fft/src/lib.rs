@@ -96,6 +96,42 @@ impl Default for FftOptions {
     }
 }
 
+/// Largest azimuth bin count the options accept (4096 × 256 range × 64 Doppler bins is already a
+/// 512 MiB cube); [`RadFft::new`] also needs it to be at least the number of azimuth antennas.
+pub const MAX_AZIMUTH_BINS: usize = 4096;
+
+impl FftOptions {
+    /// Reads FFT options from a TOML file (`rcmot_config::load`: `deny_unknown_fields`, errors
+    /// with file, line and column, or the field).
+    pub fn load(path: &std::path::Path) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::load(path)
+    }
+
+    /// [`FftOptions::load`] of `path`, or the defaults when there is none: the one call of the
+    /// `radar_fft` process (`--fft-config`).
+    pub fn load_or_default(
+        path: Option<&std::path::Path>,
+    ) -> Result<Self, rcmot_config::ConfigError> {
+        path.map_or_else(|| Ok(Self::default()), Self::load)
+    }
+
+    /// Parses FFT options TOML; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, rcmot_config::ConfigError> {
+        rcmot_config::parse(text, origin)
+    }
+}
+
+impl rcmot_config::Validate for FftOptions {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        rcmot_config::check::int_in_range(
+            "azimuth_bins",
+            self.azimuth_bins as u64,
+            1,
+            MAX_AZIMUTH_BINS as u64,
+        )
+    }
+}
+
 /// Errors of [`RadFft::new`] and [`RadFft::process`].
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum RadFftError {
@@ -211,10 +247,10 @@ impl RadFft {
                 reason: format!("{a} is fewer than the {m} azimuth antennas"),
             });
         }
-        if a > 65_536 {
+        if a > MAX_AZIMUTH_BINS {
             return Err(RadFftError::BadOption {
                 field: "azimuth_bins",
-                reason: format!("{a} exceeds 65536"),
+                reason: format!("{a} exceeds {MAX_AZIMUTH_BINS}"),
             });
         }
         if n == 0 || l == 0 || m == 0 {
@@ -1142,5 +1178,49 @@ mod tests {
         assert_eq!(o.range_window, Window::None);
         assert_eq!(o.azimuth_bins, 256);
         assert!(toml::from_str::<FftOptions>("azimuth_binz = 4").is_err());
+    }
+
+    #[test]
+    fn options_load_through_rcmot_config() {
+        let e = FftOptions::parse("\nazimuth_binz = 4", "fft.toml").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("fft.toml:2:1: unknown field `azimuth_binz`"),
+            "{e}"
+        );
+        let e = FftOptions::parse("azimuth_bins = 100000000", "fft.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "fft.toml: azimuth_bins: must be in 1..=4096, got 100000000"
+        );
+        assert_eq!(
+            FftOptions::load_or_default(None).unwrap(),
+            FftOptions::default()
+        );
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("fft.toml");
+        std::fs::write(&p, "azimuth_bins = 64\n").unwrap();
+        assert_eq!(
+            FftOptions::load_or_default(Some(&p)).unwrap().azimuth_bins,
+            64
+        );
+        assert!(FftOptions::load(&d.path().join("none.toml")).is_err());
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        /// Arbitrary text and arbitrary values of each key: an error or options that validate.
+        #[test]
+        fn options_parse_never_panics(
+            text in "(?s).{0,120}",
+            key in proptest::sample::select(vec!["azimuth_bins", "range_window", "doppler_window", "clutter_removal"]),
+            value in "[-0-9a-z\\.\"]{0,24}",
+        ) {
+            for t in [text.clone(), format!("{key} = {value}\n")] {
+                if let Ok(o) = FftOptions::parse(&t, "fuzz.toml") {
+                    proptest::prop_assert!((1..=MAX_AZIMUTH_BINS).contains(&o.azimuth_bins));
+                }
+            }
+        }
     }
 }
