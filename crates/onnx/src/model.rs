@@ -261,6 +261,29 @@ pub struct FeatureModel {
     h: usize,
 }
 
+/// `(height, width)` of a feature model input of declared shape `shape`: f32 `[1, 3, H, W]`
+/// with static `H, W ≤ MAX_INPUT_EDGE` (the input tensor is allocated from it).
+pub fn feature_input_dims(shape: &[i64]) -> Result<(usize, usize), String> {
+    let edge = crate::yolo::MAX_INPUT_EDGE as i64;
+    if shape.len() != 4 || shape[1] != 3 || shape[2] <= 0 || shape[3] <= 0 {
+        return Err(format!(
+            "has shape {shape:?}; expected f32 [1, 3, H, W] with static H and W"
+        ));
+    }
+    if shape[2] > edge || shape[3] > edge {
+        return Err(format!("has shape {shape:?}; H and W must be ≤ {edge}"));
+    }
+    Ok((shape[2] as usize, shape[3] as usize))
+}
+
+/// Number of values of a declared output shape (dynamic dimensions count as 1); `None` when
+/// the product overflows.
+pub fn feature_output_values(shape: &[i64]) -> Option<usize> {
+    shape.iter().try_fold(1usize, |acc, &d| {
+        acc.checked_mul(usize::try_from(d.max(1)).ok()?)
+    })
+}
+
 impl FeatureModel {
     /// Loads the model and checks its signature (`[1,3,H,W]` with static H, W → 128 values).
     pub fn load(rt: &Runtime, path: &Path, opts: &ModelOptions) -> Result<Self, ModelError> {
@@ -268,21 +291,18 @@ impl FeatureModel {
         let (Some(inp), Some(outp)) = (model.inputs.first(), model.outputs.first()) else {
             return Err(model.sig("needs one input and one output".into()));
         };
-        let s = &inp.shape;
-        if s.len() != 4 || s[1] != 3 || s[2] <= 0 || s[3] <= 0 || !inp.is_f32 {
-            return Err(model.sig(format!(
-                "input `{}` has shape {s:?}; expected f32 [1, 3, H, W] with static H and W",
-                inp.name
-            )));
-        }
-        let n: i64 = outp.shape.iter().map(|&d| d.max(1)).product();
-        if n != FEATURE_DIM as i64 {
+        let dims = if inp.is_f32 {
+            feature_input_dims(&inp.shape)
+        } else {
+            Err(format!("is not f32 (shape {:?})", inp.shape))
+        };
+        let (h, w) = dims.map_err(|e| model.sig(format!("input `{}` {e}", inp.name)))?;
+        if feature_output_values(&outp.shape) != Some(FEATURE_DIM) {
             return Err(model.sig(format!(
                 "output `{}` has shape {:?}; expected {FEATURE_DIM} values",
                 outp.name, outp.shape
             )));
         }
-        let (h, w) = (s[2] as usize, s[3] as usize);
         let input =
             Tensor::from_array(([1usize, 3, h, w], vec![0f32; 3 * h * w].into_boxed_slice()))
                 .map_err(|e| model.err("allocating the input", e))?;

@@ -80,10 +80,12 @@ pub fn resolve_layout(
     }
     let (a, b) = (shape[1], shape[2]);
     let v5 = |n: usize, w: usize| {
-        (w > 5 && num_classes.is_none_or(|c| w == 5 + c)).then(|| (YoloLayout::V5, n, w - 5))
+        (w > 5 && num_classes.is_none_or(|c| c.checked_add(5) == Some(w)))
+            .then(|| (YoloLayout::V5, n, w - 5))
     };
     let v8 = |w: usize, n: usize| {
-        (w > 4 && num_classes.is_none_or(|c| w == 4 + c)).then(|| (YoloLayout::V8, n, w - 4))
+        (w > 4 && num_classes.is_none_or(|c| c.checked_add(4) == Some(w)))
+            .then(|| (YoloLayout::V8, n, w - 4))
     };
     let r = match layout {
         YoloLayout::V5 => v5(a, b),
@@ -114,7 +116,11 @@ pub fn decode(
 ) -> Result<YoloLayout, YoloDecodeError> {
     out.clear();
     let (lay, n, c) = resolve_layout(shape, layout, num_classes)?;
-    let need = shape.iter().product::<usize>();
+    // Checked: a wrapped product equal to data.len() would index far out of bounds.
+    let need = shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .unwrap_or(usize::MAX);
     if data.len() != need {
         return Err(YoloDecodeError::Length {
             shape: shape.to_vec(),
@@ -151,6 +157,32 @@ pub fn decode(
         });
     }
     Ok(lay)
+}
+
+/// Largest model input edge (px) a model may declare; the input tensor is allocated from the
+/// model's declared shape, so a hostile or broken model must not size it.
+pub const MAX_INPUT_EDGE: usize = 8192;
+
+/// `(channels, height, width)` of a YOLO model input of declared shape `shape` (−1 or 0 =
+/// dynamic, replaced by `default_edge`): f32 `[1, 1 | 3, H, W]` with `H, W ≤ MAX_INPUT_EDGE`.
+pub fn yolo_input_dims(
+    shape: &[i64],
+    default_edge: usize,
+) -> Result<(usize, usize, usize), String> {
+    if shape.len() != 4 || !(shape[1] == 1 || shape[1] == 3) || shape[0] > 1 {
+        return Err(format!(
+            "has shape {shape:?}; expected f32 [1, 3 or 1, H, W]"
+        ));
+    }
+    let dim = |d: i64| if d > 0 { d as u64 } else { default_edge as u64 };
+    let (h, w) = (dim(shape[2]), dim(shape[3]));
+    let edge = MAX_INPUT_EDGE as u64;
+    if h == 0 || w == 0 || h > edge || w > edge {
+        return Err(format!(
+            "has shape {shape:?}: H × W = {h} × {w}, each must be in 1..={MAX_INPUT_EDGE}"
+        ));
+    }
+    Ok((shape[1] as usize, h as usize, w as usize))
 }
 
 /// Intersection over union.
@@ -306,21 +338,12 @@ impl YoloModel {
         let (Some(inp), Some(outp)) = (model.inputs().first(), model.outputs().first()) else {
             return Err(model.sig("needs an input and an output".into()));
         };
-        let s = &inp.shape;
-        if s.len() != 4 || !(s[1] == 1 || s[1] == 3) || !inp.is_f32 || s[0] > 1 {
-            return Err(model.sig(format!(
-                "input `{}` has shape {s:?}; expected f32 [1, 3 or 1, H, W]",
-                inp.name
-            )));
-        }
-        let dim = |d: i64| {
-            if d > 0 {
-                d as usize
-            } else {
-                opts.default_input_size
-            }
+        let dims = if inp.is_f32 {
+            yolo_input_dims(&inp.shape, opts.default_input_size)
+        } else {
+            Err(format!("is not f32 (shape {:?})", inp.shape))
         };
-        let (channels, h, w) = (s[1] as usize, dim(s[2]), dim(s[3]));
+        let (channels, h, w) = dims.map_err(|e| model.sig(format!("input `{}` {e}", inp.name)))?;
         let mut layout = None;
         if outp.shape.iter().all(|&d| d > 0) {
             let shape: Vec<usize> = outp.shape.iter().map(|&d| d as usize).collect();
@@ -496,6 +519,103 @@ impl YoloModel {
             d.bbox = self.letterbox.to_source(d.bbox);
         }
         Ok(&self.dets)
+    }
+}
+
+#[cfg(test)]
+mod fuzz {
+    use super::*;
+    use crate::model::{feature_input_dims, feature_output_values};
+    use proptest::prelude::*;
+
+    /// Fuzz finding: the length check multiplied the output dimensions without overflow
+    /// checks, so `[1, 2^62, 8]` (product wraps to 0) passed with an empty output and the
+    /// decoder indexed far out of bounds: a panic on a model's output shape.
+    #[test]
+    fn a_wrapping_output_shape_is_an_error() {
+        let mut out = Vec::new();
+        let r = decode(&[1, 1 << 62, 8], &[], YoloLayout::Auto, None, 0.1, &mut out);
+        assert!(matches!(r, Err(YoloDecodeError::Length { .. })), "{r:?}");
+        let r = decode(&[1, 8, 1 << 62], &[], YoloLayout::V8, None, 0.1, &mut out);
+        assert!(r.is_err(), "{r:?}");
+        assert!(resolve_layout(&[1, 10, 7], YoloLayout::V5, Some(usize::MAX)).is_err());
+    }
+
+    /// A model that declares a huge static input used to size the input tensor from it
+    /// (`[1, 3, 2^20, 2^20]`: 12 TiB, an abort).
+    #[test]
+    fn a_huge_declared_input_is_an_error() {
+        let e = yolo_input_dims(&[1, 3, 1 << 20, 1 << 20], 640).unwrap_err();
+        assert!(e.contains("8192"), "{e}");
+        assert_eq!(yolo_input_dims(&[1, 3, -1, -1], 640), Ok((3, 640, 640)));
+        assert_eq!(yolo_input_dims(&[-1, 1, 256, 64], 640), Ok((1, 256, 64)));
+        assert!(yolo_input_dims(&[1, 3, 640], 640).is_err());
+        assert!(feature_input_dims(&[1, 3, i64::MAX, 2]).is_err());
+        assert_eq!(feature_input_dims(&[1, 3, 64, 32]), Ok((64, 32)));
+        assert_eq!(feature_output_values(&[1, 128]), Some(128));
+        assert_eq!(feature_output_values(&[-1, 128]), Some(128));
+        assert_eq!(feature_output_values(&[i64::MAX, i64::MAX]), None);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3000),
+        ))]
+        /// Arbitrary shapes (small and huge dimensions), data lengths, class counts and
+        /// layouts: decode gives an error or boxes, never a panic; NMS keeps its promises.
+        #[test]
+        fn decode_and_nms_never_panic(
+            shape in proptest::collection::vec(
+                prop_oneof![0usize..40, Just(1usize << 62), Just(usize::MAX), any::<usize>()], 0..5),
+            extra in 0usize..3,
+            classes in proptest::option::of(prop_oneof![0usize..40, Just(usize::MAX)]),
+            layout in prop_oneof![Just(YoloLayout::Auto), Just(YoloLayout::V5), Just(YoloLayout::V8)],
+            fill in prop_oneof![Just(f32::NAN), Just(f32::INFINITY), -2.0f32..2.0],
+            iou_t in -1.0f32..2.0,
+            max_det in 0usize..20,
+        ) {
+            let need = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).unwrap_or(usize::MAX);
+            let len = if need <= 4096 { need + extra / 2 } else { extra };
+            let data: Vec<f32> = (0..len).map(|i| if i % 7 == 3 { fill } else { (i % 13) as f32 * 0.1 }).collect();
+            let mut out = Vec::new();
+            if decode(&shape, &data, layout, classes, 0.2, &mut out).is_ok() {
+                prop_assert!(out.iter().all(|d| d.score.is_finite() && d.score >= 0.2));
+                nms(&mut out, iou_t, max_det);
+                prop_assert!(out.len() <= max_det);
+                prop_assert!(out.windows(2).all(|w| w[0].score >= w[1].score));
+            } else {
+                prop_assert!(out.is_empty());
+            }
+        }
+
+        /// Arbitrary declared input/output shapes (ONNX metadata): dimensions or an error,
+        /// never a size beyond the documented bound.
+        #[test]
+        fn declared_shapes_are_bounded(
+            shape in proptest::collection::vec(any::<i64>(), 0..6),
+            small in proptest::collection::vec(-2i64..10_000, 0..6),
+            default_edge in 0usize..20_000,
+        ) {
+            for s in [&shape, &small] {
+                if let Ok((c, h, w)) = yolo_input_dims(s, default_edge) {
+                    prop_assert!(c == 1 || c == 3);
+                    prop_assert!(h >= 1 && w >= 1 && h <= MAX_INPUT_EDGE && w <= MAX_INPUT_EDGE);
+                }
+                if let Ok((h, w)) = feature_input_dims(s) {
+                    prop_assert!(h <= MAX_INPUT_EDGE && w <= MAX_INPUT_EDGE);
+                }
+                let _ = feature_output_values(s);
+            }
+        }
+
+        /// Letterbox geometry for any source and model sizes is finite where the sizes are.
+        #[test]
+        fn letterbox_is_finite(sw in 0usize..100_000, sh in 0usize..100_000, dw in 1usize..9000, dh in 1usize..9000) {
+            let l = Letterbox::new(sw, sh, dw, dh);
+            prop_assert!(l.scale.is_finite() && l.pad_x.is_finite() && l.pad_y.is_finite());
+            let b = l.to_source([0.0, 0.0, dw as f32, dh as f32]);
+            prop_assert!(b.iter().all(|x| x.is_finite()));
+        }
     }
 }
 
