@@ -96,6 +96,15 @@ pub enum DecodeError {
         /// Offset of the name.
         offset: usize,
     },
+    /// A count or a histogram header exceeds what rcmot ever encodes (checked before anything
+    /// is allocated from it).
+    #[error("telemetry payload at byte {offset}: {reason}")]
+    Limit {
+        /// Offset of the offending field.
+        offset: usize,
+        /// What is out of bounds.
+        reason: String,
+    },
     /// A V2 histogram did not deserialize.
     #[error("histogram {name:?} at byte {offset}: {reason}")]
     Histogram {
@@ -280,7 +289,59 @@ fn le_u64(b: &[u8]) -> u64 {
     u64::from_le_bytes(a)
 }
 
-/// Decodes one telemetry sample (the supervisor's side).
+/// Most histograms [`decode_telemetry`] accepts in one payload.
+pub const MAX_DECODED_HISTOGRAMS: usize = 256;
+
+/// The hdrhistogram V2 (uncompressed) cookie.
+const V2_COOKIE: u32 = 0x1c84_9303 | 0x10;
+
+/// Checks a serialised V2 histogram header against what [`crate::LatencySet`] writes, before
+/// hdrhistogram allocates from it: its deserializer sizes the count array from the header's
+/// bounds and digits, and a buffer from its payload length (a 40-byte header claiming a 4 GiB
+/// payload or `high = u64::MAX` with 5 digits used to cost that much memory).
+fn check_v2_header(b: &[u8]) -> Result<(), String> {
+    let be32 = |i: usize| {
+        b.get(i..i + 4)
+            .map(|s| u32::from_be_bytes([s[0], s[1], s[2], s[3]]))
+    };
+    let be64 = |i: usize| {
+        b.get(i..i + 8).map(|s| {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(s);
+            u64::from_be_bytes(a)
+        })
+    };
+    let (Some(cookie), Some(payload_len), Some(digits), Some(low), Some(high)) =
+        (be32(0), be32(4), be32(12), be64(16), be64(24))
+    else {
+        return Err(format!("{} bytes, shorter than a V2 header (40)", b.len()));
+    };
+    if cookie != V2_COOKIE {
+        return Err(format!(
+            "cookie {cookie:#x} is not an uncompressed V2 histogram"
+        ));
+    }
+    if payload_len as usize > b.len().saturating_sub(40) {
+        return Err(format!(
+            "payload length {payload_len} exceeds the {} bytes present",
+            b.len().saturating_sub(40)
+        ));
+    }
+    if digits > u32::from(crate::latency::HIST_SIGFIG)
+        || low < 1
+        || high > crate::latency::HIST_MAX_NS
+    {
+        return Err(format!(
+            "bounds [{low}, {high}] with {digits} digits; rcmot writes [1, {}] with {}",
+            crate::latency::HIST_MAX_NS,
+            crate::latency::HIST_SIGFIG
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes one telemetry sample (the supervisor's side). Counts and histogram headers are
+/// checked against what rcmot writes before anything is allocated from them.
 pub fn decode_telemetry(
     header: &TelemetryHeader,
     payload: &[u8],
@@ -298,6 +359,12 @@ pub fn decode_telemetry(
     let _reserved = take(payload, &mut pos, 4, "reserved")?;
     let interval_start_ns = le_u64(take(payload, &mut pos, 8, "interval_start_ns")?);
     let interval_end_ns = le_u64(take(payload, &mut pos, 8, "interval_end_ns")?);
+    if usize::from(count) > MAX_DECODED_HISTOGRAMS {
+        return Err(DecodeError::Limit {
+            offset: 6,
+            reason: format!("{count} histograms, at most {MAX_DECODED_HISTOGRAMS}"),
+        });
+    }
     let mut deserializer = Deserializer::new();
     let mut histograms = Vec::with_capacity(count as usize);
     for _ in 0..count {
@@ -309,6 +376,10 @@ pub fn decode_telemetry(
         let len = le_u32(take(payload, &mut pos, 4, "hist_len")?) as usize;
         let at = pos;
         let bytes = take(payload, &mut pos, len, "histogram")?;
+        check_v2_header(bytes).map_err(|reason| DecodeError::Limit {
+            offset: at,
+            reason: format!("histogram {name:?}: {reason}"),
+        })?;
         let h: Histogram<u64> = deserializer
             .deserialize(&mut Cursor::new(bytes))
             .map_err(|e| DecodeError::Histogram {
@@ -500,6 +571,80 @@ impl TelemetrySubscriber {
                 pid: h.pid,
                 source,
             })
+    }
+}
+
+#[cfg(test)]
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn valid_payload() -> Vec<u8> {
+        let mut set = LatencySet::new();
+        let a = set.register("proc").expect("a");
+        for i in 1..200u64 {
+            set.record(a, i * 1000);
+        }
+        let mut buf = Vec::new();
+        encode_payload(&set, 100, 200, 0, &mut buf).expect("encode");
+        buf
+    }
+
+    /// Fuzz finding: a histogram header is trusted by hdrhistogram's deserializer, which
+    /// allocates its payload buffer (here 4 GiB) and count array from it before reading.
+    #[test]
+    fn a_histogram_header_cannot_size_memory() {
+        let mut p = valid_payload();
+        // The first histogram's bytes start after the preamble, name_len + name, hist_len.
+        let at = PREAMBLE_LEN + 2 + 4 + 4;
+        p[at + 4..at + 8].copy_from_slice(&u32::MAX.to_be_bytes());
+        let e = decode_telemetry(&TelemetryHeader::default(), &p).unwrap_err();
+        assert!(matches!(e, DecodeError::Limit { .. }), "{e}");
+        let mut p = valid_payload();
+        p[at + 24..at + 32].copy_from_slice(&u64::MAX.to_be_bytes());
+        assert!(matches!(
+            decode_telemetry(&TelemetryHeader::default(), &p),
+            Err(DecodeError::Limit { .. })
+        ));
+        let mut p = valid_payload();
+        p[6..8].copy_from_slice(&u16::MAX.to_le_bytes());
+        assert!(matches!(
+            decode_telemetry(&TelemetryHeader::default(), &p),
+            Err(DecodeError::Limit { .. })
+        ));
+        assert!(decode_telemetry(&TelemetryHeader::default(), &valid_payload()).is_ok());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3000),
+        ))]
+        /// Arbitrary bytes, and a valid payload with bytes overwritten: a clear error or a
+        /// report, never a panic or an allocation sized by the input.
+        #[test]
+        fn decode_never_panics(
+            bytes in proptest::collection::vec(any::<u8>(), 0..200),
+            edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6),
+            keep_magic in any::<bool>(),
+        ) {
+            let h = TelemetryHeader::default();
+            let mut b = bytes.clone();
+            if keep_magic && b.len() >= 6 {
+                b[..4].copy_from_slice(&MAGIC);
+                b[4..6].copy_from_slice(&VERSION.to_le_bytes());
+            }
+            let _ = decode_telemetry(&h, &b);
+            let mut p = valid_payload();
+            for (pos, byte) in edits {
+                let k = pos % p.len();
+                p[k] = byte;
+            }
+            if let Ok(r) = decode_telemetry(&h, &p) {
+                prop_assert!(r.histograms.len() <= MAX_DECODED_HISTOGRAMS);
+            }
+            let cut = bytes.len() % (p.len() + 1);
+            let _ = decode_telemetry(&h, &p[..cut]);
+        }
     }
 }
 
