@@ -8,7 +8,7 @@
 
 use anyhow::{Context, bail};
 use rcmot_calibrate::offline::{Event, error_of, run_recording};
-use rcmot_calibrate::{CalibConfig, OnlineCalibrator, PairSample, TargetPlane};
+use rcmot_calibrate::{CalibConfig, OnlineCalibrator, TargetPlane};
 use serde_json::json;
 use shm_types::Calibration;
 use std::path::{Path, PathBuf};
