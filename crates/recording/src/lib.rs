@@ -820,7 +820,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000),
+        ))]
         /// Arbitrary text after the header: an error, or rows that pass every documented check.
         #[test]
         fn arbitrary_rows_give_an_error_or_checked_rows(body in "[0-9a-z,.\\-+\n]{0,300}") {

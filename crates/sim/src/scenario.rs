@@ -1081,7 +1081,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(1000),
+        ))]
         /// Arbitrary text: an error or a scenario that validates, never a panic.
         #[test]
         fn arbitrary_text_never_panics(text in "(?s).{0,300}") {

@@ -386,7 +386,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000),
+        ))]
         /// Arbitrary bytes: a clear error or pairs that satisfy every documented check.
         #[test]
         fn arbitrary_text_gives_an_error_or_checked_pairs(

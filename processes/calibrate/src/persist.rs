@@ -375,7 +375,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000),
+        ))]
         /// Arbitrary bytes, a valid file with one byte changed, or one value replaced: a clear
         /// error or a calibration that satisfies every documented check.
         #[test]

@@ -1208,7 +1208,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(2000),
+        ))]
         /// Arbitrary text and arbitrary values of each key: an error or options that validate.
         #[test]
         fn options_parse_never_panics(
