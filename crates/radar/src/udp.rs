@@ -40,8 +40,8 @@ pub const DEFAULT_DATA_PORT: u16 = 4098;
 /// Largest byte count the 48-bit field holds.
 pub const MAX_BYTE_COUNT: u64 = (1 << 48) - 1;
 
-/// Errors of [`encode_packet`] / [`parse_packet`].
-#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+/// Errors of [`encode_packet`] / [`parse_packet`] / [`Packet::check`].
+#[derive(Debug, Clone, Copy, thiserror::Error, PartialEq, Eq)]
 pub enum PacketError {
     /// Shorter than the 10-byte header.
     #[error("packet of {len} bytes is shorter than the {HEADER_BYTES}-byte header")]
@@ -63,9 +63,21 @@ pub enum PacketError {
         /// Needed.
         needed: usize,
     },
-    /// The byte count does not fit in 48 bits.
+    /// The byte count does not fit in 48 bits, or the packet's last byte lies beyond it.
     #[error("byte count {0} does not fit in 48 bits")]
     ByteCountOverflow(u64),
+    /// A data packet without payload (the DCA1000 never sends one).
+    #[error("data packet without payload")]
+    Empty,
+    /// The payload is not a whole number of 16-bit samples.
+    #[error("payload of {len} bytes is not a whole number of int16 samples")]
+    OddPayload {
+        /// Payload length.
+        len: usize,
+    },
+    /// The byte count is odd: the stream is made of 16-bit samples.
+    #[error("byte count {0} is odd (the stream consists of int16 samples)")]
+    OddByteCount(u64),
 }
 
 /// A parsed data packet (borrows the payload).
@@ -77,6 +89,36 @@ pub struct Packet<'a> {
     pub byte_offset: u64,
     /// Raw stream bytes.
     pub payload: &'a [u8],
+}
+
+impl Packet<'_> {
+    /// Checks what a DCA1000 data packet always satisfies beyond its framing: a non-empty
+    /// payload of whole int16 samples at an even byte count, ending within the 48-bit counter.
+    pub fn check(&self) -> Result<(), PacketError> {
+        let len = self.payload.len();
+        if len == 0 {
+            return Err(PacketError::Empty);
+        }
+        if !len.is_multiple_of(2) {
+            return Err(PacketError::OddPayload { len });
+        }
+        if !self.byte_offset.is_multiple_of(2) {
+            return Err(PacketError::OddByteCount(self.byte_offset));
+        }
+        if self
+            .byte_offset
+            .checked_add(len as u64)
+            .is_none_or(|end| end > MAX_BYTE_COUNT + 1)
+        {
+            return Err(PacketError::ByteCountOverflow(self.byte_offset));
+        }
+        Ok(())
+    }
+
+    /// Stream byte after the last one of this packet.
+    pub fn end(&self) -> u64 {
+        self.byte_offset.saturating_add(self.payload.len() as u64)
+    }
 }
 
 /// Writes a data packet into `out`, returning its length.
@@ -145,10 +187,11 @@ pub struct Packetizer {
 }
 
 impl Packetizer {
-    /// Packets of at most `payload_bytes` (clamped to 1..=1456); sequence numbers start at 1.
+    /// Packets of at most `payload_bytes` (rounded down to an even number and clamped to
+    /// 2..=1456: a payload is whole int16 samples); sequence numbers start at 1.
     pub fn new(payload_bytes: usize) -> Self {
         Self {
-            payload_bytes: payload_bytes.clamp(1, MAX_PAYLOAD_BYTES),
+            payload_bytes: (payload_bytes & !1).clamp(2, MAX_PAYLOAD_BYTES),
             next_seq: 1,
             byte_offset: 0,
         }
@@ -184,6 +227,17 @@ pub struct ReassemblerConfig {
     pub reorder_window_bytes: usize,
     /// Completed frames kept until popped; when full, the oldest is dropped and counted.
     pub max_ready_frames: usize,
+    /// Plausibility window in frames: a packet starting more than this many frames after the
+    /// stream's newest byte, or ending more than this many frames before its oldest unfinished
+    /// frame, is rejected ([`RejectReason::FarAhead`] / [`RejectReason::FarBehind`]) instead of
+    /// opening a phantom frame or being taken for a restart.
+    pub window_frames: u32,
+    /// Consecutive, mutually consistent packets outside the window (or inconsistent with the
+    /// stream) after which the reassembler re-synchronises to them: a DCA1000 restart whose
+    /// first packet was lost, or an outage longer than the window. Also the packets needed to
+    /// join a stream first seen in the middle (a stream's first packet, sequence 1 at byte 0,
+    /// joins at once). At least 2.
+    pub resync_packets: u32,
 }
 
 impl Default for ReassemblerConfig {
@@ -192,6 +246,8 @@ impl Default for ReassemblerConfig {
             frame_bytes: 0,
             reorder_window_bytes: 64 * 1024,
             max_ready_frames: 2,
+            window_frames: 4,
+            resync_packets: 16,
         }
     }
 }
@@ -203,14 +259,92 @@ pub enum PushOutcome {
     Accepted,
     /// All of its bytes had already arrived.
     Duplicate,
-    /// It belongs to frames already given up or emitted.
+    /// It belongs to frames already given up or emitted (dropped, counted).
     Late,
+    /// Held or dropped while (re)synchronising: joining a stream seen first in the middle, or a
+    /// possible DCA1000 restart (sequence 1 at byte 0) waiting for the packet that confirms it.
+    Syncing,
+    /// Rejected by the packet or stream checks (dropped, counted by reason).
+    Rejected(RejectReason),
+}
+
+/// Why a packet was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectReason {
+    /// Not a well-formed DCA1000 data packet (size, odd length or byte count, 48-bit overflow).
+    Malformed(PacketError),
+    /// Its sequence number and byte count disagree with the stream's newest packet (the bytes
+    /// between them cannot be whole packets of 2..=1456 bytes).
+    Inconsistent,
+    /// Its byte count lies more than [`ReassemblerConfig::window_frames`] ahead.
+    FarAhead,
+    /// It ends more than [`ReassemblerConfig::window_frames`] before the oldest unfinished frame.
+    FarBehind,
+}
+
+/// Rejected packets by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectCounts {
+    /// From a source address other than the configured DCA1000 (counted by the receiving
+    /// side through [`Reassembler::count_foreign`]).
+    pub foreign_source: u64,
+    /// Shorter than the 10-byte header.
+    pub too_short: u64,
+    /// Payload above 1456 bytes.
+    pub too_long: u64,
+    /// No payload.
+    pub empty: u64,
+    /// Payload of an odd number of bytes.
+    pub odd_length: u64,
+    /// Odd byte count.
+    pub odd_byte_count: u64,
+    /// Last byte beyond the 48-bit byte counter.
+    pub byte_count_overflow: u64,
+    /// Sequence number and byte count inconsistent with the stream.
+    pub inconsistent: u64,
+    /// Byte count too far ahead of the stream.
+    pub far_ahead: u64,
+    /// Byte count too far behind the stream.
+    pub far_behind: u64,
+}
+
+impl RejectCounts {
+    /// All rejected packets.
+    pub fn total(&self) -> u64 {
+        self.foreign_source
+            + self.too_short
+            + self.too_long
+            + self.empty
+            + self.odd_length
+            + self.odd_byte_count
+            + self.byte_count_overflow
+            + self.inconsistent
+            + self.far_ahead
+            + self.far_behind
+    }
+
+    fn count(&mut self, reason: RejectReason) {
+        let c = match reason {
+            RejectReason::Malformed(PacketError::TooShort { .. }) => &mut self.too_short,
+            RejectReason::Malformed(PacketError::TooLong { .. }) => &mut self.too_long,
+            RejectReason::Malformed(PacketError::Empty) => &mut self.empty,
+            RejectReason::Malformed(PacketError::OddPayload { .. }) => &mut self.odd_length,
+            RejectReason::Malformed(PacketError::OddByteCount(_)) => &mut self.odd_byte_count,
+            RejectReason::Malformed(
+                PacketError::ByteCountOverflow(_) | PacketError::BufferTooSmall { .. },
+            ) => &mut self.byte_count_overflow,
+            RejectReason::Inconsistent => &mut self.inconsistent,
+            RejectReason::FarAhead => &mut self.far_ahead,
+            RejectReason::FarBehind => &mut self.far_behind,
+        };
+        *c += 1;
+    }
 }
 
 /// Totals since creation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ReassemblerStats {
-    /// Packets pushed (valid ones).
+    /// Packets pushed (all of them, rejected ones included).
     pub packets: u64,
     /// Packets whose bytes had all been received before.
     pub duplicate_packets: u64,
@@ -224,12 +358,30 @@ pub struct ReassemblerStats {
     pub frames: u64,
     /// Frames emitted with zero-filled gaps.
     pub incomplete_frames: u64,
+    /// Bytes zero-filled in emitted frames.
+    pub missing_bytes: u64,
     /// Frames of which no byte arrived (not emitted).
     pub missing_frames: u64,
     /// Completed frames dropped because the caller did not pop them in time.
     pub overflowed_frames: u64,
-    /// Times the byte counter went backwards by more than a frame (DCA1000 restarted).
+    /// DCA1000 restarts: the stream began again (sequence 1 at byte 0, confirmed by the next
+    /// packet, or a re-synchronisation to a stream behind the current one).
     pub stream_restarts: u64,
+    /// Re-synchronisations to a run of consistent packets outside the window.
+    pub resyncs: u64,
+    /// Packets dropped while (re)synchronising ([`PushOutcome::Syncing`]).
+    pub sync_packets: u64,
+    /// Rejected packets by reason.
+    pub rejected: RejectCounts,
+}
+
+impl ReassemblerStats {
+    /// Packets whose bytes were not used: rejected (any reason), late, or dropped while
+    /// synchronising; duplicates are not counted (their bytes arrived). This is what an ingest
+    /// stage reports as `rejected`.
+    pub fn unused_packets(&self) -> u64 {
+        self.rejected.total() + self.late_packets + self.sync_packets
+    }
 }
 
 /// A frame handed out by the reassembler.
@@ -329,8 +481,16 @@ pub struct Reassembler {
     /// Finished frames, oldest first.
     ready: VecDeque<(Slot, FrameInfo)>,
     free: Vec<Slot>,
-    /// Frames below this index are finished (emitted or given up).
+    /// Frames below this index are finished (emitted or given up); `Some` once synchronised.
     next_index: Option<u64>,
+    /// The newest (highest sequence number) accepted packet; `Some` once synchronised.
+    anchor: Option<Anchor>,
+    /// A run of consistent packets the stream checks rejected (a candidate for resync).
+    chain: Option<Chain>,
+    /// A packet with sequence 1 at byte 0 outside the window (a restart?), awaiting the packet
+    /// that confirms it; its payload is in `pending_payload`.
+    pending_restart: Option<usize>,
+    pending_payload: Box<[u8; MAX_PAYLOAD_BYTES]>,
     max_offset_end: u64,
     max_payload: usize,
     highest_seq: Option<u32>,
@@ -338,12 +498,68 @@ pub struct Reassembler {
     stats: ReassemblerStats,
 }
 
+/// Sequence number and byte range of a packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Anchor {
+    seq: u32,
+    start: u64,
+    end: u64,
+}
+
+impl Anchor {
+    fn of(p: &Packet<'_>) -> Self {
+        Self {
+            seq: p.seq,
+            start: p.byte_offset,
+            end: p.end(),
+        }
+    }
+
+    /// Signed sequence distance `b − self` (wrapping u32 arithmetic).
+    fn seq_delta(&self, b: &Anchor) -> i64 {
+        i64::from(b.seq.wrapping_sub(self.seq) as i32)
+    }
+
+    /// Whether `b` can belong to the same stream as `self`: the bytes from the earlier packet's
+    /// start to the later one's are the earlier packet plus `k − 1` whole packets of
+    /// 2..=1456 bytes, `k` being their sequence distance.
+    fn consistent(&self, b: &Anchor) -> bool {
+        let d = self.seq_delta(b);
+        let (early, late, k) = match d.cmp(&0) {
+            std::cmp::Ordering::Equal => return b.start == self.start && b.end == self.end,
+            std::cmp::Ordering::Greater => (self, b, d as u64),
+            std::cmp::Ordering::Less => (b, self, d.unsigned_abs()),
+        };
+        let Some(gap) = late.start.checked_sub(early.start) else {
+            return false;
+        };
+        let len = early.end - early.start;
+        let between = k - 1;
+        gap >= len + 2 * between && gap <= len + MAX_PAYLOAD_BYTES as u64 * between
+    }
+}
+
+/// A run of mutually consistent packets outside the stream.
+#[derive(Debug, Clone, Copy)]
+struct Chain {
+    last: Anchor,
+    len: u32,
+    /// Non-continuing packets since the run last grew.
+    stale: u32,
+}
+
+/// Largest sequence step between two packets of one resync run (tolerates some loss).
+const CHAIN_MAX_STEP: i64 = 8;
+
 impl Reassembler {
-    /// Creates a reassembler; `cfg.frame_bytes` must be > 0.
+    /// Creates a reassembler; `cfg.frame_bytes` must be > 0 (it is the only allocation:
+    /// `max_ready_frames + 3` frame buffers, so bound `frame_bytes` before calling).
     pub fn new(cfg: ReassemblerConfig) -> Self {
         let cfg = ReassemblerConfig {
             frame_bytes: cfg.frame_bytes.max(1),
             max_ready_frames: cfg.max_ready_frames.max(1),
+            window_frames: cfg.window_frames.max(1),
+            resync_packets: cfg.resync_packets.max(2),
             ..cfg
         };
         let pool = 2 + cfg.max_ready_frames + 1;
@@ -353,6 +569,10 @@ impl Reassembler {
             ready: VecDeque::with_capacity(pool),
             cfg,
             next_index: None,
+            anchor: None,
+            chain: None,
+            pending_restart: None,
+            pending_payload: Box::new([0; MAX_PAYLOAD_BYTES]),
             max_offset_end: 0,
             max_payload: 0,
             highest_seq: None,
@@ -379,45 +599,196 @@ impl Reassembler {
         self.ready.len()
     }
 
-    /// Parses and places one packet. `now_ns` stamps frames it completes.
-    pub fn push(&mut self, packet: &[u8], now_ns: u64) -> Result<PushOutcome, PacketError> {
-        let p = parse_packet(packet)?;
-        Ok(self.push_parsed(p, now_ns))
+    /// Counts a datagram the receiving side refused for its source address.
+    pub fn count_foreign(&mut self) {
+        self.stats.packets += 1;
+        self.stats.rejected.foreign_source += 1;
     }
 
-    /// Places one parsed packet.
+    /// Parses, checks and places one packet. `now_ns` stamps frames it completes. A malformed
+    /// packet is an error (and counted); a well-formed one that does not fit the stream is
+    /// `Ok(PushOutcome::Rejected(..))`.
+    pub fn push(&mut self, packet: &[u8], now_ns: u64) -> Result<PushOutcome, PacketError> {
+        let checked = parse_packet(packet).and_then(|p| p.check().map(|()| p));
+        match checked {
+            Ok(p) => Ok(self.push_parsed(p, now_ns)),
+            Err(e) => {
+                self.stats.packets += 1;
+                self.stats.rejected.count(RejectReason::Malformed(e));
+                Err(e)
+            }
+        }
+    }
+
+    /// Checks and places one parsed packet.
     pub fn push_parsed(&mut self, p: Packet<'_>, now_ns: u64) -> PushOutcome {
         self.stats.packets += 1;
+        if let Err(e) = p.check() {
+            return self.reject(RejectReason::Malformed(e));
+        }
+        let fb = self.cfg.frame_bytes as u64;
+        let this = Anchor::of(&p);
+        let (Some(anchor), Some(next)) = (self.anchor, self.next_index) else {
+            // Not synchronised yet: a stream's first packet starts it at once; in the middle
+            // of a stream, a run of consistent packets does.
+            if p.seq == 1 && p.byte_offset == 0 {
+                self.synchronise(this, 0, now_ns);
+                return self.place(p, now_ns);
+            }
+            if self.extend_chain(this) {
+                self.synchronise(this, this.start.div_ceil(fb), now_ns);
+                return self.place(p, now_ns);
+            }
+            self.stats.sync_packets += 1;
+            return PushOutcome::Syncing;
+        };
+
+        let window = u64::from(self.cfg.window_frames) * fb;
+        let front = anchor.end.max(next * fb);
+        let far_ahead = this.start > front + window;
+        let far_behind = this.end + window < next * fb;
+        let consistent = anchor.consistent(&this);
+        let fits = consistent && !far_ahead && !far_behind;
+
+        if !fits && p.seq == 1 && p.byte_offset == 0 {
+            // A stream's first packet where the stream is far on: a DCA1000 restart, or a stray
+            // copy. Hold it until the next packet of a new stream confirms it.
+            let len = p.payload.len();
+            self.pending_payload[..len].copy_from_slice(p.payload);
+            self.pending_restart = Some(len);
+            self.stats.sync_packets += 1;
+            return PushOutcome::Syncing;
+        }
+        if !fits && let Some(len) = self.pending_restart {
+            let first = Anchor {
+                seq: 1,
+                start: 0,
+                end: len as u64,
+            };
+            let step = first.seq_delta(&this);
+            if (1..=CHAIN_MAX_STEP).contains(&step) && first.consistent(&this) {
+                return self.restart(p, len, now_ns);
+            }
+        }
+        let reason = if !consistent {
+            RejectReason::Inconsistent
+        } else if far_ahead {
+            RejectReason::FarAhead
+        } else if far_behind {
+            RejectReason::FarBehind
+        } else {
+            self.chain = None;
+            return self.place(p, now_ns);
+        };
+        if self.extend_chain(this) {
+            // A sustained stream elsewhere: the DCA1000 restarted (first packet lost) or we
+            // were cut off for longer than the window.
+            let joined = this.start.div_ceil(fb);
+            tracing::info!(
+                "DCA1000 stream re-synchronised at byte {} (frame {joined}, expected frame {next})",
+                this.start
+            );
+            self.finish_all(now_ns);
+            let finished = self.next_index.unwrap_or(next);
+            if joined < finished {
+                self.stats.stream_restarts += 1;
+            } else {
+                self.stats.missing_frames += joined - finished;
+            }
+            self.stats.resyncs += 1;
+            self.synchronise(this, joined, now_ns);
+            return self.place(p, now_ns);
+        }
+        self.reject(reason)
+    }
+
+    fn reject(&mut self, reason: RejectReason) -> PushOutcome {
+        self.stats.rejected.count(reason);
+        tracing::trace!(?reason, "DCA1000 packet rejected");
+        PushOutcome::Rejected(reason)
+    }
+
+    /// Grows the resync run with `a` or starts a new one; true when it is long enough.
+    fn extend_chain(&mut self, a: Anchor) -> bool {
+        let need = self.cfg.resync_packets;
+        match &mut self.chain {
+            Some(c)
+                if (1..=CHAIN_MAX_STEP).contains(&c.last.seq_delta(&a))
+                    && c.last.consistent(&a) =>
+            {
+                c.last = a;
+                c.len += 1;
+                c.stale = 0;
+            }
+            // A grown run survives stray packets for a while.
+            Some(c) if c.len > 1 && c.stale < 4 * need => c.stale += 1,
+            _ => {
+                self.chain = Some(Chain {
+                    last: a,
+                    len: 1,
+                    stale: 0,
+                })
+            }
+        }
+        if self.chain.is_some_and(|c| c.len >= need) {
+            self.chain = None;
+            return true;
+        }
+        false
+    }
+
+    /// Starts following the stream of `a` from frame `first_frame`.
+    fn synchronise(&mut self, a: Anchor, first_frame: u64, now_ns: u64) {
+        self.finish_all(now_ns);
+        self.anchor = Some(a);
+        self.next_index = Some(first_frame);
+        self.chain = None;
+        self.pending_restart = None;
+        self.highest_seq = None;
+        self.max_offset_end = 0;
+    }
+
+    /// A confirmed DCA1000 restart: finish the old stream, place the held first packet
+    /// (`len` bytes) and `p`.
+    fn restart(&mut self, p: Packet<'_>, len: usize, now_ns: u64) -> PushOutcome {
+        tracing::info!("DCA1000 stream restarted (sequence 1 at byte 0)");
+        self.stats.stream_restarts += 1;
+        // The held first packet is used after all.
+        self.stats.sync_packets = self.stats.sync_packets.saturating_sub(1);
+        self.synchronise(
+            Anchor {
+                seq: 1,
+                start: 0,
+                end: len as u64,
+            },
+            0,
+            now_ns,
+        );
+        let mut first = [0u8; MAX_PAYLOAD_BYTES];
+        first[..len].copy_from_slice(&self.pending_payload[..len]);
+        self.place(
+            Packet {
+                seq: 1,
+                byte_offset: 0,
+                payload: &first[..len],
+            },
+            now_ns,
+        );
+        self.place(p, now_ns)
+    }
+
+    /// Places a packet that fits the stream.
+    fn place(&mut self, p: Packet<'_>, now_ns: u64) -> PushOutcome {
         let fb = self.cfg.frame_bytes as u64;
         let start = p.byte_offset;
-        let end = start + p.payload.len() as u64;
+        let end = p.end();
+        if let Some(a) = self.anchor
+            && a.seq_delta(&Anchor::of(&p)) > 0
+        {
+            self.anchor = Some(Anchor::of(&p));
+        }
         self.track_seq(p.seq);
         self.max_payload = self.max_payload.max(p.payload.len());
-
-        let first_frame = start / fb;
-        match self.next_index {
-            None => {
-                // Join a running stream at the first frame boundary, unless we are in frame 0.
-                let joined = if start.is_multiple_of(fb) || first_frame == 0 {
-                    first_frame
-                } else {
-                    first_frame + 1
-                };
-                self.next_index = Some(joined);
-            }
-            Some(next) if end + 2 * fb < next * fb => {
-                // The byte counter went back by more than a frame: the source restarted.
-                tracing::info!(
-                    "DCA1000 byte counter restarted at {start} (expected ≥ {})",
-                    next * fb
-                );
-                self.finish_all(now_ns);
-                self.stats.stream_restarts += 1;
-                self.next_index = Some(first_frame);
-                self.max_offset_end = 0;
-            }
-            _ => {}
-        }
         if start < self.max_offset_end {
             self.stats.reordered_packets += 1;
         }
@@ -586,6 +957,7 @@ impl Reassembler {
         };
         if missing > 0 {
             self.stats.incomplete_frames += 1;
+            self.stats.missing_bytes += missing as u64;
             tracing::trace!(
                 "frame {} finished with {missing} bytes missing ({} packets)",
                 info.index,
@@ -881,6 +1253,7 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 150,
             max_ready_frames: 4,
+            ..Default::default()
         });
         let mut outcomes = Vec::new();
         for &i in &order {
@@ -922,8 +1295,10 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 0,
             max_ready_frames: 8,
+            resync_packets: 4,
+            ..Default::default()
         });
-        // Start mid frame 1, lose frames 3 and 4 entirely.
+        // Start mid frame 1 (joined after 4 consistent packets, at the next frame boundary), lose frames 3 and 4 entirely.
         for (i, p) in pk.iter().enumerate().skip(5) {
             if !(12..20).contains(&i) {
                 r.push(p, 0).unwrap();
@@ -945,6 +1320,8 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 0,
             max_ready_frames: 8,
+            window_frames: 1,
+            ..Default::default()
         });
         for p in &pk[..8] {
             r.push(p, 0).unwrap();
@@ -983,6 +1360,246 @@ mod tests {
         assert_eq!(got, Some(vec![1, 2, 3]));
     }
 
+    /// 640-byte frames in 128-byte packets (5 per frame).
+    const FB: usize = 640;
+
+    fn small() -> Reassembler {
+        Reassembler::new(ReassemblerConfig {
+            frame_bytes: FB,
+            reorder_window_bytes: 256,
+            max_ready_frames: 64,
+            ..Default::default()
+        })
+    }
+
+    /// Pushes every packet, draining after each; returns the frames in emission order.
+    fn run(r: &mut Reassembler, pk: &[Vec<u8>]) -> Vec<(FrameInfo, Vec<u8>)> {
+        let mut out = Vec::new();
+        for p in pk {
+            let _ = r.push(p, 0);
+            out.extend(drain(r, FB));
+        }
+        r.flush(0);
+        out.extend(drain(r, FB));
+        out
+    }
+
+    fn packet(seq: u32, offset: u64, payload: &[u8]) -> Vec<u8> {
+        let mut b = [0u8; MAX_PACKET_BYTES];
+        let n = encode_packet(seq, offset, payload, &mut b).unwrap();
+        b[..n].to_vec()
+    }
+
+    /// Deterministic xorshift, so the mixes are reproducible.
+    fn xorshift(state: &mut u64) -> u64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        *state
+    }
+
+    fn assert_exact(got: &[(FrameInfo, Vec<u8>)], data: &[u8], frames: std::ops::Range<u64>) {
+        let idx: Vec<u64> = got.iter().map(|g| g.0.index).collect();
+        assert_eq!(idx, frames.clone().collect::<Vec<_>>());
+        for (info, f) in got {
+            let k = info.index as usize;
+            assert_eq!(info.zero_filled_bytes, 0, "frame {k}");
+            assert_eq!(&f[..], &data[k * FB..(k + 1) * FB], "frame {k}");
+        }
+    }
+
+    #[test]
+    fn random_datagrams_are_rejected_not_frames() {
+        let data = stream(45, FB);
+        let mut pk = packets(&data, 128);
+        let real = pk.len();
+        // Every tenth datagram is random bytes of random length (0..1500).
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut mixed = Vec::new();
+        let mut n_random = 0u64;
+        for p in pk.drain(..) {
+            mixed.push(p);
+            if xorshift(&mut rng) % 10 == 0 {
+                let len = (xorshift(&mut rng) % 1500) as usize;
+                mixed.push((0..len).map(|_| xorshift(&mut rng) as u8).collect());
+                n_random += 1;
+            }
+        }
+        assert!(n_random > 10, "{n_random}");
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got, &data, 0..45);
+        let s = r.stats();
+        assert_eq!(s.packets, real as u64 + n_random);
+        assert_eq!(s.unused_packets(), n_random, "{s:?}");
+        assert_eq!(
+            (s.missing_frames, s.stream_restarts, s.lost_packets),
+            (0, 0, 0)
+        );
+    }
+
+    #[test]
+    fn far_ahead_byte_count_is_rejected_not_a_phantom_frame() {
+        let data = stream(30, FB);
+        let pk = packets(&data, 128);
+        let mut mixed = pk.clone();
+        // After frame 20's packets: one packet 1000 frames ahead with the next sequence
+        // number (inconsistent), and one 1000 frames ahead with a matching sequence number.
+        mixed.insert(105, packet(106, 1000 * FB as u64, &[7u8; 128]));
+        mixed.insert(106, packet(106 + 5000, (1020 * FB) as u64, &[7u8; 128]));
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got, &data, 0..30);
+        let s = r.stats();
+        assert_eq!((s.rejected.inconsistent, s.rejected.far_ahead), (1, 1));
+        assert_eq!(
+            (s.missing_frames, s.lost_packets, s.incomplete_frames),
+            (0, 0, 0)
+        );
+    }
+
+    #[test]
+    fn packet_three_frames_late_is_dropped_not_a_restart() {
+        let data = stream(45, FB);
+        let pk = packets(&data, 128);
+        let mut mixed = pk.clone();
+        // After frame 40 is complete, a copy of a frame-37 packet arrives; with a one-frame
+        // window it is also outside the window.
+        mixed.insert(205, pk[37 * 5 + 2].clone());
+        for window_frames in [4, 1] {
+            let mut r = Reassembler::new(ReassemblerConfig {
+                window_frames,
+                ..*small().config()
+            });
+            let got = run(&mut r, &mixed);
+            assert_exact(&got, &data, 0..45);
+            let s = r.stats();
+            assert_eq!(s.stream_restarts, 0);
+            assert_eq!(s.unused_packets(), 1, "{s:?}");
+            if window_frames == 1 {
+                assert_eq!(s.rejected.far_behind, 1);
+            } else {
+                assert_eq!(s.late_packets, 1);
+            }
+        }
+    }
+
+    #[test]
+    fn real_restart_is_accepted_and_a_stray_first_packet_is_not() {
+        let data = stream(20, FB);
+        let second = stream(6, FB).iter().map(|b| b ^ 0x5a).collect::<Vec<u8>>();
+        let pk = packets(&data, 128);
+        let again = packets(&second, 128);
+        // A lone copy of the stream's first packet after frame 12, then the real restart.
+        let mut mixed = pk[..65].to_vec();
+        mixed.push(pk[0].clone());
+        mixed.extend_from_slice(&pk[65..]);
+        mixed.extend(again.iter().cloned());
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got[..20], &data, 0..20);
+        assert_exact(&got[20..], &second, 0..6);
+        let s = r.stats();
+        assert_eq!((s.stream_restarts, s.resyncs), (1, 0));
+        // The stray copy was held as a possible restart and replaced by the real first packet,
+        // which was placed: only the stray remains unused.
+        assert_eq!(s.sync_packets, 1);
+        assert_eq!(s.unused_packets(), 1);
+        assert_eq!(s.rejected.total(), 0);
+    }
+
+    #[test]
+    fn restart_with_lost_first_packet_and_long_outage_resynchronise() {
+        let data = stream(40, FB);
+        let pk = packets(&data, 128);
+        let mut r = small();
+        // Frames 0..10, then an outage of 20 frames (longer than the window), then 10 more.
+        let mut mixed = pk[..50].to_vec();
+        mixed.extend_from_slice(&pk[150..]);
+        // Then the DCA1000 restarts and its first packet is lost.
+        let second = stream(8, FB).iter().map(|b| b ^ 0x33).collect::<Vec<u8>>();
+        mixed.extend_from_slice(&packets(&second, 128)[1..]);
+        let got = run(&mut r, &mixed);
+        let idx: Vec<u64> = got.iter().map(|g| g.0.index).collect();
+        // Resync needs 16 packets (3.2 frames): joined at the boundary after them.
+        let want: Vec<u64> = (0..10).chain(33..40).chain(4..8).collect();
+        assert_eq!(idx, want);
+        assert!(got.iter().all(|g| g.0.zero_filled_bytes == 0));
+        let s = r.stats();
+        assert_eq!((s.resyncs, s.stream_restarts), (2, 1));
+        assert_eq!(s.missing_frames, 23, "frames 10..33 never emitted");
+    }
+
+    #[test]
+    fn malformed_packets_are_errors_counted_by_reason() {
+        let mut r = small();
+        let good = packet(1, 0, &[1u8; 128]);
+        assert_eq!(r.push(&good, 0), Ok(PushOutcome::Accepted));
+        let cases: [(Vec<u8>, PacketError); 5] = [
+            (good[..7].to_vec(), PacketError::TooShort { len: 7 }),
+            (
+                vec![0u8; MAX_PACKET_BYTES + 2],
+                PacketError::TooLong { len: 1458 },
+            ),
+            (packet(2, 128, &[]), PacketError::Empty),
+            (
+                packet(2, 128, &[1, 2, 3]),
+                PacketError::OddPayload { len: 3 },
+            ),
+            (packet(2, 129, &[1, 2]), PacketError::OddByteCount(129)),
+        ];
+        for (bytes, err) in cases {
+            assert_eq!(r.push(&bytes, 0), Err(err));
+        }
+        assert_eq!(
+            r.push(&packet(2, MAX_BYTE_COUNT - 1, &[1, 2, 3, 4]), 0),
+            Err(PacketError::ByteCountOverflow(MAX_BYTE_COUNT - 1))
+        );
+        r.count_foreign();
+        let c = r.stats().rejected;
+        assert_eq!(
+            (
+                c.too_short,
+                c.too_long,
+                c.empty,
+                c.odd_length,
+                c.odd_byte_count
+            ),
+            (1, 1, 1, 1, 1)
+        );
+        assert_eq!(
+            (c.byte_count_overflow, c.foreign_source, c.total()),
+            (1, 1, 7)
+        );
+        assert_eq!(r.stats().packets, 8);
+    }
+
+    #[test]
+    fn consistency_of_sequence_and_byte_count() {
+        let a = Anchor {
+            seq: 10,
+            start: 1000,
+            end: 1100,
+        };
+        let at = |seq, start: u64, len| Anchor {
+            seq,
+            start,
+            end: start + len,
+        };
+        assert!(a.consistent(&at(11, 1100, 50)));
+        assert!(!a.consistent(&at(11, 1102, 50)), "bytes between 10 and 11");
+        assert!(a.consistent(&at(13, 1100 + 2 * 1456, 8)));
+        assert!(!a.consistent(&at(13, 1100 + 2 * 1456 + 2, 8)));
+        assert!(a.consistent(&at(9, 900, 100)));
+        assert!(!a.consistent(&at(9, 800, 100)), "bytes between 9 and 10");
+        assert!(a.consistent(&at(10, 1000, 100)));
+        assert!(!a.consistent(&at(10, 1000, 98)));
+        assert!(!a.consistent(&at(11, 900, 100)), "seq ahead, bytes behind");
+        // Sequence numbers wrap.
+        let w = at(u32::MAX, 5000, 100);
+        assert!(w.consistent(&at(0, 5100, 100)));
+    }
+
     proptest::proptest! {
         #[test]
         fn never_panics_and_never_shifts(
@@ -992,7 +1609,7 @@ mod tests {
             let fb = 640;
             let data = stream(4, fb);
             let pk = packets(&data, payload);
-            let mut r = Reassembler::new(ReassemblerConfig { frame_bytes: fb, reorder_window_bytes: 100, max_ready_frames: 8 });
+            let mut r = Reassembler::new(ReassemblerConfig { frame_bytes: fb, reorder_window_bytes: 100, max_ready_frames: 8, ..Default::default() });
             let mut buf = vec![0u8; fb];
             for (i, kind) in ops {
                 let Some(p) = pk.get(i % pk.len().max(1)) else { continue };
