@@ -1,6 +1,9 @@
 //! Radar front end over real loopback UDP sockets (ephemeral ports, no IPC):
 //! - DCA1000 packets with injected loss, reordering and duplicates reach a `UdpSource`; lost
 //!   bytes are zero-filled and counted, later data is never shifted;
+//! - hostile traffic (random datagrams from the DCA1000's address, a byte count 1000 frames
+//!   ahead, a packet 3 frames late, a whole stream from a foreign address) is rejected and
+//!   counted, never published; a real DCA1000 restart is still followed;
 //! - `rcmot dca1000-replay` streams a capture that a `UdpSource` reassembles bit-exactly;
 //! - `rcmot fft` writes `.npy` RAD tensors identical to `RadFft` run in-process.
 //!
@@ -57,9 +60,11 @@ fn source() -> UdpSource {
         &cfg(),
         UdpSourceConfig {
             bind: "127.0.0.1:0".parse().expect("addr"),
+            source: "127.0.0.1".parse().expect("source"),
             rcvbuf_bytes: 4 << 20,
             timeout: Duration::from_millis(30),
             reorder_window_bytes: 4096,
+            ..UdpSourceConfig::default()
         },
     )
     .expect("bind udp source")
@@ -148,6 +153,179 @@ fn loopback_loss_reorder_duplicates() {
     assert_eq!(s.lost_packets, 2);
     assert!(s.reordered_packets >= 1);
     assert_eq!(s.incomplete_frames, 2);
+}
+
+/// Packets of `frames` from a new DCA1000 stream (sequence 1 at byte 0), 1000-byte payloads.
+fn stream_packets(frames: &[Vec<CI16>]) -> Vec<Vec<u8>> {
+    let bytes = stream_bytes(frames);
+    let mut packetizer = Packetizer::new(1000);
+    let mut buf = [0u8; MAX_PACKET_BYTES];
+    packetizer
+        .packets(&bytes)
+        .map(|(seq, off, payload)| {
+            let n = encode_packet(seq, off, payload, &mut buf).expect("encode");
+            buf[..n].to_vec()
+        })
+        .collect()
+}
+
+/// Sends `(sender, datagram)` pairs from a thread (a short pause every 8 datagrams so the
+/// socket buffer never overflows) while `src` receives; returns every frame once the sender
+/// is done and the source has gone quiet (bounded by 20 s).
+fn exchange(
+    src: &mut UdpSource,
+    senders: Vec<UdpSocket>,
+    datagrams: Vec<(usize, Vec<u8>)>,
+) -> Vec<(rcmot_radar_ingest::SourceFrame, Vec<CI16>)> {
+    let to = src.local_addr();
+    let sender = std::thread::spawn(move || {
+        for (k, (who, d)) in datagrams.iter().enumerate() {
+            senders[*who].send_to(d, to).expect("send");
+            if k % 8 == 7 {
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        }
+    });
+    let mut buf = vec![CI16::default(); cfg().adc_frame_len()];
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(20) {
+        match src.next_frame(&mut buf).expect("udp source") {
+            Some(f) => got.push((f, buf.clone())),
+            None if sender.is_finished() => break,
+            None => {}
+        }
+    }
+    sender.join().expect("sender thread");
+    got
+}
+
+fn sender(ip: &str) -> UdpSocket {
+    UdpSocket::bind((ip, 0)).expect("sender socket")
+}
+
+/// Each frame once, in order, bit-exact and complete.
+fn assert_frames(got: &[(rcmot_radar_ingest::SourceFrame, Vec<CI16>)], data: &[Vec<CI16>]) {
+    let seqs: Vec<u64> = got.iter().map(|g| g.0.seq).collect();
+    assert_eq!(seqs, (0..data.len() as u64).collect::<Vec<_>>());
+    for (info, samples) in got {
+        assert_eq!(info.zero_filled_bytes, 0, "frame {}", info.seq);
+        assert_eq!(samples, &data[info.seq as usize], "frame {}", info.seq);
+    }
+}
+
+#[test]
+fn random_datagrams_from_the_dca1000_address_are_rejected() {
+    let c = cfg();
+    let data = frames(&c, 45);
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng
+    };
+    let mut datagrams = Vec::new();
+    let mut random = 0u64;
+    for p in stream_packets(&data) {
+        datagrams.push((0, p));
+        if next().is_multiple_of(10) {
+            let len = (next() % 1600) as usize;
+            datagrams.push((0, (0..len).map(|_| next() as u8).collect()));
+            random += 1;
+        }
+    }
+    assert!(random >= 10, "{random}");
+    let mut src = source();
+    let got = exchange(&mut src, vec![sender("127.0.0.1")], datagrams);
+    assert_frames(&got, &data);
+    let s = src.stats();
+    assert_eq!(src.rejected(), random, "{s:?}");
+    assert_eq!(
+        (s.stream_restarts, s.missing_frames, s.lost_packets),
+        (0, 0, 0)
+    );
+}
+
+#[test]
+fn far_ahead_and_late_packets_make_no_phantom_or_repeated_frame() {
+    let c = cfg();
+    let data = frames(&c, 45);
+    let fb = c.adc_frame_bytes as u64;
+    let pk = stream_packets(&data);
+    // 1000-byte packets: packet k covers bytes [1000k, 1000k + 1000).
+    let after_frame = |f: u64| ((f + 1) * fb).div_ceil(1000) as usize;
+    let mut junk = [0u8; MAX_PACKET_BYTES];
+    let mut datagrams: Vec<(usize, Vec<u8>)> = Vec::new();
+    for (k, p) in pk.iter().enumerate() {
+        datagrams.push((0, p.clone()));
+        if k + 1 == after_frame(20) {
+            // The next sequence number with a byte count 1000 frames ahead (inconsistent) ...
+            let n = encode_packet(k as u32 + 2, 1020 * fb, &[9; 1000], &mut junk).expect("enc");
+            datagrams.push((0, junk[..n].to_vec()));
+            // ... and a packet 1000 frames ahead whose sequence number matches.
+            let seq = (k as u64 + 2 + 1000 * fb / 1000) as u32;
+            let n = encode_packet(seq, 1020 * fb, &[9; 1000], &mut junk).expect("enc");
+            datagrams.push((0, junk[..n].to_vec()));
+        }
+        if k + 1 == after_frame(40) {
+            // A packet of frame 37 arrives again, 3 frames late.
+            datagrams.push((0, pk[after_frame(36) + 1].clone()));
+        }
+    }
+    let mut src = source();
+    let got = exchange(&mut src, vec![sender("127.0.0.1")], datagrams);
+    assert_frames(&got, &data);
+    let s = src.stats();
+    assert_eq!(
+        (s.rejected.inconsistent, s.rejected.far_ahead),
+        (1, 1),
+        "{s:?}"
+    );
+    assert_eq!(s.late_packets + s.rejected.far_behind, 1, "{s:?}");
+    assert_eq!(src.rejected(), 3);
+    assert_eq!((s.stream_restarts, s.missing_frames, s.frames), (0, 0, 45));
+}
+
+#[test]
+fn a_stream_from_a_foreign_address_is_rejected() {
+    let c = cfg();
+    let data = frames(&c, 12);
+    let forged: Vec<Vec<CI16>> = frames(&c, 13)[1..].to_vec();
+    let real = stream_packets(&data);
+    let fake = stream_packets(&forged);
+    // The forger (127.0.0.2) sends a complete, well-formed stream interleaved with the real one.
+    let mut datagrams = Vec::new();
+    for (r, f) in real.iter().zip(&fake) {
+        datagrams.push((1, f.clone()));
+        datagrams.push((0, r.clone()));
+    }
+    let mut src = source();
+    let got = exchange(
+        &mut src,
+        vec![sender("127.0.0.1"), sender("127.0.0.2")],
+        datagrams,
+    );
+    assert_frames(&got, &data);
+    let s = src.stats();
+    assert_eq!(s.rejected.foreign_source, fake.len() as u64);
+    assert_eq!(src.rejected(), fake.len() as u64);
+}
+
+#[test]
+fn a_real_dca1000_restart_is_followed() {
+    let c = cfg();
+    let first = frames(&c, 10);
+    let second: Vec<Vec<CI16>> = frames(&c, 20)[10..15].to_vec();
+    let mut datagrams: Vec<(usize, Vec<u8>)> =
+        stream_packets(&first).into_iter().map(|p| (0, p)).collect();
+    datagrams.extend(stream_packets(&second).into_iter().map(|p| (0, p)));
+    let mut src = source();
+    let got = exchange(&mut src, vec![sender("127.0.0.1")], datagrams);
+    assert_frames(&got[..10], &first);
+    assert_frames(&got[10..], &second);
+    let s = src.stats();
+    assert_eq!((s.stream_restarts, s.resyncs, src.rejected()), (1, 0, 0));
 }
 
 #[test]

@@ -37,6 +37,10 @@ pub const MAX_PAYLOAD_BYTES: usize = 1456;
 pub const MAX_PACKET_BYTES: usize = HEADER_BYTES + MAX_PAYLOAD_BYTES;
 /// The DCA1000 data port.
 pub const DEFAULT_DATA_PORT: u16 = 4098;
+/// The DCA1000 FPGA's IP address as TI ships it (the source of its data packets).
+pub const DCA1000_FPGA_IP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(192, 168, 33, 180);
+/// The host address TI's DCA1000 setup expects (the interface the data packets go to).
+pub const DCA1000_HOST_IP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(192, 168, 33, 30);
 /// Largest byte count the 48-bit field holds.
 pub const MAX_BYTE_COUNT: u64 = (1 << 48) - 1;
 
@@ -1072,8 +1076,15 @@ impl UdpReceiver {
 
     /// Waits for one datagram; `Ok(None)` on timeout.
     pub fn recv(&mut self) -> Result<Option<&[u8]>, ReceiverError> {
-        match self.socket.recv(&mut self.buf[..]) {
-            Ok(n) => Ok(self.buf.get(..n)),
+        Ok(self.recv_from()?.map(|(d, _)| d))
+    }
+
+    /// Waits for one datagram and returns it with its source address; `Ok(None)` on timeout.
+    /// A datagram longer than the largest DCA1000 packet is returned cut to 2048 bytes (still
+    /// too long for the packet checks).
+    pub fn recv_from(&mut self) -> Result<Option<(&[u8], SocketAddr)>, ReceiverError> {
+        match self.socket.recv_from(&mut self.buf[..]) {
+            Ok((n, from)) => Ok(self.buf.get(..n).map(|d| (d, from))),
             Err(e)
                 if matches!(
                     e.kind(),
@@ -1419,7 +1430,7 @@ mod tests {
         let mut n_random = 0u64;
         for p in pk.drain(..) {
             mixed.push(p);
-            if xorshift(&mut rng) % 10 == 0 {
+            if xorshift(&mut rng).is_multiple_of(10) {
                 let len = (xorshift(&mut rng) % 1500) as usize;
                 mixed.push((0..len).map(|_| xorshift(&mut rng) as u8).collect());
                 n_random += 1;

@@ -30,14 +30,16 @@
 
 #![warn(missing_docs)]
 
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::time::Duration;
 
 use rcmot_radar::RadarConfig;
 use rcmot_radar::dca1000::{BinReadError, BinReader, FrameRead};
 use rcmot_radar::udp::{
-    Reassembler, ReassemblerConfig, ReassemblerStats, ReceiverError, UdpReceiver,
+    DCA1000_FPGA_IP, DCA1000_HOST_IP, DEFAULT_DATA_PORT, Reassembler, ReassemblerConfig,
+    ReassemblerStats, ReceiverError, UdpReceiver,
 };
 use shm_types::{CI16, FrameHeader, monotonic_ns, wall_ns};
 
@@ -83,7 +85,8 @@ pub struct SourceFrame {
     pub t_wall_ns: u64,
     /// UDP packets lost inside this frame.
     pub lost_packets: u32,
-    /// Bytes zero-filled (lost packets, truncated capture).
+    /// Bytes of this frame that are missing and zero-filled (lost packets, truncated capture):
+    /// a frame with any is incomplete (`StageCounters::incomplete`, `missing_bytes`).
     pub zero_filled_bytes: u64,
     /// `FrameHeader::FLAG_*` bits (incomplete, simulated, replayed).
     pub flags: u32,
@@ -94,6 +97,13 @@ pub struct SourceFrame {
     /// Frames skipped before this one because the source fell more than a frame period behind
     /// its schedule (the simulator on an overloaded CPU): not produced at all, counted as late.
     pub late_frames: u64,
+}
+
+impl SourceFrame {
+    /// Part of the frame's data is missing (zero-filled).
+    pub fn is_incomplete(&self) -> bool {
+        self.zero_filled_bytes > 0
+    }
 }
 
 /// How a source relates frames to time.
@@ -125,6 +135,14 @@ pub trait AdcSource {
     fn finished(&self) -> bool {
         false
     }
+    /// Input units (UDP packets) rejected or unusable so far, cumulative: what the stage
+    /// reports as `StageCounters::rejected`. Counted also while no frame comes.
+    fn rejected(&self) -> u64 {
+        0
+    }
+    /// Logs the source's own totals (a UDP source: packets, loss, rejects by reason) once,
+    /// when the stage stops.
+    fn log_summary(&self) {}
 }
 
 /// Sleeps until monotonic time `t_ns` (absolute, so repeated sleeps do not drift).
@@ -249,35 +267,102 @@ impl AdcSource for FileSource {
     }
 }
 
+/// Which datagrams a [`UdpSource`] takes: those from this IP address (and port, when given).
+/// Parsed from `IP` or `IP:PORT` (`192.168.33.180`, `127.0.0.1:4098`, `[::1]:4098`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SourceFilter {
+    /// The DCA1000's address.
+    pub ip: IpAddr,
+    /// Its source port; `None`: any.
+    pub port: Option<u16>,
+}
+
+impl SourceFilter {
+    /// Datagrams from `ip`, any port.
+    pub fn ip(ip: impl Into<IpAddr>) -> Self {
+        Self {
+            ip: ip.into(),
+            port: None,
+        }
+    }
+
+    /// Whether a datagram from `from` passes (IPv4-mapped IPv6 addresses compare as IPv4).
+    pub fn accepts(&self, from: SocketAddr) -> bool {
+        from.ip().to_canonical() == self.ip.to_canonical()
+            && self.port.is_none_or(|p| p == from.port())
+    }
+}
+
+impl Default for SourceFilter {
+    /// TI's DCA1000 FPGA address, 192.168.33.180, any port.
+    fn default() -> Self {
+        Self::ip(DCA1000_FPGA_IP)
+    }
+}
+
+impl FromStr for SourceFilter {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if let Ok(a) = s.parse::<SocketAddr>() {
+            return Ok(Self {
+                ip: a.ip(),
+                port: Some(a.port()),
+            });
+        }
+        s.parse::<IpAddr>()
+            .map(Self::ip)
+            .map_err(|_| format!("{s:?} is not an IP address or IP:PORT (e.g. 192.168.33.180)"))
+    }
+}
+
+impl std::fmt::Display for SourceFilter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.port {
+            Some(p) => write!(f, "{}", SocketAddr::new(self.ip, p)),
+            None => write!(f, "{}", self.ip),
+        }
+    }
+}
+
 /// Settings of a [`UdpSource`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UdpSourceConfig {
-    /// Where to listen (DCA1000 data port 4098).
+    /// Where to listen: the host interface the DCA1000 sends to, data port 4098.
     pub bind: SocketAddr,
+    /// The only sender accepted (the DCA1000); datagrams from elsewhere are rejected, counted.
+    pub source: SourceFilter,
     /// Kernel receive buffer to ask for.
     pub rcvbuf_bytes: usize,
     /// Receive timeout; after a silent timeout partial frames are flushed (zero-filled).
     pub timeout: Duration,
     /// Tolerated reordering distance in bytes.
     pub reorder_window_bytes: usize,
+    /// Plausibility window in frames (`ReassemblerConfig::window_frames`).
+    pub window_frames: u32,
 }
 
 impl Default for UdpSourceConfig {
+    /// TI's DCA1000 setup: bind 192.168.33.30:4098, accept 192.168.33.180.
     fn default() -> Self {
         Self {
-            bind: SocketAddr::from(([0, 0, 0, 0], rcmot_radar::udp::DEFAULT_DATA_PORT)),
+            bind: SocketAddr::from((DCA1000_HOST_IP, DEFAULT_DATA_PORT)),
+            source: SourceFilter::default(),
             rcvbuf_bytes: 8 << 20,
             timeout: Duration::from_millis(50),
             reorder_window_bytes: 64 * 1024,
+            window_frames: ReassemblerConfig::default().window_frames,
         }
     }
 }
 
-/// Live DCA1000 frames from UDP, reassembled by byte count.
+/// Live DCA1000 frames from UDP, reassembled by byte count. Only datagrams from the configured
+/// source are pushed; every packet is checked by the [`Reassembler`] (rejects counted by
+/// reason in [`UdpSource::stats`]).
 #[derive(Debug)]
 pub struct UdpSource {
     receiver: UdpReceiver,
     reassembler: Reassembler,
+    source: SourceFilter,
     period_ns: u64,
     seen_missing: u64,
 }
@@ -292,7 +377,10 @@ impl UdpSource {
                 frame_bytes: cfg.adc_frame_bytes,
                 reorder_window_bytes: udp.reorder_window_bytes,
                 max_ready_frames: 2,
+                window_frames: udp.window_frames,
+                ..ReassemblerConfig::default()
             }),
+            source: udp.source,
             period_ns: cfg.frame_period_ns().max(1),
             seen_missing: 0,
         })
@@ -303,7 +391,7 @@ impl UdpSource {
         self.receiver.local_addr()
     }
 
-    /// Reassembly totals (packets, lost, duplicates, frames ...).
+    /// Reassembly totals (packets, lost, duplicates, frames, rejects by reason ...).
     pub fn stats(&self) -> ReassemblerStats {
         self.reassembler.stats()
     }
@@ -340,10 +428,13 @@ impl AdcSource for UdpSource {
                     late_frames: 0,
                 }));
             }
-            match self.receiver.recv()? {
-                Some(packet) => {
-                    if let Err(e) = self.reassembler.push(packet, monotonic_ns()) {
-                        tracing::debug!("malformed DCA1000 packet ignored: {e}");
+            match self.receiver.recv_from()? {
+                Some((packet, from)) => {
+                    if !self.source.accepts(from) {
+                        self.reassembler.count_foreign();
+                        tracing::trace!(%from, "datagram from a foreign source rejected");
+                    } else if let Err(e) = self.reassembler.push(packet, monotonic_ns()) {
+                        tracing::trace!("malformed DCA1000 packet rejected: {e}");
                     }
                 }
                 None => {
@@ -357,6 +448,41 @@ impl AdcSource for UdpSource {
 
     fn period_ns(&self) -> u64 {
         self.period_ns
+    }
+
+    fn rejected(&self) -> u64 {
+        self.reassembler.stats().unused_packets()
+    }
+
+    fn log_summary(&self) {
+        let s = self.stats();
+        let r = s.rejected;
+        tracing::info!(
+            source = %self.source,
+            packets = s.packets,
+            frames = s.frames,
+            incomplete_frames = s.incomplete_frames,
+            missing_bytes = s.missing_bytes,
+            missing_frames = s.missing_frames,
+            lost_packets = s.lost_packets,
+            duplicate_packets = s.duplicate_packets,
+            late_packets = s.late_packets,
+            sync_packets = s.sync_packets,
+            restarts = s.stream_restarts,
+            resyncs = s.resyncs,
+            rejected = r.total(),
+            rejected_foreign_source = r.foreign_source,
+            rejected_too_short = r.too_short,
+            rejected_too_long = r.too_long,
+            rejected_empty = r.empty,
+            rejected_odd_length = r.odd_length,
+            rejected_odd_byte_count = r.odd_byte_count,
+            rejected_byte_count_overflow = r.byte_count_overflow,
+            rejected_inconsistent = r.inconsistent,
+            rejected_far_ahead = r.far_ahead,
+            rejected_far_behind = r.far_behind,
+            "udp source stopped"
+        );
     }
 }
 

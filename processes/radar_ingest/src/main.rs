@@ -33,7 +33,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
 use rcmot_ipc::{CommonArgs, IpcNode, ProcessContext, SlicePublisher};
 use rcmot_radar::RadarConfig;
-use rcmot_radar_ingest::{AdcSource, FileSource, Pacing, SimSource, UdpSource, UdpSourceConfig};
+use rcmot_radar_ingest::{
+    AdcSource, FileSource, Pacing, SimSource, SourceFilter, UdpSource, UdpSourceConfig,
+};
 use shm_types::{
     AdcHeader, CI16, ServiceSizing, Stage, monotonic_ns, service_names as names, wall_ns,
 };
@@ -89,9 +91,12 @@ struct Args {
     /// file: start again at the end.
     #[arg(long = "loop")]
     looping: bool,
-    /// udp: address to bind.
-    #[arg(long, default_value = "0.0.0.0:4098")]
+    /// udp: address to bind (the host interface the DCA1000 sends to; TI: 192.168.33.30).
+    #[arg(long, default_value = "192.168.33.30:4098")]
     udp_bind: SocketAddr,
+    /// udp: the only sender accepted, IP or IP:PORT (the DCA1000 FPGA; TI: 192.168.33.180).
+    #[arg(long, default_value = "192.168.33.180")]
+    udp_source: SourceFilter,
     /// udp: kernel receive buffer to ask for.
     #[arg(long, default_value_t = 16 * 1024 * 1024)]
     udp_rcvbuf_bytes: usize,
@@ -130,12 +135,13 @@ fn make_source(args: &Args, cfg: &RadarConfig) -> Result<Box<dyn AdcSource>> {
                 cfg,
                 UdpSourceConfig {
                     bind: args.udp_bind,
+                    source: args.udp_source,
                     rcvbuf_bytes: args.udp_rcvbuf_bytes,
                     ..UdpSourceConfig::default()
                 },
             )
             .with_context(|| format!("binding UDP {}", args.udp_bind))?;
-            tracing::info!(addr = %src.local_addr(), "listening for DCA1000 packets");
+            tracing::info!(addr = %src.local_addr(), source = %args.udp_source, "listening for DCA1000 packets");
             Box::new(src)
         }
     })
@@ -203,7 +209,9 @@ fn main() -> Result<()> {
             }
         };
         let t0 = monotonic_ns();
-        let frame = match source.next_frame(loan.payload_mut()) {
+        let next = source.next_frame(loan.payload_mut());
+        ctx.telemetry.counters.rejected = source.rejected();
+        let frame = match next {
             Ok(Some(f)) => f,
             Ok(None) if source.finished() => {
                 tracing::info!("end of input");
@@ -251,6 +259,10 @@ fn main() -> Result<()> {
         let tel = &mut ctx.telemetry;
         tel.counters.produced += 1;
         tel.counters.processed += 1;
+        if frame.is_incomplete() {
+            tel.counters.incomplete += 1;
+            tel.counters.missing_bytes += frame.zero_filled_bytes;
+        }
         tel.latency.record(h_age, age);
         if frame.due_ns > 0 {
             tel.latency
@@ -261,6 +273,7 @@ fn main() -> Result<()> {
             break;
         }
     }
+    source.log_summary();
     ctx.finish();
     Ok(())
 }
