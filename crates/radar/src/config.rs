@@ -70,6 +70,32 @@ pub enum RadarConfigError {
         /// The command.
         command: &'static str,
     },
+    /// A command that may appear once appears again (`profileCfg`: the same profile id).
+    #[error("{origin}:{line}: duplicate `{command}` (first at line {first_line})")]
+    Duplicate {
+        /// File name or other origin label.
+        origin: String,
+        /// 1-based line number of the repetition.
+        line: usize,
+        /// The command.
+        command: String,
+        /// Line of the first one.
+        first_line: usize,
+    },
+    /// A tensor the configuration implies exceeds the ceiling.
+    #[error(
+        "{origin}: the {what} of this profile has {bytes} bytes, above the ceiling of {limit} bytes          (profileCfg.numAdcSamples × frameCfg.numLoops × chirps; raise {MAX_TENSOR_ENV} (MiB) if intended)"
+    )]
+    TooLarge {
+        /// File name or other origin label.
+        origin: String,
+        /// Which tensor (`ADC frame`, `RAD cube`).
+        what: &'static str,
+        /// Its size.
+        bytes: u64,
+        /// The ceiling.
+        limit: u64,
+    },
     /// The values parse but describe an unsupported or inconsistent configuration.
     #[error("{origin}:{line}: {field}: {reason}")]
     Invalid {
@@ -210,6 +236,81 @@ pub struct RadarConfig {
     pub adc_frame_bytes: usize,
 }
 
+/// Hardware and physical limits of the AWR1843 + mmWave SDK CLI that a `.cfg` is checked
+/// against (sources in `docs/radar.md`, "Limits of a `.cfg`").
+pub mod limits {
+    /// Lowest chirp frequency of the 76–81 GHz band, GHz.
+    pub const RF_MIN_GHZ: f64 = 76.0;
+    /// Highest chirp frequency of the band (start + slope · ramp end time), GHz.
+    pub const RF_MAX_GHZ: f64 = 81.0;
+    /// Largest frequency slope, MHz/µs.
+    pub const MAX_SLOPE_MHZ_PER_US: f64 = 100.0;
+    /// Largest complex (1x) ADC sample rate, ksps.
+    pub const MAX_SAMPLE_RATE_COMPLEX1X_KSPS: f64 = 12_500.0;
+    /// Largest complex 2x ADC sample rate, ksps.
+    pub const MAX_SAMPLE_RATE_COMPLEX2X_KSPS: f64 = 25_000.0;
+    /// Largest complex ADC samples per chirp (a 16 KiB ping half of the 32 KiB ADC buffer
+    /// holds 1024 complex int16 samples for each of 4 RX).
+    pub const MAX_ADC_SAMPLES: u32 = 1024;
+    /// Bytes of one half (ping or pong) of the ADC buffer: samples × RX × 4 must fit.
+    pub const ADC_BUFFER_HALF_BYTES: usize = 16 * 1024;
+    /// Largest `frameCfg` loop count.
+    pub const MAX_LOOPS: u32 = 255;
+    /// Largest chirp index of `chirpCfg` / `frameCfg`.
+    pub const MAX_CHIRP_INDEX: u32 = 511;
+    /// Largest `frameCfg` frame count (0 = infinite).
+    pub const MAX_FRAMES: u32 = 65_535;
+    /// Largest frame period, ms (2^28 · 5 ns).
+    pub const MAX_FRAME_PERIOD_MS: f64 = 1_342.177_28;
+    /// Largest idle, ADC start and ramp end time, µs (2^19 · 10 ns).
+    pub const MAX_CHIRP_TIME_US: f64 = 5242.87;
+    /// Largest profile id.
+    pub const MAX_PROFILE_ID: u32 = 3;
+}
+
+/// Default ceiling on the bytes of one ADC frame and of one RAD cube ([`RadarLimits`]).
+pub const DEFAULT_MAX_TENSOR_BYTES: u64 = 512 << 20;
+/// Environment variable that overrides the tensor ceiling, in MiB.
+pub const MAX_TENSOR_ENV: &str = "RCMOT_MAX_TENSOR_MIB";
+/// Azimuth bins of the default RAD cube (the size check of [`RadarConfig::parse`] uses it).
+pub const DEFAULT_AZIMUTH_BINS: usize = 256;
+
+/// Ceilings on what a `.cfg` may make rcmot allocate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RadarLimits {
+    /// Largest ADC frame and RAD cube, bytes.
+    pub max_tensor_bytes: u64,
+}
+
+impl Default for RadarLimits {
+    fn default() -> Self {
+        Self {
+            max_tensor_bytes: DEFAULT_MAX_TENSOR_BYTES,
+        }
+    }
+}
+
+impl RadarLimits {
+    /// The default, or [`MAX_TENSOR_ENV`] (MiB) when set to a positive integer; a malformed
+    /// value is ignored with a warning.
+    pub fn from_env() -> Self {
+        match std::env::var(MAX_TENSOR_ENV) {
+            Ok(v) => match v.trim().parse::<u64>() {
+                Ok(mib) if mib > 0 => Self {
+                    max_tensor_bytes: mib.saturating_mul(1 << 20),
+                },
+                _ => {
+                    tracing::warn!(
+                        "{MAX_TENSOR_ENV}={v:?} is not a positive number of MiB; using the default"
+                    );
+                    Self::default()
+                }
+            },
+            Err(_) => Self::default(),
+        }
+    }
+}
+
 struct Line<'a> {
     number: usize,
     command: &'a str,
@@ -264,6 +365,26 @@ impl Ctx<'_> {
             .map_err(|_| self.bad(l, i, field, "a non-negative integer"))
     }
 
+    /// An unsigned field within `lo..=hi`.
+    fn uint_in(
+        &self,
+        l: &Line<'_>,
+        i: usize,
+        field: &'static str,
+        lo: u32,
+        hi: u32,
+    ) -> Result<u32, RadarConfigError> {
+        let v = self.uint(l, i, field)?;
+        if !(lo..=hi).contains(&v) {
+            return Err(self.invalid(
+                l.number,
+                field,
+                format!("{v} is outside {lo}..={hi} (AWR1843 / mmWave SDK limit)"),
+            ));
+        }
+        Ok(v)
+    }
+
     fn float(&self, l: &Line<'_>, i: usize, field: &'static str) -> Result<f64, RadarConfigError> {
         match l.fields[i].parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
@@ -285,8 +406,471 @@ fn bits(mask: u32) -> Vec<usize> {
     (0..32).filter(|b| mask & (1 << b) != 0).collect()
 }
 
+/// `channelCfg <rxChannelEn> <txChannelEn> <cascading>`.
+#[derive(Debug, Clone, Copy)]
+struct ChannelCmd {
+    line: usize,
+    rx_mask: u32,
+    tx_mask: u32,
+}
+
+/// `adcCfg <numADCBits> <adcOutputFmt>`.
+#[derive(Debug, Clone, Copy)]
+struct AdcCmd {
+    line: usize,
+    bits: u32,
+    /// 1 = complex 1x, 2 = complex 2x.
+    format: u32,
+}
+
+/// `chirpCfg <startIdx> <endIdx> <profileId> … <txEnable>`.
+#[derive(Debug, Clone, Copy)]
+struct ChirpCmd {
+    line: usize,
+    start: u32,
+    end: u32,
+    profile: u32,
+    tx_mask: u32,
+}
+
+/// `frameCfg <chirpStartIdx> <chirpEndIdx> <numLoops> <numFrames> <framePeriodicity> …`.
+#[derive(Debug, Clone, Copy)]
+struct FrameCmd {
+    line: usize,
+    start: u32,
+    end: u32,
+    loops: u32,
+    frames: u32,
+    period_ms: f64,
+}
+
+/// The commands of one file, each checked on its own.
+#[derive(Default)]
+struct Commands {
+    channel: Option<ChannelCmd>,
+    adc: Option<AdcCmd>,
+    adcbuf: Option<usize>,
+    profiles: Vec<(usize, Profile)>,
+    chirps: Vec<ChirpCmd>,
+    frame: Option<FrameCmd>,
+}
+
+fn channel_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<ChannelCmd, RadarConfigError> {
+    ctx.need(l, 2)?;
+    Ok(ChannelCmd {
+        line: l.number,
+        rx_mask: ctx.uint(l, 0, "rxChannelEn")?,
+        tx_mask: ctx.uint(l, 1, "txChannelEn")?,
+    })
+}
+
+fn adc_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<AdcCmd, RadarConfigError> {
+    ctx.need(l, 2)?;
+    let b = ctx.uint(l, 0, "numADCBits")?;
+    let format = ctx.uint(l, 1, "adcOutputFmt")?;
+    if format == 0 {
+        return Err(ctx.invalid(
+            l.number,
+            "adcCfg.adcOutputFmt",
+            "real ADC output (0) is not supported; use complex (1 or 2)".into(),
+        ));
+    }
+    if format > 2 {
+        return Err(ctx.bad(l, 1, "adcOutputFmt", "1 (complex 1x) or 2 (complex 2x)"));
+    }
+    let bits = match b {
+        0 => 12,
+        1 => 14,
+        2 => 16,
+        _ => return Err(ctx.bad(l, 0, "numADCBits", "0, 1 or 2")),
+    };
+    Ok(AdcCmd {
+        line: l.number,
+        bits,
+        format,
+    })
+}
+
+fn adcbuf_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<usize, RadarConfigError> {
+    ctx.need(l, 2)?;
+    ctx.int(l, 0, "subFrameIdx")?;
+    let fmt = ctx.uint(l, 1, "adcOutputFmt")?;
+    if fmt != 0 {
+        return Err(ctx.invalid(
+            l.number,
+            "adcbufCfg.adcOutputFmt",
+            "real ADC buffer output (1) is not supported; use complex (0)".into(),
+        ));
+    }
+    Ok(l.number)
+}
+
+/// A time of the chirp profile in `lo..=MAX_CHIRP_TIME_US` (`lo` exclusive when `positive`).
+fn chirp_time(
+    ctx: &Ctx<'_>,
+    l: &Line<'_>,
+    i: usize,
+    field: &'static str,
+    positive: bool,
+) -> Result<f64, RadarConfigError> {
+    let v = ctx.float(l, i, field)?;
+    let low_ok = if positive { v > 0.0 } else { v >= 0.0 };
+    if !low_ok || v > limits::MAX_CHIRP_TIME_US {
+        return Err(ctx.invalid(
+            l.number,
+            field,
+            format!(
+                "{v} µs is outside {}{} µs",
+                if positive { "(0, " } else { "[0, " },
+                limits::MAX_CHIRP_TIME_US
+            ) + "]",
+        ));
+    }
+    Ok(v)
+}
+
+fn profile_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<Profile, RadarConfigError> {
+    ctx.need(l, 14)?;
+    let p = Profile {
+        id: ctx.uint_in(l, 0, "profileCfg.profileId", 0, limits::MAX_PROFILE_ID)?,
+        start_freq_ghz: ctx.float(l, 1, "startFreq")?,
+        idle_time_us: chirp_time(ctx, l, 2, "profileCfg.idleTime", true)?,
+        adc_start_time_us: chirp_time(ctx, l, 3, "profileCfg.adcStartTime", false)?,
+        ramp_end_time_us: chirp_time(ctx, l, 4, "profileCfg.rampEndTime", true)?,
+        freq_slope_mhz_per_us: ctx.float(l, 7, "freqSlopeConst")?,
+        tx_start_time_us: ctx.float(l, 8, "txStartTime")?,
+        num_adc_samples: ctx.uint(l, 9, "numAdcSamples")?,
+        sample_rate_ksps: ctx.float(l, 10, "digOutSampleRate")?,
+        rx_gain_db: ctx.float(l, 13, "rxGain")?,
+    };
+    let n = p.num_adc_samples;
+    if n == 0 {
+        return Err(ctx.invalid(l.number, "profileCfg.numAdcSamples", "must be > 0".into()));
+    }
+    if n > limits::MAX_ADC_SAMPLES || !n.is_multiple_of(2) {
+        return Err(ctx.invalid(
+            l.number,
+            "profileCfg.numAdcSamples",
+            format!(
+                "{n} must be even and at most {} (AWR1843 ADC buffer; the 2-lane DCA1000 format stores sample pairs)",
+                limits::MAX_ADC_SAMPLES
+            ),
+        ));
+    }
+    if p.sample_rate_ksps <= 0.0 || p.freq_slope_mhz_per_us <= 0.0 {
+        return Err(ctx.invalid(
+            l.number,
+            "profileCfg.digOutSampleRate/freqSlopeConst",
+            "must be > 0".into(),
+        ));
+    }
+    if p.freq_slope_mhz_per_us > limits::MAX_SLOPE_MHZ_PER_US {
+        return Err(ctx.invalid(
+            l.number,
+            "profileCfg.freqSlopeConst",
+            format!(
+                "{} MHz/µs exceeds the AWR1843's {} MHz/µs",
+                p.freq_slope_mhz_per_us,
+                limits::MAX_SLOPE_MHZ_PER_US
+            ),
+        ));
+    }
+    let f_end = p.start_freq_ghz + p.freq_slope_mhz_per_us * p.ramp_end_time_us * 1e-3;
+    if p.start_freq_ghz < limits::RF_MIN_GHZ || f_end > limits::RF_MAX_GHZ {
+        return Err(ctx.invalid(
+            l.number,
+            "profileCfg.startFreq",
+            format!(
+                "the chirp sweeps {} .. {f_end:.3} GHz, outside the AWR1843's {}–{} GHz band",
+                p.start_freq_ghz,
+                limits::RF_MIN_GHZ,
+                limits::RF_MAX_GHZ
+            ),
+        ));
+    }
+    let sampling_us = f64::from(n) / (p.sample_rate_ksps / 1000.0);
+    if p.adc_start_time_us + sampling_us > p.ramp_end_time_us + 1e-9 {
+        return Err(ctx.invalid(
+            l.number,
+            "profileCfg.rampEndTime",
+            format!(
+                "ramp ends at {} µs but sampling runs until {:.2} µs",
+                p.ramp_end_time_us,
+                p.adc_start_time_us + sampling_us
+            ),
+        ));
+    }
+    Ok(p)
+}
+
+fn chirp_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<ChirpCmd, RadarConfigError> {
+    ctx.need(l, 8)?;
+    let c = ChirpCmd {
+        line: l.number,
+        start: ctx.uint_in(l, 0, "chirpCfg.startIdx", 0, limits::MAX_CHIRP_INDEX)?,
+        end: ctx.uint_in(l, 1, "chirpCfg.endIdx", 0, limits::MAX_CHIRP_INDEX)?,
+        profile: ctx.uint(l, 2, "profileId")?,
+        tx_mask: ctx.uint(l, 7, "txEnable")?,
+    };
+    if c.end < c.start {
+        return Err(ctx.invalid(
+            l.number,
+            "chirpCfg.endIdx",
+            format!("{} < startIdx {}", c.end, c.start),
+        ));
+    }
+    Ok(c)
+}
+
+fn frame_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<FrameCmd, RadarConfigError> {
+    ctx.need(l, 5)?;
+    let f = FrameCmd {
+        line: l.number,
+        start: ctx.uint_in(l, 0, "frameCfg.chirpStartIdx", 0, limits::MAX_CHIRP_INDEX)?,
+        end: ctx.uint_in(l, 1, "frameCfg.chirpEndIdx", 0, limits::MAX_CHIRP_INDEX)?,
+        loops: ctx.uint_in(l, 2, "frameCfg.numLoops", 1, limits::MAX_LOOPS)?,
+        frames: ctx.uint_in(l, 3, "frameCfg.numFrames", 0, limits::MAX_FRAMES)?,
+        period_ms: ctx.float(l, 4, "framePeriodicity")?,
+    };
+    if f.end < f.start {
+        return Err(ctx.invalid(
+            l.number,
+            "frameCfg.chirpEndIdx",
+            format!("{} < chirpStartIdx {}", f.end, f.start),
+        ));
+    }
+    if f.period_ms <= 0.0 || f.period_ms > limits::MAX_FRAME_PERIOD_MS {
+        return Err(ctx.invalid(
+            l.number,
+            "frameCfg.framePeriodicity",
+            format!(
+                "{} ms is outside (0, {}] ms",
+                f.period_ms,
+                limits::MAX_FRAME_PERIOD_MS
+            ),
+        ));
+    }
+    Ok(f)
+}
+
+impl Commands {
+    /// Splits the text into commands, parses each one and refuses duplicates.
+    fn collect(ctx: &Ctx<'_>, text: &str) -> Result<Self, RadarConfigError> {
+        let mut c = Commands::default();
+        for (i, raw) in text.lines().enumerate() {
+            let content = raw.split('%').next().unwrap_or("").trim();
+            let mut it = content.split_whitespace();
+            let Some(command) = it.next() else { continue };
+            let l = Line {
+                number: i + 1,
+                command,
+                fields: it.collect(),
+            };
+            let first = match command {
+                "channelCfg" => once(&mut c.channel, channel_cfg(ctx, &l)?, |x| x.line),
+                "adcCfg" => once(&mut c.adc, adc_cfg(ctx, &l)?, |x| x.line),
+                "adcbufCfg" => once(&mut c.adcbuf, adcbuf_cfg(ctx, &l)?, |x| *x),
+                "frameCfg" => once(&mut c.frame, frame_cfg(ctx, &l)?, |x| x.line),
+                "profileCfg" => {
+                    let p = profile_cfg(ctx, &l)?;
+                    let dup = c.profiles.iter().find(|(_, q)| q.id == p.id).map(|d| d.0);
+                    if dup.is_none() {
+                        c.profiles.push((l.number, p));
+                    }
+                    dup
+                }
+                "chirpCfg" => {
+                    let ch = chirp_cfg(ctx, &l)?;
+                    if let Some(o) = c
+                        .chirps
+                        .iter()
+                        .find(|o| o.start <= ch.end && ch.start <= o.end)
+                    {
+                        return Err(ctx.invalid(
+                            l.number,
+                            "chirpCfg.startIdx/endIdx",
+                            format!(
+                                "chirps {}..={} overlap chirps {}..={} of line {}",
+                                ch.start, ch.end, o.start, o.end, o.line
+                            ),
+                        ));
+                    }
+                    c.chirps.push(ch);
+                    None
+                }
+                other => {
+                    tracing::debug!("{}:{}: command `{other}` ignored", ctx.origin, l.number);
+                    None
+                }
+            };
+            if let Some(first_line) = first {
+                return Err(RadarConfigError::Duplicate {
+                    origin: ctx.origin.to_string(),
+                    line: l.number,
+                    command: command.to_string(),
+                    first_line,
+                });
+            }
+        }
+        Ok(c)
+    }
+}
+
+/// Stores `v` in an empty slot; returns the line of the earlier value otherwise.
+fn once<T>(slot: &mut Option<T>, v: T, line: impl Fn(&T) -> usize) -> Option<usize> {
+    match slot {
+        Some(old) => Some(line(old)),
+        None => {
+            *slot = Some(v);
+            None
+        }
+    }
+}
+
+/// The enabled RX and TX antennas of `channelCfg`.
+fn antennas(
+    ctx: &Ctx<'_>,
+    ch: &ChannelCmd,
+    layout: &AntennaLayout,
+) -> Result<(Vec<usize>, Vec<usize>), RadarConfigError> {
+    let rx_enabled = bits(ch.rx_mask);
+    let tx_enabled = bits(ch.tx_mask);
+    if rx_enabled.is_empty() || rx_enabled.iter().any(|&r| r >= layout.rx.len()) {
+        return Err(ctx.invalid(
+            ch.line,
+            "channelCfg.rxChannelEn",
+            format!("mask {} must enable 1..4 of RX0..RX3", ch.rx_mask),
+        ));
+    }
+    if tx_enabled.is_empty() || tx_enabled.iter().any(|&t| t >= layout.tx.len()) {
+        return Err(ctx.invalid(
+            ch.line,
+            "channelCfg.txChannelEn",
+            format!("mask {} must enable 1..3 of TX0..TX2", ch.tx_mask),
+        ));
+    }
+    Ok((rx_enabled, tx_enabled))
+}
+
+/// The TX of each chirp slot of one loop and the one profile those chirps use.
+fn chirp_slots<'p>(
+    ctx: &Ctx<'_>,
+    frame: &FrameCmd,
+    chirps: &[ChirpCmd],
+    profiles: &'p [(usize, Profile)],
+    tx_enabled: &[usize],
+) -> Result<(Vec<usize>, &'p (usize, Profile)), RadarConfigError> {
+    let mut tx_order = Vec::new();
+    let mut used: Option<&(usize, Profile)> = None;
+    for idx in frame.start..=frame.end {
+        let entry = chirps
+            .iter()
+            .find(|c| c.start <= idx && idx <= c.end)
+            .ok_or_else(|| {
+                ctx.invalid(
+                    frame.line,
+                    "frameCfg.chirpStartIdx/chirpEndIdx",
+                    format!("chirp index {idx} has no chirpCfg"),
+                )
+            })?;
+        let Some(profile) = profiles.iter().find(|(_, p)| p.id == entry.profile) else {
+            return Err(ctx.invalid(
+                entry.line,
+                "chirpCfg.profileId",
+                format!(
+                    "refers to profile {} but only {:?} defined",
+                    entry.profile,
+                    profiles.iter().map(|(_, p)| p.id).collect::<Vec<_>>()
+                ),
+            ));
+        };
+        if let Some(u) = used
+            && u.1.id != profile.1.id
+        {
+            return Err(ctx.invalid(
+                entry.line,
+                "chirpCfg.profileId",
+                format!(
+                    "chirps of one frame use profiles {} and {}: rcmot needs one",
+                    u.1.id, profile.1.id
+                ),
+            ));
+        }
+        used = Some(profile);
+        let txs = bits(entry.tx_mask);
+        if txs.len() != 1 {
+            return Err(ctx.invalid(
+                entry.line,
+                "chirpCfg.txEnable",
+                format!(
+                    "mask {} must enable exactly one TX (TDM-MIMO)",
+                    entry.tx_mask
+                ),
+            ));
+        }
+        if !tx_enabled.contains(&txs[0]) {
+            return Err(ctx.invalid(
+                entry.line,
+                "chirpCfg.txEnable",
+                format!("TX{} is not enabled in channelCfg", txs[0]),
+            ));
+        }
+        tx_order.push(txs[0]);
+    }
+    let used = used.ok_or_else(|| ctx.invalid(frame.line, "frameCfg", "no chirp".into()))?;
+    Ok((tx_order, used))
+}
+
+/// Azimuth row of the virtual array: elements at z = 0, unique x, sorted; must be uniform.
+fn azimuth_array(
+    ctx: &Ctx<'_>,
+    ch_line: usize,
+    layout: &AntennaLayout,
+    tx_order: &[usize],
+    rx_enabled: &[usize],
+) -> Result<Vec<VirtualAntenna>, RadarConfigError> {
+    let mut virtual_azimuth: Vec<VirtualAntenna> = Vec::new();
+    for (tx_slot, &tx) in tx_order.iter().enumerate() {
+        for (rx_index, &rx) in rx_enabled.iter().enumerate() {
+            let position = ElementPosition {
+                x: layout.tx[tx].x + layout.rx[rx].x,
+                z: layout.tx[tx].z + layout.rx[rx].z,
+            };
+            if position.z == 0.0 && !virtual_azimuth.iter().any(|v| v.position.x == position.x) {
+                virtual_azimuth.push(VirtualAntenna {
+                    tx_slot,
+                    tx,
+                    rx_index,
+                    rx,
+                    position,
+                });
+            }
+        }
+    }
+    virtual_azimuth.sort_by(|a, b| a.position.x.total_cmp(&b.position.x));
+    let Some(x0) = virtual_azimuth.first().map(|v| v.position.x) else {
+        return Err(ctx.invalid(
+            ch_line,
+            "channelCfg",
+            "no enabled TX/RX pair lies on the azimuth (z = 0) row".into(),
+        ));
+    };
+    if virtual_azimuth
+        .iter()
+        .enumerate()
+        .any(|(i, v)| v.position.x - x0 != i as f64)
+    {
+        return Err(ctx.invalid(
+            ch_line,
+            "channelCfg",
+            "the enabled antennas do not form a uniform λ/2 azimuth array".into(),
+        ));
+    }
+    Ok(virtual_azimuth)
+}
+
 impl RadarConfig {
-    /// Reads and parses a `.cfg` file.
+    /// Reads and parses a `.cfg` file (limits from [`RadarLimits::from_env`]).
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, RadarConfigError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|source| RadarConfigError::Io {
@@ -296,229 +880,86 @@ impl RadarConfig {
         Self::parse(&text, &path.display().to_string())
     }
 
-    /// Parses the CLI text; `origin` labels error messages (usually the file path).
+    /// Parses the CLI text; `origin` labels error messages (usually the file path). Limits
+    /// from [`RadarLimits::from_env`].
     ///
     /// Required: `channelCfg`, `adcCfg`, `profileCfg`, at least one `chirpCfg`, `frameCfg`.
     /// `adcbufCfg` is checked when present (complex output required). Other commands are
-    /// ignored with a debug log. `%` starts a comment.
+    /// ignored with a debug log. `%` starts a comment. Each command may appear once
+    /// (`profileCfg` once per profile id; `chirpCfg` index ranges must not overlap); values are
+    /// checked against the AWR1843's limits ([`limits`]) and the ADC frame and RAD cube sizes
+    /// against [`RadarLimits::max_tensor_bytes`].
     pub fn parse(text: &str, origin: &str) -> Result<Self, RadarConfigError> {
+        Self::parse_with_limits(text, origin, &RadarLimits::from_env())
+    }
+
+    /// [`parse`](Self::parse) with explicit limits.
+    pub fn parse_with_limits(
+        text: &str,
+        origin: &str,
+        limits: &RadarLimits,
+    ) -> Result<Self, RadarConfigError> {
         let ctx = Ctx { origin };
-        let mut channel: Option<(usize, u32, u32)> = None;
-        let mut adc: Option<(usize, u32)> = None;
-        let mut profile: Option<(usize, Profile)> = None;
-        // (line, start, end, profile, tx mask)
-        let mut chirps: Vec<(usize, u32, u32, u32, u32)> = Vec::new();
-        let mut frame: Option<(usize, u32, u32, u32, u32, f64)> = None;
+        let cmds = Commands::collect(&ctx, text)?;
+        let cfg = Self::derive(&ctx, text, cmds)?;
+        cfg.check_sizes(limits)?;
+        Ok(cfg)
+    }
 
-        for (i, raw) in text.lines().enumerate() {
-            let content = raw.split('%').next().unwrap_or("").trim();
-            if content.is_empty() {
-                continue;
-            }
-            let mut it = content.split_whitespace();
-            let Some(command) = it.next() else { continue };
-            let l = Line {
-                number: i + 1,
-                command,
-                fields: it.collect(),
-            };
-            match command {
-                "channelCfg" => {
-                    ctx.need(&l, 2)?;
-                    let rx = ctx.uint(&l, 0, "rxChannelEn")?;
-                    let tx = ctx.uint(&l, 1, "txChannelEn")?;
-                    channel = Some((l.number, rx, tx));
-                }
-                "adcCfg" => {
-                    ctx.need(&l, 2)?;
-                    let b = ctx.uint(&l, 0, "numADCBits")?;
-                    let fmt = ctx.uint(&l, 1, "adcOutputFmt")?;
-                    if fmt == 0 {
-                        return Err(ctx.invalid(
-                            l.number,
-                            "adcCfg.adcOutputFmt",
-                            "real ADC output (0) is not supported; use complex (1 or 2)".into(),
-                        ));
-                    }
-                    let bits = match b {
-                        0 => 12,
-                        1 => 14,
-                        2 => 16,
-                        _ => return Err(ctx.bad(&l, 0, "numADCBits", "0, 1 or 2")),
-                    };
-                    adc = Some((l.number, bits));
-                }
-                "adcbufCfg" => {
-                    ctx.need(&l, 2)?;
-                    ctx.int(&l, 0, "subFrameIdx")?;
-                    let fmt = ctx.uint(&l, 1, "adcOutputFmt")?;
-                    if fmt != 0 {
-                        return Err(ctx.invalid(
-                            l.number,
-                            "adcbufCfg.adcOutputFmt",
-                            "real ADC buffer output (1) is not supported; use complex (0)".into(),
-                        ));
-                    }
-                }
-                "profileCfg" => {
-                    ctx.need(&l, 14)?;
-                    let p = Profile {
-                        id: ctx.uint(&l, 0, "profileId")?,
-                        start_freq_ghz: ctx.float(&l, 1, "startFreq")?,
-                        idle_time_us: ctx.float(&l, 2, "idleTime")?,
-                        adc_start_time_us: ctx.float(&l, 3, "adcStartTime")?,
-                        ramp_end_time_us: ctx.float(&l, 4, "rampEndTime")?,
-                        freq_slope_mhz_per_us: ctx.float(&l, 7, "freqSlopeConst")?,
-                        tx_start_time_us: ctx.float(&l, 8, "txStartTime")?,
-                        num_adc_samples: ctx.uint(&l, 9, "numAdcSamples")?,
-                        sample_rate_ksps: ctx.float(&l, 10, "digOutSampleRate")?,
-                        rx_gain_db: ctx.float(&l, 13, "rxGain")?,
-                    };
-                    if profile.is_some() {
-                        tracing::debug!(
-                            "{origin}:{}: additional profileCfg ignored (rcmot uses the first)",
-                            l.number
-                        );
-                    } else {
-                        profile = Some((l.number, p));
-                    }
-                }
-                "chirpCfg" => {
-                    ctx.need(&l, 8)?;
-                    chirps.push((
-                        l.number,
-                        ctx.uint(&l, 0, "startIdx")?,
-                        ctx.uint(&l, 1, "endIdx")?,
-                        ctx.uint(&l, 2, "profileId")?,
-                        ctx.uint(&l, 7, "txEnable")?,
-                    ));
-                }
-                "frameCfg" => {
-                    ctx.need(&l, 5)?;
-                    frame = Some((
-                        l.number,
-                        ctx.uint(&l, 0, "chirpStartIdx")?,
-                        ctx.uint(&l, 1, "chirpEndIdx")?,
-                        ctx.uint(&l, 2, "numLoops")?,
-                        ctx.uint(&l, 3, "numFrames")?,
-                        ctx.float(&l, 4, "framePeriodicity")?,
-                    ));
-                }
-                other => tracing::debug!("{origin}:{}: command `{other}` ignored", l.number),
-            }
-        }
-
+    /// Resolves the commands into one configuration and its derived quantities.
+    fn derive(ctx: &Ctx<'_>, text: &str, cmds: Commands) -> Result<Self, RadarConfigError> {
         let missing = |command| RadarConfigError::Missing {
-            origin: origin.to_string(),
+            origin: ctx.origin.to_string(),
             command,
         };
-        let (ch_line, rx_mask, tx_mask) = channel.ok_or_else(|| missing("channelCfg"))?;
-        let (_, adc_bits) = adc.ok_or_else(|| missing("adcCfg"))?;
-        let (p_line, profile) = profile.ok_or_else(|| missing("profileCfg"))?;
-        if chirps.is_empty() {
+        let ch = cmds.channel.ok_or_else(|| missing("channelCfg"))?;
+        let adc = cmds.adc.ok_or_else(|| missing("adcCfg"))?;
+        if cmds.profiles.is_empty() {
+            return Err(missing("profileCfg"));
+        }
+        if cmds.chirps.is_empty() {
             return Err(missing("chirpCfg"));
         }
-        let (f_line, f_start, f_end, num_loops, num_frames, frame_period_ms) =
-            frame.ok_or_else(|| missing("frameCfg"))?;
+        let frame = cmds.frame.ok_or_else(|| missing("frameCfg"))?;
 
         let layout = AntennaLayout::awr1843boost();
-        let rx_enabled = bits(rx_mask);
-        let tx_enabled = bits(tx_mask);
-        if rx_enabled.is_empty() || rx_enabled.iter().any(|&r| r >= layout.rx.len()) {
-            return Err(ctx.invalid(
-                ch_line,
-                "channelCfg.rxChannelEn",
-                format!("mask {rx_mask} must enable 1..4 of RX0..RX3"),
-            ));
-        }
-        if tx_enabled.is_empty() || tx_enabled.iter().any(|&t| t >= layout.tx.len()) {
-            return Err(ctx.invalid(
-                ch_line,
-                "channelCfg.txChannelEn",
-                format!("mask {tx_mask} must enable 1..3 of TX0..TX2"),
-            ));
-        }
-
-        // Profile sanity.
-        if profile.num_adc_samples == 0 {
-            return Err(ctx.invalid(p_line, "profileCfg.numAdcSamples", "must be > 0".into()));
-        }
-        if profile.sample_rate_ksps <= 0.0 || profile.freq_slope_mhz_per_us <= 0.0 {
+        let (rx_enabled, tx_enabled) = antennas(ctx, &ch, &layout)?;
+        let (tx_order, (p_line, profile)) =
+            chirp_slots(ctx, &frame, &cmds.chirps, &cmds.profiles, &tx_enabled)?;
+        let (p_line, profile) = (*p_line, profile.clone());
+        let max_rate = if adc.format == 2 {
+            limits::MAX_SAMPLE_RATE_COMPLEX2X_KSPS
+        } else {
+            limits::MAX_SAMPLE_RATE_COMPLEX1X_KSPS
+        };
+        if profile.sample_rate_ksps > max_rate {
             return Err(ctx.invalid(
                 p_line,
-                "profileCfg.digOutSampleRate/freqSlopeConst",
-                "must be > 0".into(),
-            ));
-        }
-        let sampling_us = profile.num_adc_samples as f64 / (profile.sample_rate_ksps / 1000.0);
-        if profile.adc_start_time_us + sampling_us > profile.ramp_end_time_us + 1e-9 {
-            return Err(ctx.invalid(
-                p_line,
-                "profileCfg.rampEndTime",
+                "profileCfg.digOutSampleRate",
                 format!(
-                    "ramp ends at {} µs but sampling runs until {:.2} µs",
-                    profile.ramp_end_time_us,
-                    profile.adc_start_time_us + sampling_us
+                    "{} ksps exceeds the AWR1843's {max_rate} ksps for adcCfg format {} (line {})",
+                    profile.sample_rate_ksps, adc.format, adc.line
+                ),
+            ));
+        }
+        let num_samples = profile.num_adc_samples as usize;
+        if num_samples * rx_enabled.len() * 4 > limits::ADC_BUFFER_HALF_BYTES {
+            return Err(ctx.invalid(
+                p_line,
+                "profileCfg.numAdcSamples",
+                format!(
+                    "{num_samples} samples × {} RX × 4 B exceed the {} B half of the ADC buffer",
+                    rx_enabled.len(),
+                    limits::ADC_BUFFER_HALF_BYTES
                 ),
             ));
         }
 
-        // Chirp slots of one loop.
-        if f_end < f_start {
-            return Err(ctx.invalid(
-                f_line,
-                "frameCfg.chirpEndIdx",
-                format!("{f_end} < chirpStartIdx {f_start}"),
-            ));
-        }
-        let mut tx_order = Vec::new();
-        for idx in f_start..=f_end {
-            let entry = chirps
-                .iter()
-                .find(|c| c.1 <= idx && idx <= c.2)
-                .ok_or_else(|| {
-                    ctx.invalid(
-                        f_line,
-                        "frameCfg.chirpStartIdx/chirpEndIdx",
-                        format!("chirp index {idx} has no chirpCfg"),
-                    )
-                })?;
-            if entry.3 != profile.id {
-                return Err(ctx.invalid(
-                    entry.0,
-                    "chirpCfg.profileId",
-                    format!(
-                        "refers to profile {} but only {} is defined",
-                        entry.3, profile.id
-                    ),
-                ));
-            }
-            let txs = bits(entry.4);
-            if txs.len() != 1 {
-                return Err(ctx.invalid(
-                    entry.0,
-                    "chirpCfg.txEnable",
-                    format!("mask {} must enable exactly one TX (TDM-MIMO)", entry.4),
-                ));
-            }
-            if !tx_enabled.contains(&txs[0]) {
-                return Err(ctx.invalid(
-                    entry.0,
-                    "chirpCfg.txEnable",
-                    format!("TX{} is not enabled in channelCfg", txs[0]),
-                ));
-            }
-            tx_order.push(txs[0]);
-        }
-        if num_loops == 0 {
-            return Err(ctx.invalid(f_line, "frameCfg.numLoops", "must be > 0".into()));
-        }
-
-        let num_samples = profile.num_adc_samples as usize;
-        let num_loops = num_loops as usize;
+        let num_loops = frame.loops as usize;
         let chirps_per_frame = num_loops * tx_order.len();
         let sample_rate_sps = profile.sample_rate_ksps * 1e3;
         let slope_hz_per_s = profile.freq_slope_mhz_per_us * 1e12;
+        let sampling_us = num_samples as f64 / (profile.sample_rate_ksps / 1000.0);
         let bandwidth_hz = slope_hz_per_s * num_samples as f64 / sample_rate_sps;
         let centre_hz = profile.start_freq_ghz * 1e9
             + slope_hz_per_s * (profile.adc_start_time_us * 1e-6 + 0.5 * sampling_us * 1e-6);
@@ -530,66 +971,34 @@ impl RadarConfig {
         let velocity_resolution_mps = wavelength_m / (2.0 * num_loops as f64 * loop_period_s);
         let max_velocity_mps = wavelength_m / (4.0 * loop_period_s);
         let active_ms = chirps_per_frame as f64 * chirp_slot_s * 1e3;
-        if frame_period_ms < active_ms {
+        if frame.period_ms < active_ms {
             return Err(ctx.invalid(
-                f_line,
+                frame.line,
                 "frameCfg.framePeriodicity",
-                format!("{frame_period_ms} ms is shorter than the chirps of one frame ({active_ms:.3} ms)"),
+                format!(
+                    "{} ms is shorter than the chirps of one frame ({active_ms:.3} ms)",
+                    frame.period_ms
+                ),
             ));
         }
-
-        // Virtual array: azimuth row = elements at z = 0, unique x, sorted.
-        let mut virtual_azimuth: Vec<VirtualAntenna> = Vec::new();
-        for (tx_slot, &tx) in tx_order.iter().enumerate() {
-            for (rx_index, &rx) in rx_enabled.iter().enumerate() {
-                let position = ElementPosition {
-                    x: layout.tx[tx].x + layout.rx[rx].x,
-                    z: layout.tx[tx].z + layout.rx[rx].z,
-                };
-                if position.z == 0.0 && !virtual_azimuth.iter().any(|v| v.position.x == position.x)
-                {
-                    virtual_azimuth.push(VirtualAntenna {
-                        tx_slot,
-                        tx,
-                        rx_index,
-                        rx,
-                        position,
-                    });
-                }
-            }
-        }
-        virtual_azimuth.sort_by(|a, b| a.position.x.total_cmp(&b.position.x));
-        let Some(x0) = virtual_azimuth.first().map(|v| v.position.x) else {
-            return Err(ctx.invalid(
-                ch_line,
-                "channelCfg",
-                "no enabled TX/RX pair lies on the azimuth (z = 0) row".into(),
-            ));
-        };
-        if virtual_azimuth
-            .iter()
-            .enumerate()
-            .any(|(i, v)| v.position.x - x0 != i as f64)
-        {
-            return Err(ctx.invalid(
-                ch_line,
-                "channelCfg",
-                "the enabled antennas do not form a uniform λ/2 azimuth array".into(),
-            ));
-        }
+        let virtual_azimuth = azimuth_array(ctx, ch.line, &layout, &tx_order, &rx_enabled)?;
 
         Ok(Self {
-            origin: origin.to_string(),
+            origin: ctx.origin.to_string(),
             text: text.to_string(),
-            adc_frame_bytes: chirps_per_frame * rx_enabled.len() * num_samples * 4,
+            // ≤ 255 loops × 512 slots × 4 RX × 1024 samples × 4 B: fits in usize (64-bit).
+            adc_frame_bytes: chirps_per_frame
+                .saturating_mul(rx_enabled.len())
+                .saturating_mul(num_samples)
+                .saturating_mul(4),
             rx_enabled,
             tx_enabled,
-            adc_bits,
+            adc_bits: adc.bits,
             profile,
             tx_order,
             num_loops,
-            frame_period_ms,
-            num_frames,
+            frame_period_ms: frame.period_ms,
+            num_frames: frame.frames,
             layout,
             virtual_azimuth,
             num_samples,
@@ -605,6 +1014,42 @@ impl RadarConfig {
             sample_rate_sps,
             slope_hz_per_s,
         })
+    }
+
+    /// Bytes of the RAD cube (range bins × `azimuth_bins` × Doppler bins × 8 B, complex64),
+    /// saturating.
+    pub fn rad_cube_bytes(&self, azimuth_bins: usize) -> u64 {
+        (self.num_samples as u64)
+            .saturating_mul(azimuth_bins as u64)
+            .saturating_mul(self.num_loops as u64)
+            .saturating_mul(8)
+    }
+
+    /// Checks the ADC frame and the RAD cube with `azimuth_bins` against `limits`.
+    pub fn check_tensor_sizes(
+        &self,
+        azimuth_bins: usize,
+        limits: &RadarLimits,
+    ) -> Result<(), RadarConfigError> {
+        let too_large = |what, bytes| RadarConfigError::TooLarge {
+            origin: self.origin.clone(),
+            what,
+            bytes,
+            limit: limits.max_tensor_bytes,
+        };
+        let adc = self.adc_frame_bytes as u64;
+        if adc > limits.max_tensor_bytes {
+            return Err(too_large("ADC frame", adc));
+        }
+        let rad = self.rad_cube_bytes(azimuth_bins);
+        if rad > limits.max_tensor_bytes {
+            return Err(too_large("RAD cube", rad));
+        }
+        Ok(())
+    }
+
+    fn check_sizes(&self, limits: &RadarLimits) -> Result<(), RadarConfigError> {
+        self.check_tensor_sizes(DEFAULT_AZIMUTH_BINS, limits)
     }
 
     /// Enabled receive channels (ADC data has this many per chirp).
@@ -776,6 +1221,229 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/r.cfg"), "{e}");
+    }
+
+    /// The shipped profile with `with` replacing the line starting with `prefix` (or appended
+    /// when `prefix` is empty); errors as text.
+    fn err(prefix: &str, with: &str) -> String {
+        let text = if prefix.is_empty() {
+            format!("{SHIPPED}\n{with}")
+        } else {
+            replace_line(prefix, with)
+        };
+        match RadarConfig::parse_with_limits(&text, "x.cfg", &RadarLimits::default()) {
+            Ok(_) => panic!("{with}: accepted"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn values_beyond_the_awr1843_limits_are_refused_with_line_and_field() {
+        // (replace line, with, line of the error, field named)
+        let cases = [
+            (
+                "frameCfg",
+                "frameCfg 0 4294967295 64 0 33.333 1 0",
+                15,
+                "frameCfg.chirpEndIdx",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 4000000000 0 33.333 1 0",
+                15,
+                "frameCfg.numLoops",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 256 0 33.333 1 0",
+                15,
+                "frameCfg.numLoops",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 0 0 33.333 1 0",
+                15,
+                "frameCfg.numLoops",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 64 70000 33.333 1 0",
+                15,
+                "frameCfg.numFrames",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 64 0 5000 1 0",
+                15,
+                "frameCfg.framePeriodicity",
+            ),
+            (
+                "frameCfg",
+                "frameCfg 0 2 64 0 -1 1 0",
+                15,
+                "frameCfg.framePeriodicity",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 35 0 0 30 1 4000000000 10000 0 0 30",
+                11,
+                "numAdcSamples",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 35 0 0 30 1 2048 10000 0 0 30",
+                11,
+                "numAdcSamples",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 35 0 0 30 1 255 10000 0 0 30",
+                11,
+                "numAdcSamples",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 -77 7 6 35 0 0 30 1 256 10000 0 0 30",
+                11,
+                "startFreq",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 80.5 7 6 35 0 0 30 1 256 10000 0 0 30",
+                11,
+                "startFreq",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 0 -20 0 0 0 30 1 256 10000 0 0 30",
+                11,
+                "profileCfg.idleTime",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 -20 0 0 0 30 1 256 10000 0 0 30",
+                11,
+                "profileCfg.adcStartTime",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 0 0 0 0 30 1 256 10000 0 0 30",
+                11,
+                "profileCfg.rampEndTime",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 1e9 0 0 30 1 256 10000 0 0 30",
+                11,
+                "profileCfg.rampEndTime",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 35 0 0 300 1 256 10000 0 0 30",
+                11,
+                "freqSlopeConst",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 0 77 7 6 35 0 0 30 1 256 20000 0 0 30",
+                11,
+                "digOutSampleRate",
+            ),
+            (
+                "profileCfg",
+                "profileCfg 9 77 7 6 35 0 0 30 1 256 10000 0 0 30",
+                11,
+                "profileId",
+            ),
+            (
+                "chirpCfg 2 2",
+                "chirpCfg 2 600 0 0 0 0 0 2",
+                14,
+                "chirpCfg.endIdx",
+            ),
+            (
+                "chirpCfg 2 2",
+                "chirpCfg 3 2 0 0 0 0 0 2",
+                14,
+                "chirpCfg.endIdx",
+            ),
+            ("adcCfg", "adcCfg 2 7", 9, "adcOutputFmt"),
+        ];
+        for (prefix, with, line, field) in cases {
+            let e = err(prefix, with);
+            assert!(e.contains(&format!("x.cfg:{line}")), "{with}: {e}");
+            assert!(e.contains(field), "{with}: {e}");
+        }
+    }
+
+    #[test]
+    fn duplicate_commands_are_refused() {
+        for (with, line, first) in [
+            ("profileCfg 0 77 7 6 35 0 0 30 1 256 10000 0 0 30", 21, 11),
+            ("frameCfg 0 2 64 0 33.333 1 0", 21, 15),
+            ("channelCfg 15 7 0", 21, 8),
+            ("adcCfg 2 1", 21, 9),
+            ("adcbufCfg -1 0 1 1 1", 21, 10),
+        ] {
+            let text = format!("{SHIPPED}\n{with}");
+            let e = RadarConfig::parse(&text, "x.cfg").unwrap_err();
+            assert!(
+                matches!(e, RadarConfigError::Duplicate { line: l, first_line: f, .. } if l == line && f == first),
+                "{with}: {e}"
+            );
+        }
+        let e = err("", "chirpCfg 1 4 0 0 0 0 0 1");
+        assert!(e.contains("x.cfg:21") && e.contains("overlap"), "{e}");
+        // A second profile with another id is fine as long as the frame's chirps use one.
+        let text = format!("{SHIPPED}\nprofileCfg 1 77 7 6 35 0 0 30 1 128 10000 0 0 30");
+        assert_eq!(RadarConfig::parse(&text, "x").unwrap().num_samples, 256);
+        let mixed = format!(
+            "{}\nprofileCfg 1 77 7 6 35 0 0 30 1 128 10000 0 0 30",
+            replace_line("chirpCfg 2 2", "chirpCfg 2 2 1 0 0 0 0 2")
+        );
+        let e = RadarConfig::parse(&mixed, "x.cfg").unwrap_err().to_string();
+        assert!(
+            e.contains("x.cfg:14") && e.contains("profiles 0 and 1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn tensor_sizes_against_the_ceiling() {
+        let c = RadarConfig::parse(SHIPPED, "x.cfg").unwrap();
+        assert_eq!(c.rad_cube_bytes(DEFAULT_AZIMUTH_BINS), 32 << 20);
+        let tight = RadarLimits {
+            max_tensor_bytes: 16 << 20,
+        };
+        let e = RadarConfig::parse_with_limits(SHIPPED, "x.cfg", &tight).unwrap_err();
+        assert!(
+            matches!(e, RadarConfigError::TooLarge { what: "RAD cube", bytes, .. } if bytes == 32 << 20),
+            "{e}"
+        );
+        assert!(e.to_string().contains(MAX_TENSOR_ENV));
+        let tiny = RadarLimits {
+            max_tensor_bytes: 1 << 19,
+        };
+        let e = RadarConfig::parse_with_limits(SHIPPED, "x.cfg", &tiny).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RadarConfigError::TooLarge {
+                    what: "ADC frame",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        // The largest loops × samples the AWR1843 allows stay below the default ceiling.
+        let big = replace_line("frameCfg", "frameCfg 0 2 255 0 40 1 0");
+        let c = RadarConfig::parse_with_limits(&big, "x.cfg", &RadarLimits::default()).unwrap();
+        assert!(c.rad_cube_bytes(DEFAULT_AZIMUTH_BINS) <= DEFAULT_MAX_TENSOR_BYTES);
+        assert!(
+            c.check_tensor_sizes(1 << 20, &RadarLimits::default())
+                .is_err()
+        );
+        assert_eq!(c.rad_cube_bytes(usize::MAX), u64::MAX, "saturates");
     }
 
     proptest::proptest! {
