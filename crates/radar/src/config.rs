@@ -245,6 +245,9 @@ pub mod limits {
     pub const RF_MAX_GHZ: f64 = 81.0;
     /// Largest frequency slope, MHz/µs.
     pub const MAX_SLOPE_MHZ_PER_US: f64 = 100.0;
+    /// Smallest frequency slope: one LSB of `freqSlopeConst` (3.6 GHz · 900 / 2^26 per µs),
+    /// MHz/µs.
+    pub const MIN_SLOPE_MHZ_PER_US: f64 = 0.048_279;
     /// Largest complex (1x) ADC sample rate, ksps.
     pub const MAX_SAMPLE_RATE_COMPLEX1X_KSPS: f64 = 12_500.0;
     /// Largest complex 2x ADC sample rate, ksps.
@@ -564,13 +567,16 @@ fn profile_cfg(ctx: &Ctx<'_>, l: &Line<'_>) -> Result<Profile, RadarConfigError>
             "must be > 0".into(),
         ));
     }
-    if p.freq_slope_mhz_per_us > limits::MAX_SLOPE_MHZ_PER_US {
+    if !(limits::MIN_SLOPE_MHZ_PER_US..=limits::MAX_SLOPE_MHZ_PER_US)
+        .contains(&p.freq_slope_mhz_per_us)
+    {
         return Err(ctx.invalid(
             l.number,
             "profileCfg.freqSlopeConst",
             format!(
-                "{} MHz/µs exceeds the AWR1843's {} MHz/µs",
+                "{} MHz/µs is outside the AWR1843's {}..={} MHz/µs",
                 p.freq_slope_mhz_per_us,
+                limits::MIN_SLOPE_MHZ_PER_US,
                 limits::MAX_SLOPE_MHZ_PER_US
             ),
         ));
@@ -980,6 +986,23 @@ impl RadarConfig {
                     frame.period_ms
                 ),
             ));
+        }
+        for (name, v) in [
+            ("range resolution", range_resolution_m),
+            ("maximum range", max_range_m),
+            ("wavelength", wavelength_m),
+            ("velocity resolution", velocity_resolution_mps),
+            ("maximum velocity", max_velocity_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ctx.invalid(
+                    p_line,
+                    "profileCfg",
+                    format!(
+                        "the derived {name} is {v}: the profile's times or rates are degenerate"
+                    ),
+                ));
+            }
         }
         let virtual_azimuth = azimuth_array(ctx, ch.line, &layout, &tx_order, &rx_enabled)?;
 
@@ -1446,21 +1469,91 @@ mod tests {
         assert_eq!(c.rad_cube_bytes(usize::MAX), u64::MAX, "saturates");
     }
 
+    /// A `.cfg` token that stresses limits and number parsing.
+    fn token() -> impl proptest::strategy::Strategy<Value = String> {
+        use proptest::prelude::*;
+        prop_oneof![
+            Just("4294967295".to_string()),
+            Just("4294967296".to_string()),
+            Just("-1".to_string()),
+            Just("0".to_string()),
+            Just("1e308".to_string()),
+            Just("-1e308".to_string()),
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("1e-320".to_string()),
+            (0u32..70_000).prop_map(|v| v.to_string()),
+            (-1e6f64..1e6).prop_map(|v| format!("{v}")),
+            "[-0-9a-z.e%]{0,8}",
+        ]
+    }
+
+    /// Checks what a parse result promises: an error names the origin; an accepted profile
+    /// keeps every size within the limits and the derived values finite.
+    fn check_result(
+        r: Result<RadarConfig, RadarConfigError>,
+    ) -> Result<(), proptest::test_runner::TestCaseError> {
+        match r {
+            Err(e) => proptest::prop_assert!(e.to_string().starts_with("fuzz"), "{e}"),
+            Ok(c) => {
+                proptest::prop_assert!((c.adc_frame_bytes as u64) <= DEFAULT_MAX_TENSOR_BYTES);
+                proptest::prop_assert!(
+                    c.rad_cube_bytes(DEFAULT_AZIMUTH_BINS) <= DEFAULT_MAX_TENSOR_BYTES
+                );
+                proptest::prop_assert_eq!(c.adc_frame_len() * 4, c.adc_frame_bytes);
+                proptest::prop_assert!(c.num_loops >= 1 && c.num_loops <= 255);
+                proptest::prop_assert!(c.frame_period_ns() > 0);
+                for v in [
+                    c.range_resolution_m,
+                    c.max_velocity_mps,
+                    c.velocity_resolution_mps,
+                    c.wavelength_m,
+                ] {
+                    proptest::prop_assert!(v.is_finite() && v > 0.0, "{v}");
+                }
+            }
+        }
+        Ok(())
+    }
+
     proptest::proptest! {
+        #![proptest_config(crate::fuzz::config(2000))]
+
+        /// Arbitrary text: a clear error or a valid result, never a panic.
         #[test]
-        fn never_panics_on_garbage(s in "\\PC{0,400}") {
-            let _ = RadarConfig::parse(&s, "fuzz");
+        fn parser_on_arbitrary_text(s in "\\PC{0,400}") {
+            check_result(RadarConfig::parse_with_limits(&s, "fuzz", &RadarLimits::default()))?;
         }
 
+        /// Arbitrary bytes (lossily decoded, as a file read would fail on invalid UTF-8).
         #[test]
-        fn never_panics_on_mutated_profile(line in 0usize..16, field in 0usize..14, v in "[-0-9a-z.e]{0,8}") {
+        fn parser_on_arbitrary_bytes(b in proptest::collection::vec(proptest::num::u8::ANY, 0..600)) {
+            let s = String::from_utf8_lossy(&b);
+            check_result(RadarConfig::parse_with_limits(&s, "fuzz", &RadarLimits::default()))?;
+        }
+
+        /// The shipped profile with fields replaced by extreme tokens, lines dropped or
+        /// repeated.
+        #[test]
+        fn parser_on_mutated_profile(
+            edits in proptest::collection::vec((0usize..20, 0usize..15, token(), 0u8..8), 1..6),
+        ) {
             let mut lines: Vec<String> = SHIPPED.lines().map(String::from).collect();
-            if let Some(l) = lines.get_mut(line) {
-                let mut parts: Vec<String> = l.split_whitespace().map(String::from).collect();
-                if field + 1 < parts.len() { parts[field + 1] = v; }
-                *l = parts.join(" ");
+            for (line, field, v, op) in edits {
+                let n = lines.len().max(1);
+                let i = line % n;
+                match op {
+                    0 => { lines.remove(i.min(lines.len().saturating_sub(1))); }
+                    1 => { let l = lines[i.min(lines.len() - 1)].clone(); lines.push(l); }
+                    _ => if let Some(l) = lines.get_mut(i) {
+                        let mut parts: Vec<String> = l.split_whitespace().map(String::from).collect();
+                        if field + 1 < parts.len() { parts[field + 1] = v; }
+                        *l = parts.join(" ");
+                    },
+                }
+                if lines.is_empty() { break; }
             }
-            let _ = RadarConfig::parse(&lines.join("\n"), "fuzz");
+            check_result(RadarConfig::parse_with_limits(&lines.join("\n"), "fuzz", &RadarLimits::default()))?;
         }
     }
 }

@@ -25,6 +25,9 @@ use shm_types::CI16;
 
 /// Bytes of one 2-lane group: two complex samples.
 pub const GROUP_BYTES: usize = 8;
+/// Largest frame a [`BinReader`] opens (4 GiB; `RadarConfig` keeps real profiles far below,
+/// under its tensor ceiling).
+pub const MAX_FRAME_BYTES: usize = 1 << 32;
 
 /// Errors of decoding/encoding one frame in memory.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -118,6 +121,14 @@ pub enum BinReadError {
         /// Samples per frame.
         frame_samples: usize,
     },
+    /// The frame size is beyond [`MAX_FRAME_BYTES`] (checked before allocating its buffer).
+    #[error("{path}: frames of {frame_bytes} bytes exceed the {MAX_FRAME_BYTES}-byte limit")]
+    FrameTooLarge {
+        /// The capture file.
+        path: PathBuf,
+        /// The frame size asked for.
+        frame_bytes: usize,
+    },
     /// The requested frame lies beyond the end of the file.
     #[error("{path}: frame {frame} requested but the file holds {frames} complete frames")]
     OutOfRange {
@@ -175,6 +186,9 @@ impl BinReader {
                     samples: frame_bytes / 4,
                 },
             });
+        }
+        if frame_bytes > MAX_FRAME_BYTES {
+            return Err(BinReadError::FrameTooLarge { path, frame_bytes });
         }
         let io = |op| {
             let path = path.clone();
@@ -518,7 +532,70 @@ mod tests {
         assert!(e.contains("/nonexistent/adc.bin"), "{e}");
     }
 
+    #[test]
+    fn absurd_frame_size_is_refused_before_allocating() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("adc.bin");
+        std::fs::write(&p, [0u8; 64]).unwrap();
+        let e = BinReader::open(&p, usize::MAX & !7).unwrap_err();
+        assert!(matches!(e, BinReadError::FrameTooLarge { .. }), "{e}");
+        assert!(e.to_string().contains("adc.bin"), "{e}");
+    }
+
     proptest::proptest! {
+        #![proptest_config(crate::fuzz::config(2000))]
+
+        /// Arbitrary bytes and buffer sizes: decoded or a size error, never a panic.
+        #[test]
+        fn decode_arbitrary_bytes(b in proptest::collection::vec(proptest::num::u8::ANY, 0..300), n in 0usize..100) {
+            let mut out = vec![CI16::default(); n];
+            match decode_frame(&b, &mut out) {
+                Ok(()) => proptest::prop_assert!(b.len() == 4 * n && n % 2 == 0),
+                Err(e) => proptest::prop_assert!(!e.to_string().is_empty()),
+            }
+        }
+
+        /// Arbitrary file contents and frame sizes: every byte of the file comes back once in
+        /// frame order, a short tail as one truncated frame, then the end; seeking past it fails.
+        #[test]
+        fn reader_on_arbitrary_files(
+            content in proptest::collection::vec(proptest::num::u8::ANY, 0..3000),
+            frame_bytes in 0usize..1200,
+            seek in 0u64..20,
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let p = dir.path().join("adc.bin");
+            std::fs::write(&p, &content).unwrap();
+            let mut r = match BinReader::open(&p, frame_bytes) {
+                Ok(r) => r,
+                Err(e) => {
+                    proptest::prop_assert!(frame_bytes == 0 || frame_bytes % GROUP_BYTES != 0, "{e}");
+                    return Ok(());
+                }
+            };
+            let mut out = vec![CI16::default(); r.frame_samples()];
+            let mut raw = vec![0u8; frame_bytes];
+            let mut frames = 0usize;
+            loop {
+                match r.read_frame(&mut out).unwrap() {
+                    FrameRead::End => break,
+                    FrameRead::Complete { index } => proptest::prop_assert_eq!(index as usize, frames),
+                    FrameRead::Truncated { index, bytes_present, bytes_missing } => {
+                        proptest::prop_assert_eq!(index as usize, frames);
+                        proptest::prop_assert_eq!(bytes_present + bytes_missing, frame_bytes);
+                        proptest::prop_assert_eq!(bytes_present, content.len() % frame_bytes);
+                    }
+                }
+                // The decoded frame is the file's bytes (zero-padded).
+                encode_frame(&out, &mut raw).unwrap();
+                let chunk = &content[frames * frame_bytes..((frames + 1) * frame_bytes).min(content.len())];
+                proptest::prop_assert_eq!(&raw[..chunk.len()], chunk);
+                proptest::prop_assert!(raw[chunk.len()..].iter().all(|&b| b == 0));
+                frames += 1;
+            }
+            proptest::prop_assert_eq!(frames, content.len().div_ceil(frame_bytes));
+            proptest::prop_assert_eq!(r.seek_frame(seek).is_ok(), seek as usize <= frames);
+        }
         #[test]
         fn codec_round_trip(v in proptest::collection::vec(proptest::num::i16::ANY, 0..64)) {
             let n = v.len() / 4 * 2;

@@ -400,11 +400,15 @@ pub struct FrameInfo {
     pub lost_packets: u32,
     /// The `now_ns` passed with the packet (or flush) that finished the frame.
     pub t_complete_ns: u64,
+    /// Stream restarts counted before the frame's first byte arrived: frames of one epoch have
+    /// growing indices; a new epoch starts again from its own first frame.
+    pub epoch: u64,
 }
 
 #[derive(Debug)]
 struct Slot {
     index: u64,
+    epoch: u64,
     data: Vec<u8>,
     /// One bit per byte of the frame: received.
     have: Vec<u64>,
@@ -415,14 +419,16 @@ impl Slot {
     fn new(frame_bytes: usize) -> Self {
         Self {
             index: 0,
+            epoch: 0,
             data: vec![0; frame_bytes],
             have: vec![0; frame_bytes.div_ceil(64)],
             received: 0,
         }
     }
 
-    fn reset(&mut self, index: u64) {
+    fn reset(&mut self, index: u64, epoch: u64) {
         self.index = index;
+        self.epoch = epoch;
         self.data.fill(0);
         self.have.fill(0);
         self.received = 0;
@@ -524,22 +530,20 @@ impl Anchor {
         i64::from(b.seq.wrapping_sub(self.seq) as i32)
     }
 
-    /// Whether `b` can belong to the same stream as `self`: the bytes from the earlier packet's
-    /// start to the later one's are the earlier packet plus `k − 1` whole packets of
-    /// 2..=1456 bytes, `k` being their sequence distance.
+    /// Whether `b` can belong to the same stream as `self`: between the two packets' starts
+    /// lie `k` whole packets of 2..=1456 bytes, `k` being their sequence distance (the
+    /// same sequence number: the same start). Only starts are compared, so one packet of a
+    /// wrong length does not make the next real one look inconsistent.
     fn consistent(&self, b: &Anchor) -> bool {
         let d = self.seq_delta(b);
         let (early, late, k) = match d.cmp(&0) {
-            std::cmp::Ordering::Equal => return b.start == self.start && b.end == self.end,
-            std::cmp::Ordering::Greater => (self, b, d as u64),
+            std::cmp::Ordering::Equal => return b.start == self.start,
+            std::cmp::Ordering::Greater => (self, b, d.unsigned_abs()),
             std::cmp::Ordering::Less => (b, self, d.unsigned_abs()),
         };
-        let Some(gap) = late.start.checked_sub(early.start) else {
-            return false;
-        };
-        let len = early.end - early.start;
-        let between = k - 1;
-        gap >= len + 2 * between && gap <= len + MAX_PAYLOAD_BYTES as u64 * between
+        late.start
+            .checked_sub(early.start)
+            .is_some_and(|gap| gap >= 2 * k && gap <= MAX_PAYLOAD_BYTES as u64 * k)
     }
 }
 
@@ -933,7 +937,7 @@ impl Reassembler {
                 s
             }
         };
-        slot.reset(f);
+        slot.reset(f, self.stats.stream_restarts);
         let pos = self
             .active
             .iter()
@@ -958,6 +962,7 @@ impl Reassembler {
                 slot.lost_packets(fb, self.max_payload.max(1))
             },
             t_complete_ns: now_ns,
+            epoch: slot.epoch,
         };
         if missing > 0 {
             self.stats.incomplete_frames += 1;
@@ -1587,28 +1592,186 @@ mod tests {
 
     #[test]
     fn consistency_of_sequence_and_byte_count() {
-        let a = Anchor {
-            seq: 10,
-            start: 1000,
-            end: 1100,
-        };
         let at = |seq, start: u64, len| Anchor {
             seq,
             start,
             end: start + len,
         };
-        assert!(a.consistent(&at(11, 1100, 50)));
-        assert!(!a.consistent(&at(11, 1102, 50)), "bytes between 10 and 11");
-        assert!(a.consistent(&at(13, 1100 + 2 * 1456, 8)));
-        assert!(!a.consistent(&at(13, 1100 + 2 * 1456 + 2, 8)));
-        assert!(a.consistent(&at(9, 900, 100)));
-        assert!(!a.consistent(&at(9, 800, 100)), "bytes between 9 and 10");
-        assert!(a.consistent(&at(10, 1000, 100)));
-        assert!(!a.consistent(&at(10, 1000, 98)));
-        assert!(!a.consistent(&at(11, 900, 100)), "seq ahead, bytes behind");
+        let a = at(10, 10_000, 100);
+        assert!(a.consistent(&at(11, 10_100, 50)));
+        assert!(a.consistent(&at(11, 11_456, 50)), "the anchor may be short");
+        assert!(
+            !a.consistent(&at(11, 11_458, 50)),
+            "more than one packet between"
+        );
+        assert!(
+            !a.consistent(&at(11, 10_000, 50)),
+            "no byte between 10 and 11"
+        );
+        assert!(a.consistent(&at(13, 10_000 + 3 * 1456, 8)));
+        assert!(!a.consistent(&at(13, 10_002 + 3 * 1456, 8)));
+        assert!(a.consistent(&at(9, 9_900, 100)));
+        assert!(!a.consistent(&at(9, 10_000 - 1458, 100)));
+        assert!(
+            a.consistent(&at(10, 10_000, 98)),
+            "same packet, other length"
+        );
+        assert!(!a.consistent(&at(10, 10_002, 100)));
+        assert!(
+            !a.consistent(&at(11, 9_900, 100)),
+            "seq ahead, bytes behind"
+        );
+        assert!(
+            !a.consistent(&at(11_000, 10_100, 100)),
+            "seq far ahead, bytes not"
+        );
         // Sequence numbers wrap.
         let w = at(u32::MAX, 5000, 100);
         assert!(w.consistent(&at(0, 5100, 100)));
+    }
+
+    /// What the property tests do to one packet of a real stream.
+    #[derive(Debug, Clone, Copy)]
+    enum Mutation {
+        /// Sent as is (several ops on one packet: duplicates; op order: reordering).
+        AsIs,
+        /// Never sent (its op is skipped).
+        Lost,
+        /// Payload cut to `n` bytes (even, ≥ 2).
+        Truncated(usize),
+        /// Random bytes of this length instead.
+        Random(usize),
+        /// One bit of the sequence number (≥ bit 8) flipped.
+        SeqBit(u32),
+        /// One bit of the byte count (≥ bit 16) flipped.
+        ByteCountBit(u32),
+    }
+
+    fn mutation() -> impl proptest::strategy::Strategy<Value = Mutation> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => Just(Mutation::AsIs),
+            1 => Just(Mutation::Lost),
+            1 => (1usize..64).prop_map(|n| Mutation::Truncated(2 * n)),
+            1 => (0usize..1500).prop_map(Mutation::Random),
+            1 => (8u32..32).prop_map(Mutation::SeqBit),
+            1 => (16u32..48).prop_map(Mutation::ByteCountBit),
+        ]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(crate::fuzz::config(3000))]
+
+        /// Arbitrary bytes: a clear error or a packet that satisfies every check.
+        #[test]
+        fn packet_parser_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..1600)) {
+            match parse_packet(&bytes).and_then(|p| p.check().map(|()| p)) {
+                Ok(p) => {
+                    proptest::prop_assert!(!p.payload.is_empty() && p.payload.len() <= MAX_PAYLOAD_BYTES);
+                    proptest::prop_assert!(p.payload.len() % 2 == 0 && p.byte_offset % 2 == 0);
+                    proptest::prop_assert!(p.end() <= MAX_BYTE_COUNT + 1);
+                }
+                Err(e) => proptest::prop_assert!(!e.to_string().is_empty()),
+            }
+        }
+
+        /// A real stream with lost, duplicated, reordered, truncated, replaced and bit-flipped
+        /// packets: every emitted byte is the stream's byte at its place or a zero fill, frame
+        /// indices stay inside the stream and only grow (but across a counted restart), every
+        /// packet and frame is counted once.
+        #[test]
+        fn mutated_stream_never_corrupts_or_invents_frames(
+            ops in proptest::collection::vec((0usize..40, mutation()), 0..160),
+        ) {
+            let data = stream(8, FB);
+            let pk = packets(&data, 128);
+            let mut r = small();
+            let mut buf = vec![0u8; FB];
+            let mut last = None;
+            let mut emitted = 0u64;
+            let mut sent = 0u64;
+            let mut rng = 0x1234_5678_9abc_def1u64 ^ ops.len() as u64;
+            let mut check = |r: &mut Reassembler, last: &mut Option<(u64, u64)>, emitted: &mut u64| -> Result<(), proptest::test_runner::TestCaseError> {
+                while let Some(info) = r.pop_raw(&mut buf) {
+                    *emitted += 1;
+                    proptest::prop_assert!(info.index < 8, "phantom frame {}", info.index);
+                    // Indices grow within an epoch (a long run of old packets after the stream
+                    // moved on looks like a DCA1000 restart: a new, counted epoch).
+                    if let Some((l, epoch)) = *last {
+                        proptest::prop_assert!(info.epoch >= epoch);
+                        proptest::prop_assert!(info.index > l || info.epoch > epoch, "frame {} after {l}", info.index);
+                    }
+                    *last = Some((info.index, info.epoch));
+                    let base = info.index as usize * FB;
+                    for (j, &b) in buf.iter().enumerate() {
+                        proptest::prop_assert!(b == data[base + j] || b == 0, "frame {} byte {j}", info.index);
+                    }
+                }
+                Ok(())
+            };
+            for (i, m) in ops {
+                let p = &pk[i];
+                let bytes: Vec<u8> = match m {
+                    Mutation::AsIs => p.clone(),
+                    Mutation::Lost => continue,
+                    Mutation::Truncated(n) => p[..(HEADER_BYTES + n).min(p.len())].to_vec(),
+                    Mutation::Random(n) => (0..n).map(|_| xorshift(&mut rng) as u8).collect(),
+                    Mutation::SeqBit(b) => {
+                        let mut q = p.clone();
+                        q[(b / 8) as usize] ^= 1 << (b % 8);
+                        q
+                    }
+                    Mutation::ByteCountBit(b) => {
+                        let mut q = p.clone();
+                        q[4 + (b / 8) as usize] ^= 1 << (b % 8);
+                        q
+                    }
+                };
+                sent += 1;
+                let _ = r.push(&bytes, 0);
+                check(&mut r, &mut last, &mut emitted)?;
+            }
+            r.flush(0);
+            check(&mut r, &mut last, &mut emitted)?;
+            let s = r.stats();
+            proptest::prop_assert_eq!(s.packets, sent);
+            proptest::prop_assert_eq!(s.frames, emitted);
+        }
+
+        /// Arbitrary datagrams, including plausible headers with small offsets: no panic, the
+        /// counters add up, frames are whole and never more than the packets could fill.
+        #[test]
+        fn reassembler_on_arbitrary_datagrams(
+            datagrams in proptest::collection::vec(
+                (proptest::num::u32::ANY, 0u64..4096, proptest::collection::vec(proptest::num::u8::ANY, 0..300), proptest::bool::ANY),
+                0..200,
+            ),
+        ) {
+            let mut r = Reassembler::new(ReassemblerConfig {
+                frame_bytes: 512,
+                resync_packets: 2,
+                ..Default::default()
+            });
+            let mut buf = vec![0u8; 512];
+            let mut pkt = [0u8; MAX_PACKET_BYTES + 400];
+            for (seq, off, payload, raw) in &datagrams {
+                let bytes: &[u8] = if *raw {
+                    payload
+                } else {
+                    let n = encode_packet(seq % 64, off & !1, &payload[..payload.len().min(MAX_PAYLOAD_BYTES)], &mut pkt)
+                        .unwrap_or(0);
+                    &pkt[..n]
+                };
+                let _ = r.push(bytes, 0);
+                while r.pop_raw(&mut buf).is_some() {}
+            }
+            r.flush(0);
+            while r.pop_raw(&mut buf).is_some() {}
+            let s = r.stats();
+            proptest::prop_assert_eq!(s.packets, datagrams.len() as u64);
+            proptest::prop_assert!(s.incomplete_frames <= s.frames);
+            proptest::prop_assert!(s.missing_bytes <= s.frames * 512);
+        }
     }
 
     proptest::proptest! {
