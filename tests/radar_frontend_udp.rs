@@ -4,6 +4,8 @@
 //! - hostile traffic (random datagrams from the DCA1000's address, a byte count 1000 frames
 //!   ahead, a packet 3 frames late, a whole stream from a foreign address) is rejected and
 //!   counted, never published; a real DCA1000 restart is still followed;
+//! - the real `rcmot-radar-ingest` process over UDP puts incomplete frames, missing bytes and
+//!   rejected datagrams into its telemetry counters;
 //! - `rcmot dca1000-replay` streams a capture that a `UdpSource` reassembles bit-exactly;
 //! - `rcmot fft` writes `.npy` RAD tensors identical to `RadFft` run in-process.
 //!
@@ -18,6 +20,9 @@ use rcmot_radar::udp::{MAX_PACKET_BYTES, Packetizer, encode_packet};
 use rcmot_radar_fft::{FftOptions, RadFft};
 use rcmot_radar_ingest::{AdcSource, UdpSource, UdpSourceConfig};
 use shm_types::{C32, CI16, FrameHeader};
+
+use common::{CleanupOnDrop, Proc, assert_no_leftovers, namespace, wait_until};
+use rcmot_ipc::{IpcNode, TelemetrySubscriber};
 
 mod common;
 
@@ -326,6 +331,92 @@ fn a_real_dca1000_restart_is_followed() {
     assert_frames(&got[10..], &second);
     let s = src.stats();
     assert_eq!((s.stream_restarts, s.resyncs, src.rejected()), (1, 0, 0));
+}
+
+#[test]
+fn ingest_process_reports_loss_and_rejects_in_its_telemetry() {
+    let ns = namespace("udpingest");
+    let _cleanup = CleanupOnDrop::new(&ns);
+    let c = cfg();
+    let data = frames(&c, 10);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg_path = dir.path().join("radar.cfg");
+    std::fs::write(&cfg_path, CFG).expect("cfg");
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("free port")
+        .port();
+    let bind = format!("127.0.0.1:{port}");
+    {
+        let node = IpcNode::new("udp_ingest_test", &ns).expect("node");
+        let tel = TelemetrySubscriber::open(&node).expect("telemetry");
+        let mut ingest = Proc::spawn(
+            "rcmot-radar-ingest",
+            &ns,
+            &[
+                "--source",
+                "udp",
+                "--cfg",
+                cfg_path.to_str().expect("utf-8"),
+                "--udp-bind",
+                &bind,
+                "--udp-source",
+                "127.0.0.1",
+                "--max-frames",
+                "8",
+                "--telemetry-ms",
+                "50",
+            ],
+        );
+        // Its first telemetry sample: the socket is bound (it is bound before the node opens).
+        wait_until(Duration::from_secs(60), "radar_ingest telemetry", || {
+            let _ = tel.inbox().wait(Duration::from_millis(50));
+            std::iter::from_fn(|| tel.receive().ok().flatten())
+                .find(|r| r.process == "radar_ingest")
+        });
+        // Packets 2 (frame 0) and 13 (frame 2) lost: 2000 bytes missing in 2 frames; 5 random
+        // datagrams from the DCA1000's address and 3 well-formed ones from 127.0.0.2 early on.
+        let pk = stream_packets(&data);
+        let mut datagrams: Vec<(usize, Vec<u8>)> = vec![(0, pk[0].clone())];
+        for k in 0..5u8 {
+            datagrams.push((0, vec![k.wrapping_mul(37); 7 + 300 * k as usize]));
+        }
+        for p in &pk[1..4] {
+            datagrams.push((1, p.clone()));
+        }
+        for (i, p) in pk.iter().enumerate().skip(1) {
+            if i != 2 && i != 13 {
+                datagrams.push((0, p.clone()));
+            }
+        }
+        let tx = [sender("127.0.0.1"), sender("127.0.0.2")];
+        let to: std::net::SocketAddr = bind.parse().expect("addr");
+        for (k, (who, d)) in datagrams.iter().enumerate() {
+            tx[*who].send_to(d, to).expect("send");
+            if k % 8 == 7 {
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        }
+        assert!(
+            ingest.wait(Duration::from_secs(30)).success(),
+            "ingest exit status"
+        );
+        let report = wait_until(Duration::from_secs(5), "final ingest telemetry", || {
+            let _ = tel.inbox().wait(Duration::from_millis(50));
+            let mut last = None;
+            while let Ok(Some(r)) = tel.receive() {
+                if r.process == "radar_ingest" && r.is_final() {
+                    last = Some(r);
+                }
+            }
+            last
+        });
+        let k = report.counters;
+        assert_eq!(k.produced, 8, "{k:?}");
+        assert_eq!((k.incomplete, k.missing_bytes), (2, 2000), "{k:?}");
+        assert_eq!((k.rejected, k.dropped_overflow), (8, 0), "{k:?}");
+    }
+    assert_no_leftovers(&ns);
 }
 
 #[test]
