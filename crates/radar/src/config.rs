@@ -827,6 +827,62 @@ fn chirp_slots<'p>(
     Ok((tx_order, used))
 }
 
+/// The profile's sample rate against the ADC format's limit, and one chirp's samples against
+/// the ADC buffer.
+fn check_sampling(
+    ctx: &Ctx<'_>,
+    adc: &AdcCmd,
+    p_line: usize,
+    profile: &Profile,
+    num_rx: usize,
+) -> Result<(), RadarConfigError> {
+    let max_rate = if adc.format == 2 {
+        limits::MAX_SAMPLE_RATE_COMPLEX2X_KSPS
+    } else {
+        limits::MAX_SAMPLE_RATE_COMPLEX1X_KSPS
+    };
+    if profile.sample_rate_ksps > max_rate {
+        return Err(ctx.invalid(
+            p_line,
+            "profileCfg.digOutSampleRate",
+            format!(
+                "{} ksps exceeds the AWR1843's {max_rate} ksps for adcCfg format {} (line {})",
+                profile.sample_rate_ksps, adc.format, adc.line
+            ),
+        ));
+    }
+    let num_samples = profile.num_adc_samples as usize;
+    if num_samples * num_rx * 4 > limits::ADC_BUFFER_HALF_BYTES {
+        return Err(ctx.invalid(
+            p_line,
+            "profileCfg.numAdcSamples",
+            format!(
+                "{num_samples} samples × {num_rx} RX × 4 B exceed the {} B half of the ADC buffer",
+                limits::ADC_BUFFER_HALF_BYTES
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Derived quantities must be finite and positive (a degenerate profile gives inf or 0).
+fn check_finite(
+    ctx: &Ctx<'_>,
+    p_line: usize,
+    values: &[(&str, f64)],
+) -> Result<(), RadarConfigError> {
+    for &(name, v) in values {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ctx.invalid(
+                p_line,
+                "profileCfg",
+                format!("the derived {name} is {v}: the profile's times or rates are degenerate"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Azimuth row of the virtual array: elements at z = 0, unique x, sorted; must be uniform.
 fn azimuth_array(
     ctx: &Ctx<'_>,
@@ -933,33 +989,8 @@ impl RadarConfig {
         let (tx_order, (p_line, profile)) =
             chirp_slots(ctx, &frame, &cmds.chirps, &cmds.profiles, &tx_enabled)?;
         let (p_line, profile) = (*p_line, profile.clone());
-        let max_rate = if adc.format == 2 {
-            limits::MAX_SAMPLE_RATE_COMPLEX2X_KSPS
-        } else {
-            limits::MAX_SAMPLE_RATE_COMPLEX1X_KSPS
-        };
-        if profile.sample_rate_ksps > max_rate {
-            return Err(ctx.invalid(
-                p_line,
-                "profileCfg.digOutSampleRate",
-                format!(
-                    "{} ksps exceeds the AWR1843's {max_rate} ksps for adcCfg format {} (line {})",
-                    profile.sample_rate_ksps, adc.format, adc.line
-                ),
-            ));
-        }
+        check_sampling(ctx, &adc, p_line, &profile, rx_enabled.len())?;
         let num_samples = profile.num_adc_samples as usize;
-        if num_samples * rx_enabled.len() * 4 > limits::ADC_BUFFER_HALF_BYTES {
-            return Err(ctx.invalid(
-                p_line,
-                "profileCfg.numAdcSamples",
-                format!(
-                    "{num_samples} samples × {} RX × 4 B exceed the {} B half of the ADC buffer",
-                    rx_enabled.len(),
-                    limits::ADC_BUFFER_HALF_BYTES
-                ),
-            ));
-        }
 
         let num_loops = frame.loops as usize;
         let chirps_per_frame = num_loops * tx_order.len();
@@ -987,23 +1018,17 @@ impl RadarConfig {
                 ),
             ));
         }
-        for (name, v) in [
-            ("range resolution", range_resolution_m),
-            ("maximum range", max_range_m),
-            ("wavelength", wavelength_m),
-            ("velocity resolution", velocity_resolution_mps),
-            ("maximum velocity", max_velocity_mps),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ctx.invalid(
-                    p_line,
-                    "profileCfg",
-                    format!(
-                        "the derived {name} is {v}: the profile's times or rates are degenerate"
-                    ),
-                ));
-            }
-        }
+        check_finite(
+            ctx,
+            p_line,
+            &[
+                ("range resolution", range_resolution_m),
+                ("maximum range", max_range_m),
+                ("wavelength", wavelength_m),
+                ("velocity resolution", velocity_resolution_mps),
+                ("maximum velocity", max_velocity_mps),
+            ],
+        )?;
         let virtual_azimuth = azimuth_array(ctx, ch.line, &layout, &tx_order, &rx_enabled)?;
 
         Ok(Self {
