@@ -37,11 +37,15 @@ pub const MAX_PAYLOAD_BYTES: usize = 1456;
 pub const MAX_PACKET_BYTES: usize = HEADER_BYTES + MAX_PAYLOAD_BYTES;
 /// The DCA1000 data port.
 pub const DEFAULT_DATA_PORT: u16 = 4098;
+/// The DCA1000 FPGA's IP address as TI ships it (the source of its data packets).
+pub const DCA1000_FPGA_IP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(192, 168, 33, 180);
+/// The host address TI's DCA1000 setup expects (the interface the data packets go to).
+pub const DCA1000_HOST_IP: std::net::Ipv4Addr = std::net::Ipv4Addr::new(192, 168, 33, 30);
 /// Largest byte count the 48-bit field holds.
 pub const MAX_BYTE_COUNT: u64 = (1 << 48) - 1;
 
-/// Errors of [`encode_packet`] / [`parse_packet`].
-#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+/// Errors of [`encode_packet`] / [`parse_packet`] / [`Packet::check`].
+#[derive(Debug, Clone, Copy, thiserror::Error, PartialEq, Eq)]
 pub enum PacketError {
     /// Shorter than the 10-byte header.
     #[error("packet of {len} bytes is shorter than the {HEADER_BYTES}-byte header")]
@@ -63,9 +67,21 @@ pub enum PacketError {
         /// Needed.
         needed: usize,
     },
-    /// The byte count does not fit in 48 bits.
+    /// The byte count does not fit in 48 bits, or the packet's last byte lies beyond it.
     #[error("byte count {0} does not fit in 48 bits")]
     ByteCountOverflow(u64),
+    /// A data packet without payload (the DCA1000 never sends one).
+    #[error("data packet without payload")]
+    Empty,
+    /// The payload is not a whole number of 16-bit samples.
+    #[error("payload of {len} bytes is not a whole number of int16 samples")]
+    OddPayload {
+        /// Payload length.
+        len: usize,
+    },
+    /// The byte count is odd: the stream is made of 16-bit samples.
+    #[error("byte count {0} is odd (the stream consists of int16 samples)")]
+    OddByteCount(u64),
 }
 
 /// A parsed data packet (borrows the payload).
@@ -77,6 +93,36 @@ pub struct Packet<'a> {
     pub byte_offset: u64,
     /// Raw stream bytes.
     pub payload: &'a [u8],
+}
+
+impl Packet<'_> {
+    /// Checks what a DCA1000 data packet always satisfies beyond its framing: a non-empty
+    /// payload of whole int16 samples at an even byte count, ending within the 48-bit counter.
+    pub fn check(&self) -> Result<(), PacketError> {
+        let len = self.payload.len();
+        if len == 0 {
+            return Err(PacketError::Empty);
+        }
+        if !len.is_multiple_of(2) {
+            return Err(PacketError::OddPayload { len });
+        }
+        if !self.byte_offset.is_multiple_of(2) {
+            return Err(PacketError::OddByteCount(self.byte_offset));
+        }
+        if self
+            .byte_offset
+            .checked_add(len as u64)
+            .is_none_or(|end| end > MAX_BYTE_COUNT + 1)
+        {
+            return Err(PacketError::ByteCountOverflow(self.byte_offset));
+        }
+        Ok(())
+    }
+
+    /// Stream byte after the last one of this packet.
+    pub fn end(&self) -> u64 {
+        self.byte_offset.saturating_add(self.payload.len() as u64)
+    }
 }
 
 /// Writes a data packet into `out`, returning its length.
@@ -145,10 +191,11 @@ pub struct Packetizer {
 }
 
 impl Packetizer {
-    /// Packets of at most `payload_bytes` (clamped to 1..=1456); sequence numbers start at 1.
+    /// Packets of at most `payload_bytes` (rounded down to an even number and clamped to
+    /// 2..=1456: a payload is whole int16 samples); sequence numbers start at 1.
     pub fn new(payload_bytes: usize) -> Self {
         Self {
-            payload_bytes: payload_bytes.clamp(1, MAX_PAYLOAD_BYTES),
+            payload_bytes: (payload_bytes & !1).clamp(2, MAX_PAYLOAD_BYTES),
             next_seq: 1,
             byte_offset: 0,
         }
@@ -184,6 +231,17 @@ pub struct ReassemblerConfig {
     pub reorder_window_bytes: usize,
     /// Completed frames kept until popped; when full, the oldest is dropped and counted.
     pub max_ready_frames: usize,
+    /// Plausibility window in frames: a packet starting more than this many frames after the
+    /// stream's newest byte, or ending more than this many frames before its oldest unfinished
+    /// frame, is rejected ([`RejectReason::FarAhead`] / [`RejectReason::FarBehind`]) instead of
+    /// opening a phantom frame or being taken for a restart.
+    pub window_frames: u32,
+    /// Consecutive, mutually consistent packets outside the window (or inconsistent with the
+    /// stream) after which the reassembler re-synchronises to them: a DCA1000 restart whose
+    /// first packet was lost, or an outage longer than the window. Also the packets needed to
+    /// join a stream first seen in the middle (a stream's first packet, sequence 1 at byte 0,
+    /// joins at once). At least 2.
+    pub resync_packets: u32,
 }
 
 impl Default for ReassemblerConfig {
@@ -192,6 +250,8 @@ impl Default for ReassemblerConfig {
             frame_bytes: 0,
             reorder_window_bytes: 64 * 1024,
             max_ready_frames: 2,
+            window_frames: 4,
+            resync_packets: 16,
         }
     }
 }
@@ -203,14 +263,92 @@ pub enum PushOutcome {
     Accepted,
     /// All of its bytes had already arrived.
     Duplicate,
-    /// It belongs to frames already given up or emitted.
+    /// It belongs to frames already given up or emitted (dropped, counted).
     Late,
+    /// Held or dropped while (re)synchronising: joining a stream seen first in the middle, or a
+    /// possible DCA1000 restart (sequence 1 at byte 0) waiting for the packet that confirms it.
+    Syncing,
+    /// Rejected by the packet or stream checks (dropped, counted by reason).
+    Rejected(RejectReason),
+}
+
+/// Why a packet was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectReason {
+    /// Not a well-formed DCA1000 data packet (size, odd length or byte count, 48-bit overflow).
+    Malformed(PacketError),
+    /// Its sequence number and byte count disagree with the stream's newest packet (the bytes
+    /// between them cannot be whole packets of 2..=1456 bytes).
+    Inconsistent,
+    /// Its byte count lies more than [`ReassemblerConfig::window_frames`] ahead.
+    FarAhead,
+    /// It ends more than [`ReassemblerConfig::window_frames`] before the oldest unfinished frame.
+    FarBehind,
+}
+
+/// Rejected packets by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectCounts {
+    /// From a source address other than the configured DCA1000 (counted by the receiving
+    /// side through [`Reassembler::count_foreign`]).
+    pub foreign_source: u64,
+    /// Shorter than the 10-byte header.
+    pub too_short: u64,
+    /// Payload above 1456 bytes.
+    pub too_long: u64,
+    /// No payload.
+    pub empty: u64,
+    /// Payload of an odd number of bytes.
+    pub odd_length: u64,
+    /// Odd byte count.
+    pub odd_byte_count: u64,
+    /// Last byte beyond the 48-bit byte counter.
+    pub byte_count_overflow: u64,
+    /// Sequence number and byte count inconsistent with the stream.
+    pub inconsistent: u64,
+    /// Byte count too far ahead of the stream.
+    pub far_ahead: u64,
+    /// Byte count too far behind the stream.
+    pub far_behind: u64,
+}
+
+impl RejectCounts {
+    /// All rejected packets.
+    pub fn total(&self) -> u64 {
+        self.foreign_source
+            + self.too_short
+            + self.too_long
+            + self.empty
+            + self.odd_length
+            + self.odd_byte_count
+            + self.byte_count_overflow
+            + self.inconsistent
+            + self.far_ahead
+            + self.far_behind
+    }
+
+    fn count(&mut self, reason: RejectReason) {
+        let c = match reason {
+            RejectReason::Malformed(PacketError::TooShort { .. }) => &mut self.too_short,
+            RejectReason::Malformed(PacketError::TooLong { .. }) => &mut self.too_long,
+            RejectReason::Malformed(PacketError::Empty) => &mut self.empty,
+            RejectReason::Malformed(PacketError::OddPayload { .. }) => &mut self.odd_length,
+            RejectReason::Malformed(PacketError::OddByteCount(_)) => &mut self.odd_byte_count,
+            RejectReason::Malformed(
+                PacketError::ByteCountOverflow(_) | PacketError::BufferTooSmall { .. },
+            ) => &mut self.byte_count_overflow,
+            RejectReason::Inconsistent => &mut self.inconsistent,
+            RejectReason::FarAhead => &mut self.far_ahead,
+            RejectReason::FarBehind => &mut self.far_behind,
+        };
+        *c += 1;
+    }
 }
 
 /// Totals since creation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ReassemblerStats {
-    /// Packets pushed (valid ones).
+    /// Packets pushed (all of them, rejected ones included).
     pub packets: u64,
     /// Packets whose bytes had all been received before.
     pub duplicate_packets: u64,
@@ -224,12 +362,30 @@ pub struct ReassemblerStats {
     pub frames: u64,
     /// Frames emitted with zero-filled gaps.
     pub incomplete_frames: u64,
+    /// Bytes zero-filled in emitted frames.
+    pub missing_bytes: u64,
     /// Frames of which no byte arrived (not emitted).
     pub missing_frames: u64,
     /// Completed frames dropped because the caller did not pop them in time.
     pub overflowed_frames: u64,
-    /// Times the byte counter went backwards by more than a frame (DCA1000 restarted).
+    /// DCA1000 restarts: the stream began again (sequence 1 at byte 0, confirmed by the next
+    /// packet, or a re-synchronisation to a stream behind the current one).
     pub stream_restarts: u64,
+    /// Re-synchronisations to a run of consistent packets outside the window.
+    pub resyncs: u64,
+    /// Packets dropped while (re)synchronising ([`PushOutcome::Syncing`]).
+    pub sync_packets: u64,
+    /// Rejected packets by reason.
+    pub rejected: RejectCounts,
+}
+
+impl ReassemblerStats {
+    /// Packets whose bytes were not used: rejected (any reason), late, or dropped while
+    /// synchronising; duplicates are not counted (their bytes arrived). This is what an ingest
+    /// stage reports as `rejected`.
+    pub fn unused_packets(&self) -> u64 {
+        self.rejected.total() + self.late_packets + self.sync_packets
+    }
 }
 
 /// A frame handed out by the reassembler.
@@ -244,11 +400,15 @@ pub struct FrameInfo {
     pub lost_packets: u32,
     /// The `now_ns` passed with the packet (or flush) that finished the frame.
     pub t_complete_ns: u64,
+    /// Stream restarts counted before the frame's first byte arrived: frames of one epoch have
+    /// growing indices; a new epoch starts again from its own first frame.
+    pub epoch: u64,
 }
 
 #[derive(Debug)]
 struct Slot {
     index: u64,
+    epoch: u64,
     data: Vec<u8>,
     /// One bit per byte of the frame: received.
     have: Vec<u64>,
@@ -259,14 +419,16 @@ impl Slot {
     fn new(frame_bytes: usize) -> Self {
         Self {
             index: 0,
+            epoch: 0,
             data: vec![0; frame_bytes],
             have: vec![0; frame_bytes.div_ceil(64)],
             received: 0,
         }
     }
 
-    fn reset(&mut self, index: u64) {
+    fn reset(&mut self, index: u64, epoch: u64) {
         self.index = index;
+        self.epoch = epoch;
         self.data.fill(0);
         self.have.fill(0);
         self.received = 0;
@@ -329,8 +491,16 @@ pub struct Reassembler {
     /// Finished frames, oldest first.
     ready: VecDeque<(Slot, FrameInfo)>,
     free: Vec<Slot>,
-    /// Frames below this index are finished (emitted or given up).
+    /// Frames below this index are finished (emitted or given up); `Some` once synchronised.
     next_index: Option<u64>,
+    /// The newest (highest sequence number) accepted packet; `Some` once synchronised.
+    anchor: Option<Anchor>,
+    /// A run of consistent packets the stream checks rejected (a candidate for resync).
+    chain: Option<Chain>,
+    /// A packet with sequence 1 at byte 0 outside the window (a restart?), awaiting the packet
+    /// that confirms it; its payload is in `pending_payload`.
+    pending_restart: Option<usize>,
+    pending_payload: Box<[u8; MAX_PAYLOAD_BYTES]>,
     max_offset_end: u64,
     max_payload: usize,
     highest_seq: Option<u32>,
@@ -338,12 +508,66 @@ pub struct Reassembler {
     stats: ReassemblerStats,
 }
 
+/// Sequence number and byte range of a packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Anchor {
+    seq: u32,
+    start: u64,
+    end: u64,
+}
+
+impl Anchor {
+    fn of(p: &Packet<'_>) -> Self {
+        Self {
+            seq: p.seq,
+            start: p.byte_offset,
+            end: p.end(),
+        }
+    }
+
+    /// Signed sequence distance `b − self` (wrapping u32 arithmetic).
+    fn seq_delta(&self, b: &Anchor) -> i64 {
+        i64::from(b.seq.wrapping_sub(self.seq) as i32)
+    }
+
+    /// Whether `b` can belong to the same stream as `self`: between the two packets' starts
+    /// lie `k` whole packets of 2..=1456 bytes, `k` being their sequence distance (the
+    /// same sequence number: the same start). Only starts are compared, so one packet of a
+    /// wrong length does not make the next real one look inconsistent.
+    fn consistent(&self, b: &Anchor) -> bool {
+        let d = self.seq_delta(b);
+        let (early, late, k) = match d.cmp(&0) {
+            std::cmp::Ordering::Equal => return b.start == self.start,
+            std::cmp::Ordering::Greater => (self, b, d.unsigned_abs()),
+            std::cmp::Ordering::Less => (b, self, d.unsigned_abs()),
+        };
+        late.start
+            .checked_sub(early.start)
+            .is_some_and(|gap| gap >= 2 * k && gap <= MAX_PAYLOAD_BYTES as u64 * k)
+    }
+}
+
+/// A run of mutually consistent packets outside the stream.
+#[derive(Debug, Clone, Copy)]
+struct Chain {
+    last: Anchor,
+    len: u32,
+    /// Non-continuing packets since the run last grew.
+    stale: u32,
+}
+
+/// Largest sequence step between two packets of one resync run (tolerates some loss).
+const CHAIN_MAX_STEP: i64 = 8;
+
 impl Reassembler {
-    /// Creates a reassembler; `cfg.frame_bytes` must be > 0.
+    /// Creates a reassembler; `cfg.frame_bytes` must be > 0 (it is the only allocation:
+    /// `max_ready_frames + 3` frame buffers, so bound `frame_bytes` before calling).
     pub fn new(cfg: ReassemblerConfig) -> Self {
         let cfg = ReassemblerConfig {
             frame_bytes: cfg.frame_bytes.max(1),
             max_ready_frames: cfg.max_ready_frames.max(1),
+            window_frames: cfg.window_frames.max(1),
+            resync_packets: cfg.resync_packets.max(2),
             ..cfg
         };
         let pool = 2 + cfg.max_ready_frames + 1;
@@ -353,6 +577,10 @@ impl Reassembler {
             ready: VecDeque::with_capacity(pool),
             cfg,
             next_index: None,
+            anchor: None,
+            chain: None,
+            pending_restart: None,
+            pending_payload: Box::new([0; MAX_PAYLOAD_BYTES]),
             max_offset_end: 0,
             max_payload: 0,
             highest_seq: None,
@@ -379,45 +607,196 @@ impl Reassembler {
         self.ready.len()
     }
 
-    /// Parses and places one packet. `now_ns` stamps frames it completes.
-    pub fn push(&mut self, packet: &[u8], now_ns: u64) -> Result<PushOutcome, PacketError> {
-        let p = parse_packet(packet)?;
-        Ok(self.push_parsed(p, now_ns))
+    /// Counts a datagram the receiving side refused for its source address.
+    pub fn count_foreign(&mut self) {
+        self.stats.packets += 1;
+        self.stats.rejected.foreign_source += 1;
     }
 
-    /// Places one parsed packet.
+    /// Parses, checks and places one packet. `now_ns` stamps frames it completes. A malformed
+    /// packet is an error (and counted); a well-formed one that does not fit the stream is
+    /// `Ok(PushOutcome::Rejected(..))`.
+    pub fn push(&mut self, packet: &[u8], now_ns: u64) -> Result<PushOutcome, PacketError> {
+        let checked = parse_packet(packet).and_then(|p| p.check().map(|()| p));
+        match checked {
+            Ok(p) => Ok(self.push_parsed(p, now_ns)),
+            Err(e) => {
+                self.stats.packets += 1;
+                self.stats.rejected.count(RejectReason::Malformed(e));
+                Err(e)
+            }
+        }
+    }
+
+    /// Checks and places one parsed packet.
     pub fn push_parsed(&mut self, p: Packet<'_>, now_ns: u64) -> PushOutcome {
         self.stats.packets += 1;
+        if let Err(e) = p.check() {
+            return self.reject(RejectReason::Malformed(e));
+        }
+        let fb = self.cfg.frame_bytes as u64;
+        let this = Anchor::of(&p);
+        let (Some(anchor), Some(next)) = (self.anchor, self.next_index) else {
+            // Not synchronised yet: a stream's first packet starts it at once; in the middle
+            // of a stream, a run of consistent packets does.
+            if p.seq == 1 && p.byte_offset == 0 {
+                self.synchronise(this, 0, now_ns);
+                return self.place(p, now_ns);
+            }
+            if self.extend_chain(this) {
+                self.synchronise(this, this.start.div_ceil(fb), now_ns);
+                return self.place(p, now_ns);
+            }
+            self.stats.sync_packets += 1;
+            return PushOutcome::Syncing;
+        };
+
+        let window = u64::from(self.cfg.window_frames) * fb;
+        let front = anchor.end.max(next * fb);
+        let far_ahead = this.start > front + window;
+        let far_behind = this.end + window < next * fb;
+        let consistent = anchor.consistent(&this);
+        let fits = consistent && !far_ahead && !far_behind;
+
+        if !fits && p.seq == 1 && p.byte_offset == 0 {
+            // A stream's first packet where the stream is far on: a DCA1000 restart, or a stray
+            // copy. Hold it until the next packet of a new stream confirms it.
+            let len = p.payload.len();
+            self.pending_payload[..len].copy_from_slice(p.payload);
+            self.pending_restart = Some(len);
+            self.stats.sync_packets += 1;
+            return PushOutcome::Syncing;
+        }
+        if !fits && let Some(len) = self.pending_restart {
+            let first = Anchor {
+                seq: 1,
+                start: 0,
+                end: len as u64,
+            };
+            let step = first.seq_delta(&this);
+            if (1..=CHAIN_MAX_STEP).contains(&step) && first.consistent(&this) {
+                return self.restart(p, len, now_ns);
+            }
+        }
+        let reason = if !consistent {
+            RejectReason::Inconsistent
+        } else if far_ahead {
+            RejectReason::FarAhead
+        } else if far_behind {
+            RejectReason::FarBehind
+        } else {
+            self.chain = None;
+            return self.place(p, now_ns);
+        };
+        if self.extend_chain(this) {
+            // A sustained stream elsewhere: the DCA1000 restarted (first packet lost) or we
+            // were cut off for longer than the window.
+            let joined = this.start.div_ceil(fb);
+            tracing::info!(
+                "DCA1000 stream re-synchronised at byte {} (frame {joined}, expected frame {next})",
+                this.start
+            );
+            self.finish_all(now_ns);
+            let finished = self.next_index.unwrap_or(next);
+            if joined < finished {
+                self.stats.stream_restarts += 1;
+            } else {
+                self.stats.missing_frames += joined - finished;
+            }
+            self.stats.resyncs += 1;
+            self.synchronise(this, joined, now_ns);
+            return self.place(p, now_ns);
+        }
+        self.reject(reason)
+    }
+
+    fn reject(&mut self, reason: RejectReason) -> PushOutcome {
+        self.stats.rejected.count(reason);
+        tracing::trace!(?reason, "DCA1000 packet rejected");
+        PushOutcome::Rejected(reason)
+    }
+
+    /// Grows the resync run with `a` or starts a new one; true when it is long enough.
+    fn extend_chain(&mut self, a: Anchor) -> bool {
+        let need = self.cfg.resync_packets;
+        match &mut self.chain {
+            Some(c)
+                if (1..=CHAIN_MAX_STEP).contains(&c.last.seq_delta(&a))
+                    && c.last.consistent(&a) =>
+            {
+                c.last = a;
+                c.len += 1;
+                c.stale = 0;
+            }
+            // A grown run survives stray packets for a while.
+            Some(c) if c.len > 1 && c.stale < 4 * need => c.stale += 1,
+            _ => {
+                self.chain = Some(Chain {
+                    last: a,
+                    len: 1,
+                    stale: 0,
+                })
+            }
+        }
+        if self.chain.is_some_and(|c| c.len >= need) {
+            self.chain = None;
+            return true;
+        }
+        false
+    }
+
+    /// Starts following the stream of `a` from frame `first_frame`.
+    fn synchronise(&mut self, a: Anchor, first_frame: u64, now_ns: u64) {
+        self.finish_all(now_ns);
+        self.anchor = Some(a);
+        self.next_index = Some(first_frame);
+        self.chain = None;
+        self.pending_restart = None;
+        self.highest_seq = None;
+        self.max_offset_end = 0;
+    }
+
+    /// A confirmed DCA1000 restart: finish the old stream, place the held first packet
+    /// (`len` bytes) and `p`.
+    fn restart(&mut self, p: Packet<'_>, len: usize, now_ns: u64) -> PushOutcome {
+        tracing::info!("DCA1000 stream restarted (sequence 1 at byte 0)");
+        self.stats.stream_restarts += 1;
+        // The held first packet is used after all.
+        self.stats.sync_packets = self.stats.sync_packets.saturating_sub(1);
+        self.synchronise(
+            Anchor {
+                seq: 1,
+                start: 0,
+                end: len as u64,
+            },
+            0,
+            now_ns,
+        );
+        let mut first = [0u8; MAX_PAYLOAD_BYTES];
+        first[..len].copy_from_slice(&self.pending_payload[..len]);
+        self.place(
+            Packet {
+                seq: 1,
+                byte_offset: 0,
+                payload: &first[..len],
+            },
+            now_ns,
+        );
+        self.place(p, now_ns)
+    }
+
+    /// Places a packet that fits the stream.
+    fn place(&mut self, p: Packet<'_>, now_ns: u64) -> PushOutcome {
         let fb = self.cfg.frame_bytes as u64;
         let start = p.byte_offset;
-        let end = start + p.payload.len() as u64;
+        let end = p.end();
+        if let Some(a) = self.anchor
+            && a.seq_delta(&Anchor::of(&p)) > 0
+        {
+            self.anchor = Some(Anchor::of(&p));
+        }
         self.track_seq(p.seq);
         self.max_payload = self.max_payload.max(p.payload.len());
-
-        let first_frame = start / fb;
-        match self.next_index {
-            None => {
-                // Join a running stream at the first frame boundary, unless we are in frame 0.
-                let joined = if start.is_multiple_of(fb) || first_frame == 0 {
-                    first_frame
-                } else {
-                    first_frame + 1
-                };
-                self.next_index = Some(joined);
-            }
-            Some(next) if end + 2 * fb < next * fb => {
-                // The byte counter went back by more than a frame: the source restarted.
-                tracing::info!(
-                    "DCA1000 byte counter restarted at {start} (expected ≥ {})",
-                    next * fb
-                );
-                self.finish_all(now_ns);
-                self.stats.stream_restarts += 1;
-                self.next_index = Some(first_frame);
-                self.max_offset_end = 0;
-            }
-            _ => {}
-        }
         if start < self.max_offset_end {
             self.stats.reordered_packets += 1;
         }
@@ -558,7 +937,7 @@ impl Reassembler {
                 s
             }
         };
-        slot.reset(f);
+        slot.reset(f, self.stats.stream_restarts);
         let pos = self
             .active
             .iter()
@@ -583,9 +962,11 @@ impl Reassembler {
                 slot.lost_packets(fb, self.max_payload.max(1))
             },
             t_complete_ns: now_ns,
+            epoch: slot.epoch,
         };
         if missing > 0 {
             self.stats.incomplete_frames += 1;
+            self.stats.missing_bytes += missing as u64;
             tracing::trace!(
                 "frame {} finished with {missing} bytes missing ({} packets)",
                 info.index,
@@ -700,8 +1081,15 @@ impl UdpReceiver {
 
     /// Waits for one datagram; `Ok(None)` on timeout.
     pub fn recv(&mut self) -> Result<Option<&[u8]>, ReceiverError> {
-        match self.socket.recv(&mut self.buf[..]) {
-            Ok(n) => Ok(self.buf.get(..n)),
+        Ok(self.recv_from()?.map(|(d, _)| d))
+    }
+
+    /// Waits for one datagram and returns it with its source address; `Ok(None)` on timeout.
+    /// A datagram longer than the largest DCA1000 packet is returned cut to 2048 bytes (still
+    /// too long for the packet checks).
+    pub fn recv_from(&mut self) -> Result<Option<(&[u8], SocketAddr)>, ReceiverError> {
+        match self.socket.recv_from(&mut self.buf[..]) {
+            Ok((n, from)) => Ok(self.buf.get(..n).map(|d| (d, from))),
             Err(e)
                 if matches!(
                     e.kind(),
@@ -881,6 +1269,7 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 150,
             max_ready_frames: 4,
+            ..Default::default()
         });
         let mut outcomes = Vec::new();
         for &i in &order {
@@ -922,8 +1311,10 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 0,
             max_ready_frames: 8,
+            resync_packets: 4,
+            ..Default::default()
         });
-        // Start mid frame 1, lose frames 3 and 4 entirely.
+        // Start mid frame 1 (joined after 4 consistent packets, at the next frame boundary), lose frames 3 and 4 entirely.
         for (i, p) in pk.iter().enumerate().skip(5) {
             if !(12..20).contains(&i) {
                 r.push(p, 0).unwrap();
@@ -945,6 +1336,8 @@ mod tests {
             frame_bytes: fb,
             reorder_window_bytes: 0,
             max_ready_frames: 8,
+            window_frames: 1,
+            ..Default::default()
         });
         for p in &pk[..8] {
             r.push(p, 0).unwrap();
@@ -983,6 +1376,404 @@ mod tests {
         assert_eq!(got, Some(vec![1, 2, 3]));
     }
 
+    /// 640-byte frames in 128-byte packets (5 per frame).
+    const FB: usize = 640;
+
+    fn small() -> Reassembler {
+        Reassembler::new(ReassemblerConfig {
+            frame_bytes: FB,
+            reorder_window_bytes: 256,
+            max_ready_frames: 64,
+            ..Default::default()
+        })
+    }
+
+    /// Pushes every packet, draining after each; returns the frames in emission order.
+    fn run(r: &mut Reassembler, pk: &[Vec<u8>]) -> Vec<(FrameInfo, Vec<u8>)> {
+        let mut out = Vec::new();
+        for p in pk {
+            let _ = r.push(p, 0);
+            out.extend(drain(r, FB));
+        }
+        r.flush(0);
+        out.extend(drain(r, FB));
+        out
+    }
+
+    fn packet(seq: u32, offset: u64, payload: &[u8]) -> Vec<u8> {
+        let mut b = [0u8; MAX_PACKET_BYTES];
+        let n = encode_packet(seq, offset, payload, &mut b).unwrap();
+        b[..n].to_vec()
+    }
+
+    /// Deterministic xorshift, so the mixes are reproducible.
+    fn xorshift(state: &mut u64) -> u64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        *state
+    }
+
+    fn assert_exact(got: &[(FrameInfo, Vec<u8>)], data: &[u8], frames: std::ops::Range<u64>) {
+        let idx: Vec<u64> = got.iter().map(|g| g.0.index).collect();
+        assert_eq!(idx, frames.clone().collect::<Vec<_>>());
+        for (info, f) in got {
+            let k = info.index as usize;
+            assert_eq!(info.zero_filled_bytes, 0, "frame {k}");
+            assert_eq!(&f[..], &data[k * FB..(k + 1) * FB], "frame {k}");
+        }
+    }
+
+    #[test]
+    fn random_datagrams_are_rejected_not_frames() {
+        let data = stream(45, FB);
+        let mut pk = packets(&data, 128);
+        let real = pk.len();
+        // Every tenth datagram is random bytes of random length (0..1500).
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut mixed = Vec::new();
+        let mut n_random = 0u64;
+        for p in pk.drain(..) {
+            mixed.push(p);
+            if xorshift(&mut rng).is_multiple_of(10) {
+                let len = (xorshift(&mut rng) % 1500) as usize;
+                mixed.push((0..len).map(|_| xorshift(&mut rng) as u8).collect());
+                n_random += 1;
+            }
+        }
+        assert!(n_random > 10, "{n_random}");
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got, &data, 0..45);
+        let s = r.stats();
+        assert_eq!(s.packets, real as u64 + n_random);
+        assert_eq!(s.unused_packets(), n_random, "{s:?}");
+        assert_eq!(
+            (s.missing_frames, s.stream_restarts, s.lost_packets),
+            (0, 0, 0)
+        );
+    }
+
+    #[test]
+    fn far_ahead_byte_count_is_rejected_not_a_phantom_frame() {
+        let data = stream(30, FB);
+        let pk = packets(&data, 128);
+        let mut mixed = pk.clone();
+        // After frame 20's packets: one packet 1000 frames ahead with the next sequence
+        // number (inconsistent), and one 1000 frames ahead with a matching sequence number.
+        mixed.insert(105, packet(106, 1000 * FB as u64, &[7u8; 128]));
+        mixed.insert(106, packet(106 + 5000, (1020 * FB) as u64, &[7u8; 128]));
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got, &data, 0..30);
+        let s = r.stats();
+        assert_eq!((s.rejected.inconsistent, s.rejected.far_ahead), (1, 1));
+        assert_eq!(
+            (s.missing_frames, s.lost_packets, s.incomplete_frames),
+            (0, 0, 0)
+        );
+    }
+
+    #[test]
+    fn packet_three_frames_late_is_dropped_not_a_restart() {
+        let data = stream(45, FB);
+        let pk = packets(&data, 128);
+        let mut mixed = pk.clone();
+        // After frame 40 is complete, a copy of a frame-37 packet arrives; with a one-frame
+        // window it is also outside the window.
+        mixed.insert(205, pk[37 * 5 + 2].clone());
+        for window_frames in [4, 1] {
+            let mut r = Reassembler::new(ReassemblerConfig {
+                window_frames,
+                ..*small().config()
+            });
+            let got = run(&mut r, &mixed);
+            assert_exact(&got, &data, 0..45);
+            let s = r.stats();
+            assert_eq!(s.stream_restarts, 0);
+            assert_eq!(s.unused_packets(), 1, "{s:?}");
+            if window_frames == 1 {
+                assert_eq!(s.rejected.far_behind, 1);
+            } else {
+                assert_eq!(s.late_packets, 1);
+            }
+        }
+    }
+
+    #[test]
+    fn real_restart_is_accepted_and_a_stray_first_packet_is_not() {
+        let data = stream(20, FB);
+        let second = stream(6, FB).iter().map(|b| b ^ 0x5a).collect::<Vec<u8>>();
+        let pk = packets(&data, 128);
+        let again = packets(&second, 128);
+        // A lone copy of the stream's first packet after frame 12, then the real restart.
+        let mut mixed = pk[..65].to_vec();
+        mixed.push(pk[0].clone());
+        mixed.extend_from_slice(&pk[65..]);
+        mixed.extend(again.iter().cloned());
+        let mut r = small();
+        let got = run(&mut r, &mixed);
+        assert_exact(&got[..20], &data, 0..20);
+        assert_exact(&got[20..], &second, 0..6);
+        let s = r.stats();
+        assert_eq!((s.stream_restarts, s.resyncs), (1, 0));
+        // The stray copy was held as a possible restart and replaced by the real first packet,
+        // which was placed: only the stray remains unused.
+        assert_eq!(s.sync_packets, 1);
+        assert_eq!(s.unused_packets(), 1);
+        assert_eq!(s.rejected.total(), 0);
+    }
+
+    #[test]
+    fn restart_with_lost_first_packet_and_long_outage_resynchronise() {
+        let data = stream(40, FB);
+        let pk = packets(&data, 128);
+        let mut r = small();
+        // Frames 0..10, then an outage of 20 frames (longer than the window), then 10 more.
+        let mut mixed = pk[..50].to_vec();
+        mixed.extend_from_slice(&pk[150..]);
+        // Then the DCA1000 restarts and its first packet is lost.
+        let second = stream(8, FB).iter().map(|b| b ^ 0x33).collect::<Vec<u8>>();
+        mixed.extend_from_slice(&packets(&second, 128)[1..]);
+        let got = run(&mut r, &mixed);
+        let idx: Vec<u64> = got.iter().map(|g| g.0.index).collect();
+        // Resync needs 16 packets (3.2 frames): joined at the boundary after them.
+        let want: Vec<u64> = (0..10).chain(33..40).chain(4..8).collect();
+        assert_eq!(idx, want);
+        assert!(got.iter().all(|g| g.0.zero_filled_bytes == 0));
+        let s = r.stats();
+        assert_eq!((s.resyncs, s.stream_restarts), (2, 1));
+        assert_eq!(s.missing_frames, 23, "frames 10..33 never emitted");
+    }
+
+    #[test]
+    fn malformed_packets_are_errors_counted_by_reason() {
+        let mut r = small();
+        let good = packet(1, 0, &[1u8; 128]);
+        assert_eq!(r.push(&good, 0), Ok(PushOutcome::Accepted));
+        let cases: [(Vec<u8>, PacketError); 5] = [
+            (good[..7].to_vec(), PacketError::TooShort { len: 7 }),
+            (
+                vec![0u8; MAX_PACKET_BYTES + 2],
+                PacketError::TooLong { len: 1458 },
+            ),
+            (packet(2, 128, &[]), PacketError::Empty),
+            (
+                packet(2, 128, &[1, 2, 3]),
+                PacketError::OddPayload { len: 3 },
+            ),
+            (packet(2, 129, &[1, 2]), PacketError::OddByteCount(129)),
+        ];
+        for (bytes, err) in cases {
+            assert_eq!(r.push(&bytes, 0), Err(err));
+        }
+        assert_eq!(
+            r.push(&packet(2, MAX_BYTE_COUNT - 1, &[1, 2, 3, 4]), 0),
+            Err(PacketError::ByteCountOverflow(MAX_BYTE_COUNT - 1))
+        );
+        r.count_foreign();
+        let c = r.stats().rejected;
+        assert_eq!(
+            (
+                c.too_short,
+                c.too_long,
+                c.empty,
+                c.odd_length,
+                c.odd_byte_count
+            ),
+            (1, 1, 1, 1, 1)
+        );
+        assert_eq!(
+            (c.byte_count_overflow, c.foreign_source, c.total()),
+            (1, 1, 7)
+        );
+        assert_eq!(r.stats().packets, 8);
+    }
+
+    #[test]
+    fn consistency_of_sequence_and_byte_count() {
+        let at = |seq, start: u64, len| Anchor {
+            seq,
+            start,
+            end: start + len,
+        };
+        let a = at(10, 10_000, 100);
+        assert!(a.consistent(&at(11, 10_100, 50)));
+        assert!(a.consistent(&at(11, 11_456, 50)), "the anchor may be short");
+        assert!(
+            !a.consistent(&at(11, 11_458, 50)),
+            "more than one packet between"
+        );
+        assert!(
+            !a.consistent(&at(11, 10_000, 50)),
+            "no byte between 10 and 11"
+        );
+        assert!(a.consistent(&at(13, 10_000 + 3 * 1456, 8)));
+        assert!(!a.consistent(&at(13, 10_002 + 3 * 1456, 8)));
+        assert!(a.consistent(&at(9, 9_900, 100)));
+        assert!(!a.consistent(&at(9, 10_000 - 1458, 100)));
+        assert!(
+            a.consistent(&at(10, 10_000, 98)),
+            "same packet, other length"
+        );
+        assert!(!a.consistent(&at(10, 10_002, 100)));
+        assert!(
+            !a.consistent(&at(11, 9_900, 100)),
+            "seq ahead, bytes behind"
+        );
+        assert!(
+            !a.consistent(&at(11_000, 10_100, 100)),
+            "seq far ahead, bytes not"
+        );
+        // Sequence numbers wrap.
+        let w = at(u32::MAX, 5000, 100);
+        assert!(w.consistent(&at(0, 5100, 100)));
+    }
+
+    /// What the property tests do to one packet of a real stream.
+    #[derive(Debug, Clone, Copy)]
+    enum Mutation {
+        /// Sent as is (several ops on one packet: duplicates; op order: reordering).
+        AsIs,
+        /// Never sent (its op is skipped).
+        Lost,
+        /// Payload cut to `n` bytes (even, ≥ 2).
+        Truncated(usize),
+        /// Random bytes of this length instead.
+        Random(usize),
+        /// One bit of the sequence number (≥ bit 8) flipped.
+        SeqBit(u32),
+        /// One bit of the byte count (≥ bit 16) flipped.
+        ByteCountBit(u32),
+    }
+
+    fn mutation() -> impl proptest::strategy::Strategy<Value = Mutation> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => Just(Mutation::AsIs),
+            1 => Just(Mutation::Lost),
+            1 => (1usize..64).prop_map(|n| Mutation::Truncated(2 * n)),
+            1 => (0usize..1500).prop_map(Mutation::Random),
+            1 => (8u32..32).prop_map(Mutation::SeqBit),
+            1 => (16u32..48).prop_map(Mutation::ByteCountBit),
+        ]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(crate::fuzz::config(3000))]
+
+        /// Arbitrary bytes: a clear error or a packet that satisfies every check.
+        #[test]
+        fn packet_parser_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..1600)) {
+            match parse_packet(&bytes).and_then(|p| p.check().map(|()| p)) {
+                Ok(p) => {
+                    proptest::prop_assert!(!p.payload.is_empty() && p.payload.len() <= MAX_PAYLOAD_BYTES);
+                    proptest::prop_assert!(p.payload.len() % 2 == 0 && p.byte_offset % 2 == 0);
+                    proptest::prop_assert!(p.end() <= MAX_BYTE_COUNT + 1);
+                }
+                Err(e) => proptest::prop_assert!(!e.to_string().is_empty()),
+            }
+        }
+
+        /// A real stream with lost, duplicated, reordered, truncated, replaced and bit-flipped
+        /// packets: every emitted byte is the stream's byte at its place or a zero fill, frame
+        /// indices stay inside the stream and only grow (but across a counted restart), every
+        /// packet and frame is counted once.
+        #[test]
+        fn mutated_stream_never_corrupts_or_invents_frames(
+            ops in proptest::collection::vec((0usize..40, mutation()), 0..160),
+        ) {
+            let data = stream(8, FB);
+            let pk = packets(&data, 128);
+            let mut r = small();
+            let mut buf = vec![0u8; FB];
+            let mut last = None;
+            let mut emitted = 0u64;
+            let mut sent = 0u64;
+            let mut rng = 0x1234_5678_9abc_def1u64 ^ ops.len() as u64;
+            let mut check = |r: &mut Reassembler, last: &mut Option<(u64, u64)>, emitted: &mut u64| -> Result<(), proptest::test_runner::TestCaseError> {
+                while let Some(info) = r.pop_raw(&mut buf) {
+                    *emitted += 1;
+                    proptest::prop_assert!(info.index < 8, "phantom frame {}", info.index);
+                    // Indices grow within an epoch (a long run of old packets after the stream
+                    // moved on looks like a DCA1000 restart: a new, counted epoch).
+                    if let Some((l, epoch)) = *last {
+                        proptest::prop_assert!(info.epoch >= epoch);
+                        proptest::prop_assert!(info.index > l || info.epoch > epoch, "frame {} after {l}", info.index);
+                    }
+                    *last = Some((info.index, info.epoch));
+                    let base = info.index as usize * FB;
+                    for (j, &b) in buf.iter().enumerate() {
+                        proptest::prop_assert!(b == data[base + j] || b == 0, "frame {} byte {j}", info.index);
+                    }
+                }
+                Ok(())
+            };
+            for (i, m) in ops {
+                let p = &pk[i];
+                let bytes: Vec<u8> = match m {
+                    Mutation::AsIs => p.clone(),
+                    Mutation::Lost => continue,
+                    Mutation::Truncated(n) => p[..(HEADER_BYTES + n).min(p.len())].to_vec(),
+                    Mutation::Random(n) => (0..n).map(|_| xorshift(&mut rng) as u8).collect(),
+                    Mutation::SeqBit(b) => {
+                        let mut q = p.clone();
+                        q[(b / 8) as usize] ^= 1 << (b % 8);
+                        q
+                    }
+                    Mutation::ByteCountBit(b) => {
+                        let mut q = p.clone();
+                        q[4 + (b / 8) as usize] ^= 1 << (b % 8);
+                        q
+                    }
+                };
+                sent += 1;
+                let _ = r.push(&bytes, 0);
+                check(&mut r, &mut last, &mut emitted)?;
+            }
+            r.flush(0);
+            check(&mut r, &mut last, &mut emitted)?;
+            let s = r.stats();
+            proptest::prop_assert_eq!(s.packets, sent);
+            proptest::prop_assert_eq!(s.frames, emitted);
+        }
+
+        /// Arbitrary datagrams, including plausible headers with small offsets: no panic, the
+        /// counters add up, frames are whole and never more than the packets could fill.
+        #[test]
+        fn reassembler_on_arbitrary_datagrams(
+            datagrams in proptest::collection::vec(
+                (proptest::num::u32::ANY, 0u64..4096, proptest::collection::vec(proptest::num::u8::ANY, 0..300), proptest::bool::ANY),
+                0..200,
+            ),
+        ) {
+            let mut r = Reassembler::new(ReassemblerConfig {
+                frame_bytes: 512,
+                resync_packets: 2,
+                ..Default::default()
+            });
+            let mut buf = vec![0u8; 512];
+            let mut pkt = [0u8; MAX_PACKET_BYTES + 400];
+            for (seq, off, payload, raw) in &datagrams {
+                let bytes: &[u8] = if *raw {
+                    payload
+                } else {
+                    let n = encode_packet(seq % 64, off & !1, &payload[..payload.len().min(MAX_PAYLOAD_BYTES)], &mut pkt)
+                        .unwrap_or(0);
+                    &pkt[..n]
+                };
+                let _ = r.push(bytes, 0);
+                while r.pop_raw(&mut buf).is_some() {}
+            }
+            r.flush(0);
+            while r.pop_raw(&mut buf).is_some() {}
+            let s = r.stats();
+            proptest::prop_assert_eq!(s.packets, datagrams.len() as u64);
+            proptest::prop_assert!(s.incomplete_frames <= s.frames);
+            proptest::prop_assert!(s.missing_bytes <= s.frames * 512);
+        }
+    }
+
     proptest::proptest! {
         #[test]
         fn never_panics_and_never_shifts(
@@ -992,7 +1783,7 @@ mod tests {
             let fb = 640;
             let data = stream(4, fb);
             let pk = packets(&data, payload);
-            let mut r = Reassembler::new(ReassemblerConfig { frame_bytes: fb, reorder_window_bytes: 100, max_ready_frames: 8 });
+            let mut r = Reassembler::new(ReassemblerConfig { frame_bytes: fb, reorder_window_bytes: 100, max_ready_frames: 8, ..Default::default() });
             let mut buf = vec![0u8; fb];
             for (i, kind) in ops {
                 let Some(p) = pk.get(i % pk.len().max(1)) else { continue };
