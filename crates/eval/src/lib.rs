@@ -1,5 +1,5 @@
 //! CLEAR MOT evaluation of tracks against ground truth, and the optimal assignment solver
-//! ([`lsap`]) shared with the tracker.
+//! ([`lsap`], from `rcmot-assoc`) shared with the tracker.
 //!
 //! See [`clear_mot`] for the exact definitions (they match py-motmetrics 1.4).
 //!
@@ -13,6 +13,7 @@
 //! ```
 
 pub mod clear_mot;
-pub mod lsap;
+/// The solver moved to `rcmot-assoc`; re-exported so `rcmot_eval::lsap::*` keeps working.
+pub use rcmot_assoc::lsap;
 
 pub use clear_mot::{Counts, EvalConfig, EvalError, Metrics, Object, evaluate};

@@ -38,8 +38,8 @@ use crate::clutter::ClutterMap;
 use crate::kalman::polar_noise;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, push_back};
 use nalgebra::Vector2;
+use rcmot_assoc::lsap::{Lsap, UNASSIGNED};
 use rcmot_calibrate::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
-use rcmot_eval::lsap::{Lsap, UNASSIGNED};
 use shm_types::{
     Calibration, CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass,
     RadarDetection, Track,

@@ -1,7 +1,7 @@
 //! Radar, camera and fusion multi-object trackers (the logic of process `rcmot-track`, no IPC).
 //!
 //! - [`kalman`]: constant-velocity Kalman filter in the radar ground plane, `dt` from timestamps.
-//! - [`tracker`]: one tracker — gated optimal assignment (LSAP from [`rcmot_eval::lsap`]) with
+//! - [`tracker`]: one tracker — gated optimal assignment (LSAP from [`rcmot_assoc::lsap`]) with
 //!   the category-consistency check, M-of-N confirmation, deletion, class vote.
 //! - [`fusion`]: measurements from detections and the paper's two-stage radar–camera fusion
 //!   (CFD score > 0.8 first, then distance).

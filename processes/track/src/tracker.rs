@@ -34,7 +34,7 @@ use crate::TrackConfig;
 use crate::kalman::Kalman;
 use crate::view::CameraView;
 use nalgebra::{Matrix2, Vector2};
-use rcmot_eval::lsap::{Lsap, UNASSIGNED};
+use rcmot_assoc::lsap::{Lsap, UNASSIGNED};
 use shm_types::{ObjectClass, Track, TrackState, TrackerKind, Tracks};
 
 /// Cost given to a forbidden pair (outside the gate or of incompatible class).

@@ -4,11 +4,10 @@
 //! (2016), the one SciPy's `linear_sum_assignment` uses. All buffers are allocated once by
 //! [`Lsap::with_capacity`]; [`Lsap::solve`] allocates nothing.
 //!
-//! It lives in `rcmot_eval` because both the evaluator and the tracker need it and this crate is
-//! the dependency-light one.
+//! The evaluator (`rcmot_eval`, re-exported as `rcmot_eval::lsap`) and the tracker both use it.
 //!
 //! ```
-//! use rcmot_eval::lsap::{Lsap, UNASSIGNED};
+//! use rcmot_assoc::lsap::{Lsap, UNASSIGNED};
 //! let mut lsap = Lsap::with_capacity(4, 4);
 //! // 2 rows × 3 columns, row-major.
 //! let cost = [4.0, 1.0, 3.0, 2.0, 0.0, 5.0];
