@@ -32,7 +32,9 @@
 // The CFD works on small parallel fixed-size arrays indexed together.
 #![allow(clippy::needless_range_loop)]
 
-pub mod cfd;
+/// The CFD types and the built-in CFD moved to `rcmot-assoc` (shared with the tracker);
+/// re-exported so `rcmot_calibrate::cfd::*` keeps working.
+pub use rcmot_assoc::cfd;
 pub mod homography;
 #[cfg(feature = "offline")]
 pub mod offline;

@@ -8,7 +8,7 @@
 //!   placed and yields no measurement.
 //! - Fusion ([`Fuser::fuse`]): stage 1 matches radar–camera pairs whose CFD score exceeds
 //!   `cfd_threshold` and whose distance is ≤ `fusion_gate_m` (optimal assignment on `1 − score`;
-//!   scores from `rcmot_calibrate`'s [`CommonFeatureDiscriminator::score_frame`], by default its
+//!   scores from `rcmot_assoc`'s [`CommonFeatureDiscriminator::score_frame`], by default its
 //!   calibration-free `BuiltinCfd`);
 //!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion_gate_m`, classes
 //!   compatible). A matched pair gives the radar position with the camera class; an unmatched
@@ -16,7 +16,7 @@
 //!   detection gives its calibrated position with the camera class.
 //!
 //! ```
-//! use rcmot_calibrate::cfd::FrameView;
+//! use rcmot_assoc::cfd::FrameView;
 //! use rcmot_track::fusion::{Fuser, NoCfd};
 //! use rcmot_track::{Measurement, TrackConfig};
 //! use shm_types::{CameraDetection, Calibration, ObjectClass, RadarDetection};
@@ -38,8 +38,8 @@ use crate::clutter::ClutterMap;
 use crate::kalman::polar_noise;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, push_back};
 use nalgebra::Vector2;
+use rcmot_assoc::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use rcmot_assoc::lsap::{Lsap, UNASSIGNED};
-use rcmot_calibrate::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use shm_types::{
     Calibration, CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass,
     RadarDetection, Track,

@@ -49,6 +49,6 @@ pub mod view;
 pub use config::{CameraNoise, DepthOffsets, RadarNoise, TrackConfig, TrackConfigError};
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
-pub use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+pub use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
 pub use view::CameraView;

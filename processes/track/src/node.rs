@@ -45,7 +45,7 @@ use crate::config::{TrackConfig, TrackConfigError};
 use crate::fusion::{Fuser, camera_measurement};
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
 use crate::view::CameraView;
-use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
 use tracing::{info, trace};
 
@@ -132,7 +132,7 @@ fn ms_to_ns(ms: f32) -> u64 {
 }
 
 impl TrackNode {
-    /// A node with the given configuration (validated) and `rcmot_calibrate`'s calibration-free
+    /// A node with the given configuration (validated) and `rcmot_assoc`'s calibration-free
     /// `BuiltinCfd` for fusion stage 1 (replace it with [`TrackNode::set_cfd`]).
     pub fn new(cfg: TrackConfig) -> Result<Self, TrackConfigError> {
         cfg.validate()?;

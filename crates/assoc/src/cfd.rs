@@ -7,14 +7,14 @@
 //!   consistency of image rows ↔ radar depth and image columns ↔ azimuth across the objects of a
 //!   frame, motion consistency of short tracklets (relative box-height rate ↔ −range-rate / range;
 //!   lateral image motion ↔ azimuth rate), and class plausibility of the radar return's extent.
-//! * `OnnxCfd` (feature `onnx`, module `onnx_cfd`) — the paper's learned head (concat of 128-d
+//! * `rcmot_calibrate::onnx_cfd::OnnxCfd` (feature `onnx` of `rcmot-calibrate`) — the paper's learned head (concat of 128-d
 //!   radar and 128-d image features → MLP → sigmoid) as an ONNX model.
 //!
 //! Matching ([`match_unique`]) keeps a pair only when its score reaches the threshold (default 0.8)
 //! and no other candidate in its row or column does (one-to-one; ambiguous pairs are skipped).
 //!
 //! ```
-//! use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView, ScoreMatrix, match_unique};
+//! use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView, ScoreMatrix, match_unique};
 //! use shm_types::{CameraDetection, ObjectClass, RadarDetection};
 //! let r = RadarDetection { range_m: 10.0, x_m: 0.0, y_m: 10.0, snr_db: 20.0, ..RadarDetection::ZERO };
 //! let c = CameraDetection::from_box(ObjectClass::Person, 0.9, [300.0, 200.0, 330.0, 300.0]);
