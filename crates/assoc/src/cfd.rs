@@ -27,6 +27,7 @@
 //! assert_eq!(pairs.len(), 1); // a single object in view pairs up
 //! ```
 
+use crate::clutter::{ClutterConfig, ClutterMap};
 use shm_types::{
     CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass, RadarDetection,
 };
@@ -221,12 +222,15 @@ pub struct BuiltinCfdConfig {
     pub lateral_motion: bool,
     /// Radar detections below this SNR (dB) are ignored (sidelobes, multipath ghosts).
     pub min_snr_db: f32,
-    /// Radial speed (m/s) below which a radar detection counts as static.
+    /// Radial speed (m/s) below which a radar detection counts as static (for fragment merging;
+    /// the clutter map takes detections up to this speed as static).
     pub static_speed_mps: f32,
-    /// Static clutter map: time constant of the occupancy (s).
+    /// Static clutter map ([`crate::clutter::ClutterMap`], 0.5 m cells): time constant of the
+    /// presence (s).
     pub clutter_time_s: f32,
-    /// Static clutter map: occupancy (3×3 cells of 0.5 m) above which a static detection is
-    /// clutter (0 disables the map).
+    /// Static clutter map: presence in 3×3 cells, as a fraction of `clutter_time_s`, above which
+    /// a static detection is clutter (the map's `min_presence_s` = this × `clutter_time_s`;
+    /// 0 disables the map).
     pub clutter_occupancy: f32,
     /// Moving radar detections with similar Doppler closer than this (m) are fragments of one
     /// object and are merged (SNR-weighted centroid).
@@ -237,6 +241,18 @@ pub struct BuiltinCfdConfig {
     pub border_px: f32,
     /// Camera detections below this confidence are not used.
     pub min_confidence: f32,
+}
+
+impl BuiltinCfdConfig {
+    /// The clutter-map settings these fields describe.
+    pub fn clutter(&self) -> ClutterConfig {
+        ClutterConfig {
+            cell_m: 0.5,
+            max_radial_mps: self.static_speed_mps,
+            memory_s: self.clutter_time_s,
+            min_presence_s: self.clutter_occupancy.max(0.0) * self.clutter_time_s.max(0.0),
+        }
+    }
 }
 
 impl Default for BuiltinCfdConfig {
@@ -483,26 +499,13 @@ pub struct BuiltinCfd {
     compat: [[f32; MAX_FRAME]; MAX_FRAME],
     weights: [[f64; MAX_FRAME]; MAX_FRAME],
     stats: BuiltinCfdStats,
-    clutter: Box<[f32]>,
-    last_clutter_t_ns: u64,
+    clutter: ClutterMap,
+    /// Clutter verdict of each radar detection of the frame being scored.
+    is_clutter: [bool; MAX_RADAR_DETECTIONS],
     cam_buf: [CameraDetection; MAX_FRAME],
     cam_idx: [usize; MAX_FRAME],
     rad_buf: [RadarDetection; MAX_FRAME],
     rad_idx: [usize; MAX_FRAME],
-}
-
-const CLUTTER_CELL_M: f32 = 0.5;
-const CLUTTER_NX: usize = 160; // x ∈ [−40, 40) m
-const CLUTTER_NY: usize = 160; // y ∈ [0, 80) m
-
-fn clutter_cell(x: f32, y: f32) -> Option<(usize, usize)> {
-    let cx = ((x + 40.0) / CLUTTER_CELL_M).floor();
-    let cy = (y / CLUTTER_CELL_M).floor();
-    if cx >= 0.0 && cy >= 0.0 && (cx as usize) < CLUTTER_NX && (cy as usize) < CLUTTER_NY {
-        Some((cx as usize, cy as usize))
-    } else {
-        None
-    }
 }
 
 /// Counters of [`BuiltinCfd`].
@@ -534,8 +537,8 @@ impl BuiltinCfd {
             compat: [[0.0; MAX_FRAME]; MAX_FRAME],
             weights: [[0.0; MAX_FRAME]; MAX_FRAME],
             stats: BuiltinCfdStats::default(),
-            clutter: vec![0.0; CLUTTER_NX * CLUTTER_NY].into_boxed_slice(),
-            last_clutter_t_ns: 0,
+            clutter: ClutterMap::new(cfg.clutter()),
+            is_clutter: [false; MAX_RADAR_DETECTIONS],
             cam_buf: [CameraDetection::ZERO; MAX_FRAME],
             cam_idx: [0; MAX_FRAME],
             rad_buf: [RadarDetection::ZERO; MAX_FRAME],
@@ -548,53 +551,13 @@ impl BuiltinCfd {
         self.stats
     }
 
-    /// Updates the static-clutter occupancy map with this radar frame.
+    /// Judges every radar detection of this frame against the static-clutter map (detections
+    /// under `min_snr_db` are neither judged nor learnt) and records it there.
     fn update_clutter(&mut self, t_ns: u64, radar: &[RadarDetection]) {
-        if self.cfg.clutter_occupancy <= 0.0 {
-            return;
+        for (i, r) in radar.iter().enumerate().take(MAX_RADAR_DETECTIONS) {
+            self.is_clutter[i] = r.snr_db >= self.cfg.min_snr_db
+                && self.clutter.observe(t_ns, r.x_m, r.y_m, r.velocity_mps);
         }
-        let dt = if self.last_clutter_t_ns == 0 || t_ns <= self.last_clutter_t_ns {
-            1.0 / 30.0
-        } else {
-            ((t_ns - self.last_clutter_t_ns) as f32 * 1e-9).min(1.0)
-        };
-        self.last_clutter_t_ns = t_ns;
-        let alpha = 1.0 - (-dt / self.cfg.clutter_time_s.max(1e-3)).exp();
-        for c in self.clutter.iter_mut() {
-            *c *= 1.0 - alpha;
-        }
-        for r in radar {
-            if r.snr_db >= self.cfg.min_snr_db
-                && r.velocity_mps.abs() < self.cfg.static_speed_mps
-                && let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m)
-                && let Some(c) = self.clutter.get_mut(cy * CLUTTER_NX + cx)
-            {
-                *c = (*c + alpha).min(1.0);
-            }
-        }
-    }
-
-    fn is_clutter(&self, r: &RadarDetection) -> bool {
-        if self.cfg.clutter_occupancy <= 0.0 || r.velocity_mps.abs() >= self.cfg.static_speed_mps {
-            return false;
-        }
-        let Some((cx, cy)) = clutter_cell(r.x_m, r.y_m) else {
-            return false;
-        };
-        let mut sum = 0.0;
-        for dy in [-1i64, 0, 1] {
-            for dx in [-1i64, 0, 1] {
-                let (x, y) = (cx as i64 + dx, cy as i64 + dy);
-                if x >= 0 && y >= 0 && (x as usize) < CLUTTER_NX && (y as usize) < CLUTTER_NY {
-                    sum += self
-                        .clutter
-                        .get(y as usize * CLUTTER_NX + x as usize)
-                        .copied()
-                        .unwrap_or(0.0);
-                }
-            }
-        }
-        sum > self.cfg.clutter_occupancy
     }
 
     /// Usable camera boxes into `cam_buf`; `None` when more than `max`.
@@ -623,7 +586,7 @@ impl BuiltinCfd {
         let mut order = [0usize; MAX_RADAR_DETECTIONS];
         let mut m = 0;
         for (i, r) in radar.iter().enumerate().take(MAX_RADAR_DETECTIONS) {
-            if r.snr_db >= self.cfg.min_snr_db && r.range_m > 0.3 && !self.is_clutter(r) {
+            if r.snr_db >= self.cfg.min_snr_db && r.range_m > 0.3 && !self.is_clutter[i] {
                 order[m] = i;
                 m += 1;
             }

@@ -5,6 +5,7 @@
 //! - [`cfd`]: the Common Feature Discriminator — [`cfd::FrameView`] (one time-aligned radar and
 //!   camera frame), [`cfd::ScoreMatrix`], the [`cfd::CommonFeatureDiscriminator`] trait,
 //!   [`cfd::match_unique`] and the calibration-free [`cfd::BuiltinCfd`].
+//! - [`clutter`]: the static-clutter map ([`clutter::ClutterMap`]) of the tracker and the CFD.
 //!
 //! Process crates are leaves: what two of them share lives here, never in one of them.
 //!
@@ -20,4 +21,5 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cfd;
+pub mod clutter;
 pub mod lsap;

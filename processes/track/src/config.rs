@@ -246,7 +246,7 @@ pub struct TrackConfig {
     /// camera confirms it. Tracks outside the camera's view, or while it is down or
     /// uncalibrated, are not affected. 0 = off.
     pub fusion_first_camera_within: u32,
-    /// Clutter map (see `rcmot_track::clutter`): cell size, m.
+    /// Clutter map (see `rcmot_assoc::clutter`): cell size, m.
     pub clutter_cell_m: f32,
     /// Clutter map: detections with |radial velocity| up to this are static, m/s.
     pub clutter_max_radial_mps: f32,
@@ -429,6 +429,16 @@ impl Default for TrackConfig {
 }
 
 impl TrackConfig {
+    /// The settings of the radar clutter map.
+    pub fn clutter(&self) -> rcmot_assoc::clutter::ClutterConfig {
+        rcmot_assoc::clutter::ClutterConfig {
+            cell_m: self.clutter_cell_m,
+            max_radial_mps: self.clutter_max_radial_mps,
+            memory_s: self.clutter_memory_s,
+            min_presence_s: self.clutter_min_presence_s,
+        }
+    }
+
     /// Parses a TOML table (unknown fields are errors) and validates it.
     pub fn parse(text: &str) -> Result<Self, TrackConfigError> {
         let cfg: Self = toml::from_str(text)?;

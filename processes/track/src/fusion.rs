@@ -34,11 +34,11 @@
 //! ```
 
 use crate::TrackConfig;
-use crate::clutter::ClutterMap;
 use crate::kalman::polar_noise;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, push_back};
 use nalgebra::Vector2;
 use rcmot_assoc::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
+use rcmot_assoc::clutter::ClutterMap;
 use rcmot_assoc::lsap::{Lsap, UNASSIGNED};
 use shm_types::{
     Calibration, CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass,
@@ -166,7 +166,7 @@ impl RadarClusterer {
             cluster_of: vec![UNASSIGNED; n],
             sums: vec![[0.0; 9]; n],
             clusters: Vec::with_capacity(n),
-            clutter: ClutterMap::new(cfg),
+            clutter: ClutterMap::new(cfg.clutter()),
             is_clutter: vec![false; n],
             clutter_dropped: 0,
         }
@@ -179,9 +179,7 @@ impl RadarClusterer {
         let n = dets.len();
         self.clutter_dropped = 0;
         for (i, d) in dets.iter().enumerate() {
-            self.is_clutter[i] = self
-                .clutter
-                .observe(t_ns, d.x_m, d.y_m, d.velocity_mps, cfg);
+            self.is_clutter[i] = self.clutter.observe(t_ns, d.x_m, d.y_m, d.velocity_mps);
             self.clutter_dropped += usize::from(self.is_clutter[i]);
         }
         self.clusters.clear();

@@ -35,7 +35,9 @@
 //! assert_ne!(out[2].flags & Tracks::FLAG_RADAR_MISSING, 0);
 //! ```
 
-pub mod clutter;
+/// The static-clutter map moved to `rcmot-assoc` (one map for the tracker and the CFD);
+/// re-exported so `rcmot_track::clutter::*` keeps working.
+pub use rcmot_assoc::clutter;
 pub mod config;
 pub mod fusion;
 pub mod kalman;
