@@ -52,5 +52,5 @@ pub use config::{CameraNoise, DepthOffsets, RadarNoise, TrackConfig, TrackConfig
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
 pub use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
-pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+pub use tracker::{IDS_PER_GENERATION, MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 pub use view::CameraView;

@@ -43,7 +43,9 @@
 
 use crate::config::{TrackConfig, TrackConfigError};
 use crate::fusion::{Fuser, camera_measurement};
-use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+#[cfg(test)]
+use crate::tracker::IDS_PER_GENERATION;
+use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 use crate::view::CameraView;
 use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
@@ -134,9 +136,23 @@ fn ms_to_ns(ms: f32) -> u64 {
 impl TrackNode {
     /// A node with the given configuration (validated) and `rcmot_assoc`'s calibration-free
     /// `BuiltinCfd` for fusion stage 1 (replace it with [`TrackNode::set_cfd`]).
+    ///
+    /// Track ids start at [`id_base`]`(rcmot_ipc::start_generation())`: 1 for a first start (and
+    /// wherever `RCMOT_START_GENERATION` is unset, e.g. the offline replay), above every id of
+    /// the earlier starts when the supervisor restarted `track`, so that ids are never reused
+    /// within a run.
     pub fn new(cfg: TrackConfig) -> Result<Self, TrackConfigError> {
+        Self::with_start_generation(cfg, rcmot_ipc::start_generation())
+    }
+
+    /// [`TrackNode::new`] for an explicit start generation (ids from [`id_base`]`(generation)`).
+    pub fn with_start_generation(
+        cfg: TrackConfig,
+        generation: u64,
+    ) -> Result<Self, TrackConfigError> {
         cfg.validate()?;
-        let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg));
+        let base = id_base(generation);
+        let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg).with_id_base(base));
         trackers[TrackerKind::Fusion as usize]
             .set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
         let radar_slot = RadarSlot {
@@ -530,5 +546,50 @@ impl TrackNode {
             o.t_update_ns = t_ns;
             o.flags = flags;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::{RadarDetection, RadarDetections};
+
+    /// Fused ids a node of `generation` confirms for one object moving away, radar only.
+    fn fused_ids(generation: u64) -> Vec<u64> {
+        let mut node = TrackNode::with_start_generation(TrackConfig::default(), generation)
+            .expect("default config is valid");
+        let mut out = Box::new([Tracks::EMPTY; 3]);
+        let mut dets = Box::new(RadarDetections::EMPTY);
+        let mut ids = Vec::new();
+        for i in 0..10u64 {
+            let t = 1 + i * 33_333_333;
+            dets.clear();
+            dets.frame.seq = i;
+            dets.frame.t_capture_ns = t;
+            dets.push(RadarDetection {
+                x_m: 0.0,
+                y_m: 10.0 + 0.033 * i as f32,
+                range_m: 10.0,
+                velocity_mps: 1.0,
+                ..RadarDetection::ZERO
+            });
+            node.on_radar(&dets, t);
+            while node.poll(t + 200_000_000, &mut out) {}
+            ids.extend(
+                out[TrackerKind::Fusion as usize]
+                    .as_slice()
+                    .iter()
+                    .map(|tr| tr.id),
+            );
+        }
+        ids.dedup();
+        ids
+    }
+
+    #[test]
+    fn a_restarted_node_continues_above_the_ids_of_earlier_starts() {
+        assert_eq!(fused_ids(0), vec![1]);
+        assert_eq!(fused_ids(1), vec![IDS_PER_GENERATION + 1]);
+        assert_eq!(fused_ids(3), vec![3 * IDS_PER_GENERATION + 1]);
     }
 }

@@ -143,6 +143,19 @@ impl Slot {
     }
 }
 
+/// Track ids one start generation of the `track` process may hand out per tracker
+/// (see [`id_base`]).
+pub const IDS_PER_GENERATION: u64 = 1_000_000_000;
+
+/// The first track id of start generation `generation` (how many times the supervisor started
+/// `track` before in this run, `rcmot_ipc::start_generation()`): `generation × 10⁹ + 1`. Ids of
+/// different generations never meet as long as one generation confirms fewer than 10⁹ tracks
+/// (at 100 new tracks per second, 300 years); generations beyond `u64::MAX / 10⁹ − 1` share the
+/// last block. Generation 0 (a first start, the offline replay) starts at id 1.
+pub fn id_base(generation: u64) -> u64 {
+    generation.min(u64::MAX / IDS_PER_GENERATION - 1) * IDS_PER_GENERATION + 1
+}
+
 /// One tracker. All buffers are allocated in [`Tracker::new`]; [`Tracker::update`] allocates
 /// nothing.
 #[derive(Debug)]
@@ -179,6 +192,14 @@ impl Tracker {
             camera_view: None,
             hide_radar_only_after: 0,
         }
+    }
+
+    /// The same tracker handing out ids from `base` on (e.g. [`id_base`] of the process's start
+    /// generation) instead of 1, so that a restarted tracker never reuses an id of an earlier
+    /// start in the same run.
+    pub fn with_id_base(mut self, base: u64) -> Self {
+        self.next_id = base;
+        self
     }
 
     /// Which tracker this is.
@@ -824,6 +845,55 @@ mod tests {
         t.write(&mut out, &cfg);
         assert_eq!(out.as_slice().len(), 1);
         assert_eq!(out.as_slice()[0].id, 2);
+    }
+
+    /// Confirmed ids of a tracker of `generation` fed two objects, one of them dying and a new
+    /// one appearing.
+    fn ids_of_generation(generation: u64) -> Vec<u64> {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg).with_id_base(id_base(generation));
+        let mut out = Tracks::EMPTY;
+        let mut ids = Vec::new();
+        for k in 0..120u64 {
+            let mut m = vec![radar(-5.0, 12.0)];
+            if k < 40 {
+                m.push(radar(6.0, 20.0));
+            } else if k >= 60 {
+                m.push(radar(-1.0, 30.0));
+            }
+            t.update(k * DT, &m, &cfg);
+            t.write(&mut out, &cfg);
+            ids.extend(out.as_slice().iter().map(|tr| tr.id));
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+
+    #[test]
+    fn two_generations_never_share_an_id() {
+        let (g0, g1, g2) = (
+            ids_of_generation(0),
+            ids_of_generation(1),
+            ids_of_generation(2),
+        );
+        assert_eq!(
+            g0,
+            vec![1, 2, 3],
+            "generation 0 (and the offline replay) starts at 1"
+        );
+        assert_eq!(g1, vec![1_000_000_001, 1_000_000_002, 1_000_000_003]);
+        assert!(g2.iter().all(|id| !g0.contains(id) && !g1.contains(id)));
+        // Absurd generations saturate instead of overflowing.
+        assert_eq!(
+            id_base(u64::MAX),
+            id_base(u64::MAX / IDS_PER_GENERATION - 1)
+        );
+        assert!(
+            id_base(u64::MAX)
+                .checked_add(IDS_PER_GENERATION - 1)
+                .is_some()
+        );
     }
 
     #[test]
