@@ -34,8 +34,9 @@
 //! ```
 
 use crate::TrackConfig;
+use crate::gate::push_back;
 use crate::kalman::polar_noise;
-use crate::tracker::{MAX_MEASUREMENTS, Measurement, push_back};
+use crate::tracker::{MAX_MEASUREMENTS, Measurement};
 use nalgebra::Vector2;
 use rcmot_assoc::cfd::{CommonFeatureDiscriminator, FrameView, ScoreMatrix};
 use rcmot_assoc::clutter::ClutterMap;

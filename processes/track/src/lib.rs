@@ -1,7 +1,8 @@
 //! Radar, camera and fusion multi-object trackers (the logic of process `rcmot-track`, no IPC).
 //!
 //! - [`kalman`]: constant-velocity Kalman filter in the radar ground plane, `dt` from timestamps.
-//! - [`tracker`]: one tracker — gated optimal assignment (LSAP from [`rcmot_assoc::lsap`]) with
+//! - [`tracker`]: one tracker — `update` in phases predict → gate → assign → lifecycle →
+//!   birth, the gate maths in module `gate`; gated optimal assignment (LSAP from [`rcmot_assoc::lsap`]) with
 //!   the category-consistency check, M-of-N confirmation, deletion, class vote.
 //! - [`fusion`]: measurements from detections and the paper's two-stage radar–camera fusion
 //!   (CFD score > 0.8 first, then distance).
@@ -40,6 +41,7 @@
 pub use rcmot_assoc::clutter;
 pub mod config;
 pub mod fusion;
+pub(crate) mod gate;
 pub mod kalman;
 pub mod node;
 #[cfg(feature = "offline")]

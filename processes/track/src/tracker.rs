@@ -31,6 +31,7 @@
 //! ```
 
 use crate::TrackConfig;
+use crate::gate;
 use crate::kalman::Kalman;
 use crate::view::CameraView;
 use nalgebra::{Matrix2, Vector2};
@@ -78,54 +79,236 @@ impl Measurement {
         }
     }
 
-    fn z(&self) -> Vector2<f64> {
+    pub(crate) fn z(&self) -> Vector2<f64> {
         Vector2::new(self.x, self.y)
     }
 }
 
+/// One track's state (crate-visible for the gate maths in [`crate::gate`]).
 #[derive(Debug, Clone, Copy)]
-struct Slot {
+pub(crate) struct Slot {
     /// 0 while tentative.
-    id: u64,
-    kf: Kalman,
+    pub(crate) id: u64,
+    pub(crate) kf: Kalman,
     /// Updates since birth (birth included).
-    age: u32,
-    hits: u32,
-    misses: u32,
+    pub(crate) age: u32,
+    pub(crate) hits: u32,
+    pub(crate) misses: u32,
     /// Bit i = hit i updates ago.
-    history: u32,
-    confirmed: bool,
-    votes: [u32; 7],
-    class: ObjectClass,
-    sources: u8,
+    pub(crate) history: u32,
+    pub(crate) confirmed: bool,
+    pub(crate) votes: [u32; 7],
+    pub(crate) class: ObjectClass,
+    pub(crate) sources: u8,
     /// Updates with a camera-sourced measurement.
-    camera_hits: u32,
+    pub(crate) camera_hits: u32,
     /// Updates in which a usable camera saw nothing of this track.
-    camera_chances: u32,
+    pub(crate) camera_chances: u32,
     /// Evidence that this is a moving object, not a static reflector (see
     /// `TrackConfig::hide_static_tracks`); latched.
-    moving: bool,
+    pub(crate) moving: bool,
     /// Where the track was born, m.
-    birth: Vector2<f64>,
+    pub(crate) birth: Vector2<f64>,
     /// Radar hits with a radial velocity above `moving_min_radial_mps`.
-    moving_hits: u32,
+    pub(crate) moving_hits: u32,
     /// Hits with a measured radial velocity (the static filter needs Doppler to judge).
-    doppler_hits: u32,
+    pub(crate) doppler_hits: u32,
     /// Smoothed extent of the measurements it was updated with, m.
-    extent_m: f64,
+    pub(crate) extent_m: f64,
     /// Bit i = camera hit i camera-visible updates ago (visible: inside the camera's view, or
     /// hit by a camera measurement).
-    cam_hist: u32,
+    pub(crate) cam_hist: u32,
     /// Camera-visible updates recorded in `cam_hist` (≤ 32).
-    cam_n: u32,
+    pub(crate) cam_n: u32,
     /// Consecutive updates spent next to an older confirmed track moving the same way.
-    shadow: u32,
+    pub(crate) shadow: u32,
     /// `Track::SRC_*` bits and covariance of the last measurement it was updated with.
-    last_sources: u8,
-    last_r: Matrix2<f64>,
+    pub(crate) last_sources: u8,
+    pub(crate) last_r: Matrix2<f64>,
 }
 
 impl Slot {
+    /// Updates the track with its assigned measurement `m` (position with the class outline,
+    /// then Doppler) and records the hit. False when the filter rejected the update (the pair
+    /// then counts as a miss and `m` stays free for a birth).
+    fn hit(&mut self, m: &Measurement, cfg: &TrackConfig) -> bool {
+        let s = self;
+        let z = gate::centre_of(s, m, cfg);
+        let r = m.r + gate::outline_cov(s, m, cfg).map_or_else(Matrix2::zeros, |o| o.0);
+        if !s.kf.update(z, r) {
+            return false;
+        }
+        // The line of sight is where the radar saw it (see `Kalman::radial_velocity`).
+        if let Some((dv, sigma)) = gate::doppler_innovation(&s.kf, m, cfg) {
+            // A Doppler far off the prediction on a measurement this close is a manoeuvre (a
+            // walker turning round): open the velocity along the line of sight so the update
+            // takes it.
+            if gate::doppler_outlier(dv, sigma, cfg) {
+                s.kf.inflate_radial_velocity(m.z(), dv * dv);
+            }
+            let var = (cfg.doppler_std_mps as f64).powi(2);
+            s.kf.update_radial(m.z(), m.vr_mps, var);
+        }
+        if m.vr_mps.is_finite() {
+            s.doppler_hits = s.doppler_hits.saturating_add(1);
+        }
+        if m.vr_mps.abs() > cfg.moving_min_radial_mps as f64 {
+            s.moving_hits = s.moving_hits.saturating_add(1);
+            if s.moving_hits >= cfg.moving_min_hits {
+                s.moving = true;
+            }
+        }
+        s.extent_m = 0.8 * s.extent_m + 0.2 * m.extent_m;
+        s.history |= 1;
+        s.hits = s.hits.saturating_add(1);
+        s.misses = 0;
+        s.sources = m.sources;
+        s.last_sources = m.sources;
+        s.last_r = m.r;
+        s.vote(m.class);
+        true
+    }
+
+    /// The life-cycle step of one update after the assignment: camera hit or chance (inside
+    /// `view`), age, the moving latch, the miss count; confirmation (taking an id from
+    /// `next_id`) or deletion. False when the track is deleted.
+    fn survives(
+        &mut self,
+        view: Option<&CameraView>,
+        next_id: &mut u64,
+        cfg: &TrackConfig,
+    ) -> bool {
+        let s = self;
+        if s.sources & Track::SRC_CAMERA != 0 {
+            s.camera_hits = s.camera_hits.saturating_add(1);
+            s.cam_hist = (s.cam_hist << 1) | 1;
+            s.cam_n = (s.cam_n + 1).min(32);
+        } else if let Some(v) = view {
+            let p = s.kf.position();
+            if v.sees(p.x, p.y) {
+                s.camera_chances = s.camera_chances.saturating_add(1);
+                s.cam_hist <<= 1;
+                s.cam_n = (s.cam_n + 1).min(32);
+            }
+        }
+        s.age = s.age.saturating_add(1);
+        // Displacement counts only with a speed to go with it: a reflector's track jitters
+        // around a fixed point.
+        if !s.moving
+            && cfg.moving_min_displacement_m > 0.0
+            && (s.kf.position() - s.birth).norm() > cfg.moving_min_displacement_m as f64
+            && s.kf.velocity().norm() > cfg.moving_min_radial_mps as f64
+            && s.hits >= cfg.moving_min_hits
+        {
+            s.moving = true;
+        }
+        if s.history & 1 == 0 {
+            s.misses = s.misses.saturating_add(1);
+        }
+        if !s.confirmed {
+            // A tentative track is never older than N updates, so all its hits lie in its
+            // first N updates.
+            if s.hits >= cfg.confirm_hits {
+                s.confirmed = true;
+                s.id = *next_id;
+                *next_id += 1;
+                return true;
+            }
+            // Can it still reach M hits within its first N updates?
+            let left = cfg.confirm_window.saturating_sub(s.age);
+            return s.hits + left >= cfg.confirm_hits;
+        }
+        // An established track coasts longer (occlusion by a passing object, a sensor gap).
+        let k = if s.hits >= cfg.established_hits {
+            cfg.max_misses.max(cfg.max_misses_established)
+        } else {
+            cfg.max_misses
+        };
+        if s.misses > k {
+            return false;
+        }
+        if s.misses >= cfg.early_delete_misses.max(1) {
+            let ratio = s.hits as f32 / s.age.max(1) as f32;
+            if ratio < cfg.early_delete_hit_ratio {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Whether unassigned measurement `m` is already explained by this (confirmed) track, so
+    /// that it starts no new one: too close (by class, and by the track's extent: an extended
+    /// object's other scatterers are not new objects), another scatterer of its moving body
+    /// (near it, with the Doppler its motion predicts there), or statistically compatible with
+    /// it (`birth_gate_chi2`; its prediction's uncertainty grows while it coasts through a
+    /// sensor gap).
+    fn explains(&self, m: &Measurement, cfg: &TrackConfig) -> bool {
+        let s = self;
+        let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
+        let sep2_vehicle = (cfg.birth_min_separation_vehicle_m as f64)
+            .max(cfg.birth_min_separation_m as f64)
+            .powi(2);
+        let p = s.kf.position();
+        let mut lim = if is_vehicle(s.class) {
+            sep2_vehicle
+        } else {
+            sep2
+        };
+        lim = lim.max((cfg.birth_min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
+        let d2 = (p.x - m.x).powi(2) + (p.y - m.y).powi(2);
+        let body_m = if is_vehicle(s.class)
+            || (cfg.vehicle_speed_mps > 0.0
+                && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64)
+        {
+            cfg.birth_same_body_vehicle_m
+        } else {
+            cfg.birth_same_body_m
+        } as f64;
+        let same_body = s.moving && m.vr_mps.is_finite() && d2 < body_m.powi(2) && {
+            let r = (m.x * m.x + m.y * m.y).sqrt().max(1e-6);
+            let v = s.kf.velocity();
+            let vr = (v.x * m.x + v.y * m.y) / r;
+            (vr - m.vr_mps).abs() <= cfg.radar_cluster_dv_mps as f64
+        };
+        s.confirmed
+            && (d2 < lim
+                || same_body
+                || (cfg.birth_gate_chi2 > 0.0
+                    && (!cfg.category_check || s.class.compatible(m.class))
+                    && gate::position_chi2(s, m, cfg) < cfg.birth_gate_chi2 as f64))
+    }
+
+    /// A tentative track born from measurement `m` (one hit, its class vote).
+    fn born(m: &Measurement, cfg: &TrackConfig) -> Self {
+        let camera = u32::from(m.sources & Track::SRC_CAMERA != 0);
+        let mut s = Slot {
+            id: 0,
+            kf: Kalman::new(m.z(), m.r, cfg.init_velocity_std_mps as f64),
+            age: 1,
+            hits: 1,
+            misses: 0,
+            history: 1,
+            confirmed: false,
+            votes: [0; 7],
+            class: ObjectClass::Unknown,
+            sources: m.sources,
+            camera_hits: camera,
+            camera_chances: 0,
+            moving: false,
+            birth: m.z(),
+            moving_hits: u32::from(m.vr_mps.abs() > cfg.moving_min_radial_mps as f64),
+            doppler_hits: u32::from(m.vr_mps.is_finite()),
+            extent_m: m.extent_m,
+            cam_hist: camera,
+            cam_n: camera,
+            shadow: 0,
+            last_sources: m.sources,
+            last_r: m.r,
+        };
+        s.vote(m.class);
+        s
+    }
+
     fn vote(&mut self, c: ObjectClass) {
         if c == ObjectClass::Unknown {
             return;
@@ -245,6 +428,15 @@ impl Tracker {
     /// last update is treated as the same time.
     pub fn update(&mut self, t_ns: u64, meas: &[Measurement], cfg: &TrackConfig) {
         let meas = &meas[..meas.len().min(MAX_MEASUREMENTS)];
+        self.predict(t_ns, cfg);
+        let any_pair = self.gate(meas, cfg);
+        self.assign(meas, any_pair, cfg);
+        self.lifecycle(cfg);
+        self.birth(meas, cfg);
+    }
+
+    /// Phase 1: every track predicted to `t_ns` (process noise of its class).
+    fn predict(&mut self, t_ns: u64, cfg: &TrackConfig) {
         let dt_s = match self.t_ns {
             Some(prev) if t_ns > prev => (t_ns - prev) as f64 * 1e-9,
             _ => 0.0,
@@ -259,261 +451,113 @@ impl Tracker {
             };
             s.kf.predict(dt_s, accel as f64);
         }
+    }
 
-        // Association.
-        let (nt, nm) = (self.slots.len(), meas.len());
-        let gate = cfg.gate_m as f64;
+    /// Phase 2: the cost of every (track, measurement) pair ([`gate::pair_cost`], `FORBIDDEN`
+    /// outside the gates) into `self.cost`; true when any pair is allowed.
+    fn gate(&mut self, meas: &[Measurement], cfg: &TrackConfig) -> bool {
+        let nm = meas.len();
         self.meas_taken[..nm].fill(false);
-        let mut matched_any = false;
+        let mut any_pair = false;
         for (i, s) in self.slots.iter().enumerate() {
-            let p = s.kf.position();
             for (j, m) in meas.iter().enumerate() {
-                let d = ((p.x - m.x).powi(2) + (p.y - m.y).powi(2)).sqrt();
-                let ok = d <= gate
-                    && (!cfg.category_check || s.class.compatible(m.class))
-                    && d.is_finite();
-                let chi2 = if ok {
-                    position_chi2(s, m, cfg)
-                } else {
-                    f64::INFINITY
-                };
-                let ok = ok
-                    && (cfg.gate_chi2 <= 0.0
-                        || !m.vr_mps.is_finite()
-                        || chi2 <= cfg.gate_chi2 as f64);
-                let dv = if ok {
-                    doppler_mismatch(s, m, cfg, chi2)
-                } else {
-                    None
-                };
-                self.cost[i * nm + j] = match dv {
-                    Some(dv) if ok => {
-                        matched_any = true;
-                        (d + cfg.doppler_cost_m_per_mps as f64 * dv) as f32
+                self.cost[i * nm + j] = match gate::pair_cost(s, m, cfg) {
+                    Some(c) => {
+                        any_pair = true;
+                        c
                     }
-                    _ => FORBIDDEN,
+                    None => FORBIDDEN,
                 };
             }
         }
+        any_pair
+    }
+
+    /// Phase 3: every track's hit flag shifted in as a miss, then the optimal assignment of the
+    /// allowed pairs; each assigned track is updated with its measurement ([`Slot::hit`]).
+    fn assign(&mut self, meas: &[Measurement], any_pair: bool, cfg: &TrackConfig) {
+        let (nt, nm) = (self.slots.len(), meas.len());
         // Bit 0 of `history` becomes this update's hit flag.
         for s in &mut self.slots {
             s.history <<= 1;
             s.sources = 0;
         }
-        if matched_any && nt > 0 && nm > 0 {
-            let cost = &self.cost[..nt * nm];
-            if let Ok(assign) = self.lsap.solve(nt, nm, cost) {
-                for (i, &j) in assign.iter().enumerate() {
-                    if j == UNASSIGNED || cost[i * nm + j] >= FORBIDDEN {
-                        continue;
-                    }
-                    let (m, s) = (&meas[j], &mut self.slots[i]);
-                    let z = centre_of(s, m, cfg);
-                    let r = m.r + outline_cov(s, m, cfg).map_or_else(Matrix2::zeros, |o| o.0);
-                    if s.kf.update(z, r) {
-                        // The line of sight is where the radar saw it (see
-                        // `Kalman::radial_velocity`).
-                        if let Some((dv, sigma)) = doppler_innovation(&s.kf, m, cfg) {
-                            // A Doppler far off the prediction on a measurement this close is
-                            // a manoeuvre (a walker turning round): open the velocity along the
-                            // line of sight so the update takes it.
-                            if doppler_outlier(dv, sigma, cfg) {
-                                s.kf.inflate_radial_velocity(m.z(), dv * dv);
-                            }
-                            let var = (cfg.doppler_std_mps as f64).powi(2);
-                            s.kf.update_radial(m.z(), m.vr_mps, var);
-                        }
-                        if m.vr_mps.is_finite() {
-                            s.doppler_hits = s.doppler_hits.saturating_add(1);
-                        }
-                        if m.vr_mps.abs() > cfg.moving_min_radial_mps as f64 {
-                            s.moving_hits = s.moving_hits.saturating_add(1);
-                            if s.moving_hits >= cfg.moving_min_hits {
-                                s.moving = true;
-                            }
-                        }
-                        s.extent_m = 0.8 * s.extent_m + 0.2 * m.extent_m;
-                        s.history |= 1;
-                        s.hits = s.hits.saturating_add(1);
-                        s.misses = 0;
-                        s.sources = m.sources;
-                        s.last_sources = m.sources;
-                        s.last_r = m.r;
-                        s.vote(m.class);
-                        self.meas_taken[j] = true;
-                    }
-                }
+        if !(any_pair && nt > 0 && nm > 0) {
+            return;
+        }
+        let cost = &self.cost[..nt * nm];
+        let Ok(assign) = self.lsap.solve(nt, nm, cost) else {
+            return;
+        };
+        for (i, &j) in assign.iter().enumerate() {
+            if j == UNASSIGNED || cost[i * nm + j] >= FORBIDDEN {
+                continue;
+            }
+            if self.slots[i].hit(&meas[j], cfg) {
+                self.meas_taken[j] = true;
             }
         }
+    }
 
-        // Misses, confirmation, deletion.
+    /// Phase 4: misses, camera chances, confirmation (ids from the id counter), deletion, then
+    /// the removal of duplicates ([`Tracker::merge_duplicates`]).
+    fn lifecycle(&mut self, cfg: &TrackConfig) {
         let next_id = &mut self.next_id;
         let view = self.camera_view;
-        self.slots.retain_mut(|s| {
-            if s.sources & Track::SRC_CAMERA != 0 {
-                s.camera_hits = s.camera_hits.saturating_add(1);
-                s.cam_hist = (s.cam_hist << 1) | 1;
-                s.cam_n = (s.cam_n + 1).min(32);
-            } else if let Some(v) = &view {
-                let p = s.kf.position();
-                if v.sees(p.x, p.y) {
-                    s.camera_chances = s.camera_chances.saturating_add(1);
-                    s.cam_hist <<= 1;
-                    s.cam_n = (s.cam_n + 1).min(32);
-                }
-            }
-            s.age = s.age.saturating_add(1);
-            // Displacement counts only with a speed to go with it: a reflector's track jitters
-            // around a fixed point.
-            if !s.moving
-                && cfg.moving_min_displacement_m > 0.0
-                && (s.kf.position() - s.birth).norm() > cfg.moving_min_displacement_m as f64
-                && s.kf.velocity().norm() > cfg.moving_min_radial_mps as f64
-                && s.hits >= cfg.moving_min_hits
-            {
-                s.moving = true;
-            }
-            if s.history & 1 == 0 {
-                s.misses = s.misses.saturating_add(1);
-            }
+        self.slots
+            .retain_mut(|s| s.survives(view.as_ref(), next_id, cfg));
+        self.merge_duplicates(cfg);
+    }
+
+    /// Coalescence: a confirmed track that shadows an older one (same place, same motion,
+    /// compatible class) for `merge_updates` updates is a duplicate — another scatterer of
+    /// the same body, or a camera placement of an object the radar already tracks.
+    fn merge_duplicates(&mut self, cfg: &TrackConfig) {
+        if cfg.merge_updates == 0 {
+            return;
+        }
+        for i in 0..self.slots.len() {
+            let s = &self.slots[i];
             if !s.confirmed {
-                // A tentative track is never older than N updates, so all its hits lie in its
-                // first N updates.
-                if s.hits >= cfg.confirm_hits {
-                    s.confirmed = true;
-                    s.id = *next_id;
-                    *next_id += 1;
-                    return true;
-                }
-                // Can it still reach M hits within its first N updates?
-                let left = cfg.confirm_window.saturating_sub(s.age);
-                return s.hits + left >= cfg.confirm_hits;
+                continue;
             }
-            // An established track coasts longer (occlusion by a passing object, a sensor gap).
-            let k = if s.hits >= cfg.established_hits {
-                cfg.max_misses.max(cfg.max_misses_established)
-            } else {
-                cfg.max_misses
-            };
-            if s.misses > k {
-                return false;
-            }
-            if s.misses >= cfg.early_delete_misses.max(1) {
-                let ratio = s.hits as f32 / s.age.max(1) as f32;
-                if ratio < cfg.early_delete_hit_ratio {
+            let (p, v) = (s.kf.position(), s.kf.velocity());
+            let shadowing = self.slots.iter().any(|o| {
+                if !o.confirmed || o.id >= s.id || !o.class.compatible(s.class) {
                     return false;
                 }
-            }
-            true
-        });
-
-        // Coalescence: a confirmed track that shadows an older one (same place, same motion,
-        // compatible class) for `merge_updates` updates is a duplicate — another scatterer of
-        // the same body, or a camera placement of an object the radar already tracks.
-        if cfg.merge_updates > 0 {
-            for i in 0..self.slots.len() {
-                let s = &self.slots[i];
-                if !s.confirmed {
-                    continue;
-                }
-                let (p, v) = (s.kf.position(), s.kf.velocity());
-                let shadowing = self.slots.iter().any(|o| {
-                    if !o.confirmed || o.id >= s.id || !o.class.compatible(s.class) {
-                        return false;
-                    }
-                    // Faster than a pedestrian: a vehicle, whatever the class says.
-                    let fast = cfg.vehicle_speed_mps > 0.0
-                        && v.norm().max(o.kf.velocity().norm()) > cfg.vehicle_speed_mps as f64;
-                    let lim = if fast || is_vehicle(o.class) || is_vehicle(s.class) {
-                        cfg.merge_distance_vehicle_m
-                    } else {
-                        cfg.merge_distance_m
-                    } as f64;
-                    (o.kf.position() - p).norm() < lim
-                        && (o.kf.velocity() - v).norm() < cfg.merge_velocity_mps as f64
-                });
-                let s = &mut self.slots[i];
-                s.shadow = if shadowing { s.shadow + 1 } else { 0 };
-            }
-            self.slots.retain(|s| s.shadow < cfg.merge_updates);
+                // Faster than a pedestrian: a vehicle, whatever the class says.
+                let fast = cfg.vehicle_speed_mps > 0.0
+                    && v.norm().max(o.kf.velocity().norm()) > cfg.vehicle_speed_mps as f64;
+                let lim = if fast || is_vehicle(o.class) || is_vehicle(s.class) {
+                    cfg.merge_distance_vehicle_m
+                } else {
+                    cfg.merge_distance_m
+                } as f64;
+                (o.kf.position() - p).norm() < lim
+                    && (o.kf.velocity() - v).norm() < cfg.merge_velocity_mps as f64
+            });
+            let s = &mut self.slots[i];
+            s.shadow = if shadowing { s.shadow + 1 } else { 0 };
         }
+        self.slots.retain(|s| s.shadow < cfg.merge_updates);
+    }
 
-        // Births from unmatched measurements.
-        let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
-        let sep2_vehicle = (cfg.birth_min_separation_vehicle_m as f64)
-            .max(cfg.birth_min_separation_m as f64)
-            .powi(2);
+    /// Phase 5: a tentative track for every unassigned measurement that no held track explains
+    /// ([`Slot::explains`]), while there is room (else counted in `births_dropped`).
+    fn birth(&mut self, meas: &[Measurement], cfg: &TrackConfig) {
         for (j, m) in meas.iter().enumerate() {
             if self.meas_taken[j] || !(m.x.is_finite() && m.y.is_finite()) {
                 continue;
             }
-            let crowded = self.slots.iter().any(|s| {
-                let p = s.kf.position();
-                let mut lim = if is_vehicle(s.class) {
-                    sep2_vehicle
-                } else {
-                    sep2
-                };
-                // An extended object's other scatterers are not new objects.
-                lim = lim.max((cfg.birth_min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
-                // Nor is a measurement statistically compatible with a confirmed track (its
-                // prediction's uncertainty grows while it coasts through a sensor gap).
-                let d2 = (p.x - m.x).powi(2) + (p.y - m.y).powi(2);
-                // Nor is another scatterer of a moving body: near it, with the Doppler its
-                // motion predicts there.
-                let body_m = if is_vehicle(s.class)
-                    || (cfg.vehicle_speed_mps > 0.0
-                        && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64)
-                {
-                    cfg.birth_same_body_vehicle_m
-                } else {
-                    cfg.birth_same_body_m
-                } as f64;
-                let same_body = s.moving && m.vr_mps.is_finite() && d2 < body_m.powi(2) && {
-                    let r = (m.x * m.x + m.y * m.y).sqrt().max(1e-6);
-                    let v = s.kf.velocity();
-                    let vr = (v.x * m.x + v.y * m.y) / r;
-                    (vr - m.vr_mps).abs() <= cfg.radar_cluster_dv_mps as f64
-                };
-                s.confirmed
-                    && (d2 < lim
-                        || same_body
-                        || (cfg.birth_gate_chi2 > 0.0
-                            && (!cfg.category_check || s.class.compatible(m.class))
-                            && position_chi2(s, m, cfg) < cfg.birth_gate_chi2 as f64))
-            });
-            if crowded {
+            if self.slots.iter().any(|s| s.explains(m, cfg)) {
                 continue;
             }
             if self.slots.len() >= self.capacity {
                 self.births_dropped += 1;
                 continue;
             }
-            let mut s = Slot {
-                id: 0,
-                kf: Kalman::new(m.z(), m.r, cfg.init_velocity_std_mps as f64),
-                age: 1,
-                hits: 1,
-                misses: 0,
-                history: 1,
-                confirmed: false,
-                votes: [0; 7],
-                class: ObjectClass::Unknown,
-                sources: m.sources,
-                camera_hits: u32::from(m.sources & Track::SRC_CAMERA != 0),
-                camera_chances: 0,
-                moving: false,
-                birth: m.z(),
-                moving_hits: u32::from(m.vr_mps.abs() > cfg.moving_min_radial_mps as f64),
-                doppler_hits: u32::from(m.vr_mps.is_finite()),
-                extent_m: m.extent_m,
-                cam_hist: u32::from(m.sources & Track::SRC_CAMERA != 0),
-                cam_n: u32::from(m.sources & Track::SRC_CAMERA != 0),
-                shadow: 0,
-                last_sources: m.sources,
-                last_r: m.r,
-            };
-            s.vote(m.class);
+            let mut s = Slot::born(m, cfg);
             if cfg.confirm_hits <= 1 {
                 s.confirmed = true;
                 s.id = self.next_id;
@@ -595,137 +639,6 @@ impl Tracker {
         let n = (out.count as usize).min(out.tracks.len());
         out.tracks[..n].sort_unstable_by_key(|t| t.id);
     }
-}
-
-/// Squared Mahalanobis distance of `m`'s object centre (`centre_of`, the position the update
-/// uses) to the track's predicted position (`gate_chi2`). The innovation covariance is widened
-/// for the spread of an extended object's scatterers: by its class's radar outline
-/// (`outline_cov`), isotropically up to half the object's extent (the larger of the track's and
-/// the measurement's) where that is wider, and, when the track
-/// was last updated by another sensor, by that sensor's measurement covariance: a sensor's
-/// error is largely a bias (a camera's ground-plane depth at 18 m is off by a metre for many
-/// frames), which the filter, assuming independent errors, averages into false confidence. A
-/// walker tracked on the camera alone through a radar outage meets its radar detections again.
-fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64 {
-    let half = 0.5 * s.extent_m.max(m.extent_m);
-    let mut r = m.r;
-    match outline_cov(s, m, cfg) {
-        // The outline, and the measured extent where it is wider (a long vehicle's cluster).
-        Some((o, widest)) => r += o + Matrix2::identity() * (half * half - widest).max(0.0),
-        None => r += Matrix2::identity() * (half * half),
-    }
-    if position_sensor(s.last_sources) != position_sensor(m.sources) {
-        r += s.last_r;
-    }
-    s.kf.mahalanobis_sq(centre_of(s, m, cfg), r)
-}
-
-/// Where measurement `m` puts the centre of track `s`'s object: a radar measurement sees the
-/// faces turned to it, so the centre lies `radar_depth_offset` of the class (the measurement's,
-/// else the track's) behind it along the line of sight; a camera measurement is already pushed
-/// back by the fuser.
-fn centre_of(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Vector2<f64> {
-    if m.sources & Track::SRC_RADAR == 0 {
-        return m.z();
-    }
-    let class = if m.class != ObjectClass::Unknown {
-        m.class
-    } else {
-        s.class
-    };
-    push_back(m.z(), cfg.radar_depth_offset.of(class) as f64)
-}
-
-/// The radar outline's σ across the heading relative to along it (a car's width over length,
-/// 1.8 / 4.5 m).
-const OUTLINE_ACROSS_RATIO: f64 = 0.4;
-
-/// Covariance of where on the outline of track `s`'s object a radar measurement lies
-/// (`radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
-/// track may be a cyclist, and the spread measured on cars costs the filter on them): along the
-/// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `vehicle_speed_mps`
-/// (heading unknown, or `vehicle_speed_mps` = 0). Used in the update and in the gate.
-/// Returns the covariance and its largest variance (σ², the along-heading one); `None` for a
-/// camera measurement or a class without a spread.
-fn outline_cov(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<(Matrix2<f64>, f64)> {
-    if m.sources & Track::SRC_RADAR == 0 {
-        return None;
-    }
-    let sigma = cfg.radar_outline_std_m.of(s.class) as f64;
-    if sigma <= 0.0 {
-        return None;
-    }
-    let v = s.kf.velocity();
-    let speed = v.norm();
-    let var = sigma * sigma;
-    if !speed.is_finite() || cfg.vehicle_speed_mps <= 0.0 || speed <= cfg.vehicle_speed_mps as f64 {
-        return Some((Matrix2::identity() * var, var));
-    }
-    let (c, sn) = (v.x / speed, v.y / speed);
-    let (along, across) = (var, var * OUTLINE_ACROSS_RATIO * OUTLINE_ACROSS_RATIO);
-    let cov = Matrix2::new(
-        along * c * c + across * sn * sn,
-        (along - across) * c * sn,
-        (along - across) * c * sn,
-        along * sn * sn + across * c * c,
-    );
-    Some((cov, along))
-}
-
-/// The sensor a measurement's position comes from: the radar's when it has a radar part (a
-/// fused measurement is placed at the radar's position), else the camera's.
-fn position_sensor(sources: u8) -> u8 {
-    if sources & Track::SRC_RADAR != 0 {
-        Track::SRC_RADAR
-    } else {
-        sources
-    }
-}
-
-/// |Δvr| between a radar measurement's Doppler and the radial velocity the track predicts where
-/// it was seen, m/s: `Some(0)` when either has none (or Doppler is off), `None` when the Doppler
-/// gate (`doppler_gate_sigma`) forbids the pair. Only a track whose last hit was the radar's is
-/// Doppler-gated (a velocity estimated from camera positions alone is not Doppler-grade), and
-/// a measurement whose position alone confirms the association (`chi2` ≤
-/// `doppler_gate_exempt_chi2`) never is: a manoeuvre (a walker turning round) changes the
-/// Doppler at once and the position only gradually.
-fn doppler_mismatch(s: &Slot, m: &Measurement, cfg: &TrackConfig, chi2: f64) -> Option<f64> {
-    let Some((dv, sigma)) = doppler_innovation(&s.kf, m, cfg) else {
-        return Some(0.0);
-    };
-    if s.last_sources & Track::SRC_RADAR != 0
-        && chi2 > cfg.doppler_gate_exempt_chi2 as f64
-        && doppler_outlier(dv, sigma, cfg)
-    {
-        return None;
-    }
-    Some(dv.abs())
-}
-
-/// Doppler innovation of a radar measurement against `kf`: `(m.vr − u·v, σ)`, σ the track's and
-/// the measurement's radial-velocity uncertainty together. `None` when the measurement has no
-/// Doppler, Doppler is off (`doppler_std_mps` = 0), or it lies at the radar.
-fn doppler_innovation(kf: &Kalman, m: &Measurement, cfg: &TrackConfig) -> Option<(f64, f64)> {
-    if cfg.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
-        return None;
-    }
-    let (vr, var) = kf.radial_velocity(m.z())?;
-    let sigma = (var + (cfg.doppler_std_mps as f64).powi(2)).sqrt();
-    Some((m.vr_mps - vr, sigma))
-}
-
-/// The innovation lies beyond the Doppler gate (`doppler_gate_sigma` σ; 0 = no gate).
-fn doppler_outlier(dv: f64, sigma: f64, cfg: &TrackConfig) -> bool {
-    cfg.doppler_gate_sigma > 0.0 && dv.abs() > cfg.doppler_gate_sigma as f64 * sigma
-}
-
-/// `z` moved `by_m` further from the sensor origin along its ray.
-pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
-    let r = z.norm();
-    if by_m <= 0.0 || r < 1e-6 {
-        return z;
-    }
-    z * ((r + by_m) / r)
 }
 
 /// The class whose process noise a track gets: its voted class, or a
