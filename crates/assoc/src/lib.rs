@@ -5,6 +5,8 @@
 //! - [`cfd`]: the Common Feature Discriminator — [`cfd::FrameView`] (one time-aligned radar and
 //!   camera frame), [`cfd::ScoreMatrix`], the [`cfd::CommonFeatureDiscriminator`] trait,
 //!   [`cfd::match_unique`] and the calibration-free [`cfd::BuiltinCfd`].
+//! - [`pairing`]: the radar–camera frame pairer ([`pairing::FrameRing`]: nearest frame in time
+//!   within a tolerance) of the tracker and the calibrator.
 //! - [`clutter`]: the static-clutter map ([`clutter::ClutterMap`]) of the tracker and the CFD.
 //!
 //! Process crates are leaves: what two of them share lives here, never in one of them.
@@ -23,3 +25,4 @@
 pub mod cfd;
 pub mod clutter;
 pub mod lsap;
+pub mod pairing;

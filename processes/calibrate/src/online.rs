@@ -7,6 +7,7 @@ use crate::cfd::{
 };
 use crate::homography::{HomographyError, Ransac, RansacConfig, median_in_place};
 use crate::sampling::{BlockSampler, Part, SamplingConfig, part_of};
+use rcmot_assoc::pairing::FrameRing;
 use shm_types::{CalibMode, Calibration, CameraDetections, RadarDetections};
 use tracing::{debug, info, trace};
 
@@ -268,9 +269,8 @@ impl PairRing {
 pub struct OnlineCalibrator {
     cfg: CalibConfig,
     cfd: Box<dyn CommonFeatureDiscriminator + Send>,
-    radar: Box<[RadarDetections]>,
-    radar_head: usize,
-    radar_len: usize,
+    /// Recent radar frames (the shared pairer; a radar frame may pair several camera frames).
+    radar: FrameRing<RadarDetections>,
     camera: Box<[CameraDetections]>,
     camera_head: usize,
     camera_len: usize,
@@ -375,9 +375,7 @@ impl OnlineCalibrator {
             ransac: Ransac::new(cfg.ransac),
             sampler: BlockSampler::new(cfg.sampling, 0, 0),
             cfd,
-            radar: vec![RadarDetections::EMPTY; RADAR_RING].into_boxed_slice(),
-            radar_head: 0,
-            radar_len: 0,
+            radar: FrameRing::new(RADAR_RING, RadarDetections::EMPTY),
             camera: vec![CameraDetections::EMPTY; CAMERA_RING].into_boxed_slice(),
             camera_head: 0,
             camera_len: 0,
@@ -454,11 +452,7 @@ impl OnlineCalibrator {
     /// for this radar frame completes one.
     pub fn on_radar(&mut self, d: &RadarDetections) -> Option<Calibration> {
         self.stats.radar_frames += 1;
-        if let Some(slot) = self.radar.get_mut(self.radar_head) {
-            *slot = *d;
-        }
-        self.radar_head = (self.radar_head + 1) % RADAR_RING;
-        self.radar_len = (self.radar_len + 1).min(RADAR_RING);
+        self.radar.push(d, d.frame.t_capture_ns);
         self.drain(false)
     }
 
@@ -484,51 +478,26 @@ impl OnlineCalibrator {
         self.drain(true)
     }
 
-    fn latest_radar_t(&self) -> Option<u64> {
-        (0..self.radar_len)
-            .filter_map(|k| {
-                self.radar
-                    .get((self.radar_head + RADAR_RING - 1 - k) % RADAR_RING)
-            })
-            .map(|r| r.frame.t_capture_ns)
-            .max()
-    }
-
-    fn nearest_radar(&self, t: u64) -> Option<(usize, u64)> {
-        let mut best: Option<(usize, u64)> = None;
-        for k in 0..self.radar_len {
-            let i = (self.radar_head + RADAR_RING - 1 - k) % RADAR_RING;
-            if let Some(r) = self.radar.get(i) {
-                let dt = r.frame.t_capture_ns.abs_diff(t);
-                if best.is_none_or(|b| dt < b.1) {
-                    best = Some((i, dt));
-                }
-            }
-        }
-        best
-    }
-
     fn drain(&mut self, flush: bool) -> Option<Calibration> {
         let tol = (self.cfg.align_tolerance_ms * 1e6) as u64;
         let mut result = None;
         while self.camera_len > 0 {
             let ci = self.camera_head;
             let t_cam = self.camera.get(ci).map_or(0, |c| c.frame.t_capture_ns);
-            let latest = self.latest_radar_t();
             // Wait while a later radar frame could still be nearer.
-            let settled = flush || latest.is_some_and(|l| l >= t_cam);
+            let settled = flush || self.radar.any_at_or_after(t_cam);
             if !settled {
                 break;
             }
             self.camera_head = (self.camera_head + 1) % CAMERA_RING;
             self.camera_len -= 1;
-            match self.nearest_radar(t_cam) {
-                Some((ri, dt)) if dt <= tol => {
+            match self.radar.nearest(t_cam, tol) {
+                Some(ri) => {
                     if let Some(c) = self.process_frame(ci, ri) {
                         result = Some(c);
                     }
                 }
-                _ => {
+                None => {
                     self.stats.unaligned_frames += 1;
                     trace!(t_cam, "camera frame without a radar frame within tolerance");
                 }
@@ -552,7 +521,7 @@ impl OnlineCalibrator {
     }
 
     fn process_frame(&mut self, ci: usize, ri: usize) -> Option<Calibration> {
-        let (Some(cam), Some(rad)) = (self.camera.get(ci), self.radar.get(ri)) else {
+        let (Some(cam), Some((rad, _))) = (self.camera.get(ci), self.radar.get(ri)) else {
             return None;
         };
         let (w, h) = self.image_size(cam);

@@ -48,6 +48,7 @@ use crate::tracker::IDS_PER_GENERATION;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 use crate::view::CameraView;
 use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+use rcmot_assoc::pairing::FrameRing;
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
 use tracing::{info, trace};
 
@@ -81,13 +82,6 @@ struct RadarSlot {
     arrival_ns: u64,
 }
 
-#[derive(Debug, Clone)]
-struct CameraSlot {
-    dets: CameraDetections,
-    t_ns: u64,
-    valid: bool,
-}
-
 /// The tracking node: see the [module docs](self).
 pub struct TrackNode {
     cfg: TrackConfig,
@@ -101,7 +95,8 @@ pub struct TrackNode {
     radar_q: Box<[RadarSlot]>,
     radar_head: usize,
     radar_len: usize,
-    camera: Box<[CameraSlot]>,
+    /// Camera frames waiting for a radar partner (the shared pairer, each frame used once).
+    camera: FrameRing<CameraDetections>,
     meas: Vec<Measurement>,
     first_event_ns: Option<u64>,
     last_radar_arrival_ns: Option<u64>,
@@ -159,11 +154,6 @@ impl TrackNode {
             dets: RadarDetections::EMPTY,
             arrival_ns: 0,
         };
-        let camera_slot = CameraSlot {
-            dets: CameraDetections::EMPTY,
-            t_ns: 0,
-            valid: false,
-        };
         Ok(Self {
             cfg,
             trackers,
@@ -175,7 +165,7 @@ impl TrackNode {
             radar_q: vec![radar_slot; RADAR_QUEUE].into_boxed_slice(),
             radar_head: 0,
             radar_len: 0,
-            camera: vec![camera_slot; CAMERA_RING].into_boxed_slice(),
+            camera: FrameRing::new(CAMERA_RING, CameraDetections::EMPTY),
             meas: Vec::with_capacity(MAX_MEASUREMENTS),
             first_event_ns: None,
             last_radar_arrival_ns: None,
@@ -235,23 +225,9 @@ impl TrackNode {
         self.stats.camera_frames += 1;
         let t = frame_time(&dets.frame, now_ns);
         // Free slot, else the oldest.
-        let mut k = 0;
-        for (i, c) in self.camera.iter().enumerate() {
-            if !c.valid {
-                k = i;
-                break;
-            }
-            if c.t_ns < self.camera[k].t_ns {
-                k = i;
-            }
-        }
-        let slot = &mut self.camera[k];
-        if slot.valid {
+        if self.camera.push(dets, t) {
             self.stats.camera_unused += 1;
         }
-        slot.dets.clone_from(dets);
-        slot.t_ns = t;
-        slot.valid = true;
     }
 
     /// Uses `calib` from now on (ignored unless `calib.is_valid()`).
@@ -301,7 +277,7 @@ impl TrackNode {
             let wait = r.arrival_ns + ms_to_ns(self.cfg.pair_wait_ms);
             return Some(cam_down_at.map_or(wait, |c| c.min(wait)));
         }
-        if self.camera.iter().any(|c| c.valid) {
+        if !self.camera.is_empty() {
             return self
                 .last_radar_arrival_ns
                 .or(self.first_event_ns)
@@ -318,53 +294,29 @@ impl TrackNode {
             let r = &self.radar_q[self.radar_head];
             let t_r = frame_time(&r.dets.frame, r.arrival_ns);
             let decided = self.camera_down(now_ns)
-                || self.camera.iter().any(|c| c.valid && c.t_ns >= t_r)
+                || self.camera.any_at_or_after(t_r)
                 || now_ns.saturating_sub(r.arrival_ns) >= ms_to_ns(self.cfg.pair_wait_ms);
             if !decided {
                 return false;
             }
             let tol = ms_to_ns(self.cfg.pair_tolerance_ms);
-            let mut best: Option<(usize, u64)> = None;
-            for (j, c) in self.camera.iter().enumerate() {
-                if !c.valid {
-                    continue;
-                }
-                let d = c.t_ns.abs_diff(t_r);
-                if d <= tol && best.is_none_or(|(_, bd)| d < bd) {
-                    best = Some((j, d));
-                }
-            }
+            let best = self.camera.nearest(t_r, tol);
             let cam_down = self.camera_down(now_ns);
-            self.step_radar(best.map(|b| b.0), cam_down, out);
+            self.step_radar(best, cam_down, out);
             self.radar_head = (self.radar_head + 1) % RADAR_QUEUE;
             self.radar_len -= 1;
             // Camera frames too old for any later radar frame are dropped.
-            for c in self.camera.iter_mut() {
-                if c.valid && c.t_ns.saturating_add(tol) < t_r {
-                    c.valid = false;
-                    self.stats.camera_unused += 1;
-                }
-            }
+            let stale = self.camera.retire(|t| t.saturating_add(tol) < t_r);
+            self.stats.camera_unused += stale as u64;
             self.delay();
             return true;
         }
         if self.radar_down(now_ns) {
             let last = self.last_step_ns;
-            let mut oldest: Option<(usize, u64)> = None;
-            for (j, c) in self.camera.iter_mut().enumerate() {
-                if !c.valid {
-                    continue;
-                }
-                if last.is_some_and(|l| c.t_ns <= l) {
-                    c.valid = false;
-                    self.stats.camera_unused += 1;
-                    continue;
-                }
-                if oldest.is_none_or(|(_, t)| c.t_ns < t) {
-                    oldest = Some((j, c.t_ns));
-                }
-            }
-            if let Some((j, _)) = oldest {
+            // Frames not after the last step can no longer be stepped in order.
+            let late = self.camera.retire(|t| last.is_some_and(|l| t <= l));
+            self.stats.camera_unused += late as u64;
+            if let Some(j) = self.camera.oldest() {
                 self.step_camera(j, out);
                 self.delay();
                 return true;
@@ -408,15 +360,14 @@ impl TrackNode {
         // Camera tracker.
         let camera = cam.and_then(|j| self.camera.get(j));
         match (camera, calib.as_ref()) {
-            (Some(c), Some(cal)) => {
+            (Some((c, t_c)), Some(cal)) => {
                 self.meas.clear();
                 self.meas.extend(
-                    c.dets
-                        .as_slice()
+                    c.as_slice()
                         .iter()
                         .filter_map(|d| camera_measurement(d, cal, &cfg)),
                 );
-                self.trackers[TrackerKind::Camera as usize].update(c.t_ns, &self.meas, &cfg);
+                self.trackers[TrackerKind::Camera as usize].update(t_c, &self.meas, &cfg);
             }
             (None, _) if camera_down => {
                 self.trackers[TrackerKind::Camera as usize].update(t_r, &[], &cfg);
@@ -426,21 +377,21 @@ impl TrackNode {
 
         // Fusion.
         let view = match (camera, calib.as_ref()) {
-            (Some(c), Some(cal)) => {
-                let (w, h) = (c.dets.image_width, c.dets.image_height);
+            (Some((c, _)), Some(cal)) => {
+                let (w, h) = (c.image_width, c.image_height);
                 Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
             }
             _ => None,
         };
         self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
-        let cam_dets = camera.map_or(&[][..], |c| c.dets.as_slice());
+        let cam_dets = camera.map_or(&[][..], |(c, _)| c.as_slice());
         let view = FrameView {
             t_radar_ns: t_r,
-            t_camera_ns: camera.map_or(t_r, |c| c.t_ns),
+            t_camera_ns: camera.map_or(t_r, |(_, t)| t),
             radar,
             camera: cam_dets,
-            image_width: camera.map_or(0, |c| c.dets.image_width),
-            image_height: camera.map_or(0, |c| c.dets.image_height),
+            image_width: camera.map_or(0, |(c, _)| c.image_width),
+            image_height: camera.map_or(0, |(c, _)| c.image_height),
         };
         self.fuser.fuse(
             &view,
@@ -471,9 +422,7 @@ impl TrackNode {
         self.stats.radar_steps += 1;
         if let Some(j) = cam {
             self.stats.paired_steps += 1;
-            if let Some(c) = self.camera.get_mut(j) {
-                c.valid = false;
-            }
+            self.camera.take(j);
         }
         self.last_step_ns = Some(self.last_step_ns.map_or(t_r, |l| l.max(t_r)));
         self.write(out, &header, t_r, flags);
@@ -482,14 +431,14 @@ impl TrackNode {
     fn step_camera(&mut self, j: usize, out: &mut [Tracks; 3]) {
         let calib = self.note_calibration();
         let cfg = self.cfg;
-        let Some(c) = self.camera.get(j) else { return };
-        let t_c = c.t_ns;
+        let Some((c, t_c)) = self.camera.get(j) else {
+            return;
+        };
         self.trackers[TrackerKind::Radar as usize].update(t_c, &[], &cfg);
         self.meas.clear();
         if let Some(cal) = calib.as_ref() {
             self.meas.extend(
-                c.dets
-                    .as_slice()
+                c.as_slice()
                     .iter()
                     .filter_map(|d| camera_measurement(d, cal, &cfg)),
             );
@@ -498,7 +447,7 @@ impl TrackNode {
         // Fusion without radar: unmatched camera detections at their calibrated positions.
         let view = match calib.as_ref() {
             Some(cal) => {
-                let (w, h) = (c.dets.image_width, c.dets.image_height);
+                let (w, h) = (c.image_width, c.image_height);
                 Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
             }
             None => None,
@@ -509,16 +458,10 @@ impl TrackNode {
         if calib.is_none() {
             flags |= Tracks::FLAG_UNCALIBRATED;
         }
-        trace!(
-            seq = c.dets.frame.seq,
-            camera = self.meas.len(),
-            "camera step"
-        );
-        let header = c.dets.frame;
+        trace!(seq = c.frame.seq, camera = self.meas.len(), "camera step");
+        let header = c.frame;
         self.stats.camera_steps += 1;
-        if let Some(c) = self.camera.get_mut(j) {
-            c.valid = false;
-        }
+        self.camera.take(j);
         self.last_step_ns = Some(self.last_step_ns.map_or(t_c, |l| l.max(t_c)));
         self.write(out, &header, t_c, flags);
     }
