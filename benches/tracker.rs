@@ -4,9 +4,9 @@
 //! `cargo bench -p rcmot-workspace --bench tracker`
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use rcmot_sim::synthetic::SyntheticScene;
 use rcmot_track::FrameView;
 use rcmot_track::fusion::{Fuser, NoCfd};
-use rcmot_track::synthetic::SyntheticScene;
 use rcmot_track::{MAX_MEASUREMENTS, TrackConfig, TrackNode, Tracker};
 use shm_types::{CameraDetections, RadarDetections, TrackerKind, Tracks};
 use std::hint::black_box;

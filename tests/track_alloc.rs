@@ -2,8 +2,8 @@
 //! allocations over many `TrackNode` updates after warm-up (radar + camera + fusion, 20 objects,
 //! CFD stage 1 active).
 
+use rcmot_sim::synthetic::SyntheticScene;
 use rcmot_track::CommonFeatureDiscriminator;
-use rcmot_track::synthetic::SyntheticScene;
 use rcmot_track::{TrackConfig, TrackNode};
 use shm_types::{CameraDetection, CameraDetections, RadarDetection, RadarDetections, Tracks};
 use std::alloc::{GlobalAlloc, Layout, System};

@@ -69,6 +69,10 @@ truth_mod!(
 );
 #[cfg(feature = "truth")]
 pub mod record;
+/// A small deterministic truth generator for the tracker's tests and benchmarks (moved out of
+/// the tracker's production library, `rcmot_track::synthetic` before).
+#[cfg(feature = "truth")]
+pub mod synthetic;
 #[cfg(feature = "truth")]
 pub mod truth_score;
 

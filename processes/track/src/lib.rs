@@ -46,7 +46,6 @@ pub mod kalman;
 pub mod node;
 #[cfg(feature = "offline")]
 pub mod offline;
-pub mod synthetic;
 pub mod tracker;
 pub mod view;
 

@@ -1,10 +1,10 @@
-//! A small deterministic synthetic scene for tests and benchmarks (no simulator needed):
+//! A small deterministic synthetic scene for the tracker's tests and benchmarks (no renderer):
 //! objects moving at constant velocity inside a box in front of the radar, reflected at its
 //! walls, observed as radar detections (polar noise) and camera boxes through a fixed affine
 //! image ↔ ground mapping, whose inverse is [`SyntheticScene::calibration`].
 //!
 //! ```
-//! use rcmot_track::synthetic::SyntheticScene;
+//! use rcmot_sim::synthetic::SyntheticScene;
 //! use shm_types::{CameraDetections, RadarDetections};
 //! let mut scene = SyntheticScene::new(10, 42);
 //! let (mut r, mut c) = (Box::new(RadarDetections::EMPTY), Box::new(CameraDetections::EMPTY));
