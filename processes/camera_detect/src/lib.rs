@@ -325,13 +325,14 @@ fn set_header(out: &mut CameraDetections, info: &CameraFrameInfo, flags: u32) {
 // ---------------------------------------------------------------------------------------------
 // Sim
 
-/// The simulator's live camera: frame `i` shows scenario time `offset + i·period` and is due at
+/// The simulator's live camera (feature `sim`): frame `i` shows scenario time `offset + i·period` and is due at
 /// `epoch + offset + i·period` (monotonic ns), so radar and camera processes started separately
 /// with the same epoch agree on the world. Paced, it returns each frame at once with
 /// [`CameraFrameInfo::due_ns`] (stamped `t_capture_ns` = due); started late (e.g. restarted) it
 /// resumes at the first frame not yet due, and a source more than a frame behind skips ahead
 /// (counted in [`CameraFrameInfo::skipped`]). Outage frames are passed over (nothing returned
 /// for them); a scenario whose camera never comes back ends the source.
+#[cfg(feature = "sim")]
 #[derive(Debug)]
 pub struct SimSource {
     cam: rcmot_sim::live::LiveCamera,
@@ -340,6 +341,7 @@ pub struct SimSource {
     paced: bool,
 }
 
+#[cfg(feature = "sim")]
 impl SimSource {
     /// A live camera for `scenario` (preset or TOML path) with `seed`, paced from `epoch_ns`.
     pub fn new(scenario: &str, seed: u64, epoch_ns: u64) -> Result<Self, CameraError> {
@@ -368,6 +370,7 @@ impl SimSource {
     }
 }
 
+#[cfg(feature = "sim")]
 impl CameraSource for SimSource {
     fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
         let period = self.cam.period_ns().max(1);
@@ -705,7 +708,7 @@ pub enum SourceConfig {
         #[serde(default)]
         pacing: Pacing,
     },
-    /// The live simulator.
+    /// The live simulator (an error when built without feature `sim`).
     Sim {
         /// Preset name or scenario TOML.
         scenario: String,
@@ -724,8 +727,17 @@ pub fn open_source(
 ) -> Result<Box<dyn CameraSource>, CameraError> {
     Ok(match cfg {
         SourceConfig::Csv { recording, pacing } => Box::new(CsvSource::open(recording, *pacing)?),
+        #[cfg(feature = "sim")]
         SourceConfig::Sim { scenario, seed } => {
             Box::new(SimSource::new(scenario, *seed, epoch_ns)?)
+        }
+        #[cfg(not(feature = "sim"))]
+        SourceConfig::Sim { scenario, .. } => {
+            let _ = epoch_ns;
+            return Err(CameraError::Sim {
+                scenario: scenario.clone(),
+                reason: "rcmot-camera-detect was built without feature `sim`".to_string(),
+            });
         }
         SourceConfig::Images(c) => Box::new(ImageSource::open(c)?),
     })
@@ -749,6 +761,7 @@ mod tests {
         assert!(f.iter().all(|x| x.is_finite()));
     }
 
+    #[cfg(feature = "sim")]
     #[test]
     fn sim_source_is_paced_ahead_on_the_shared_epoch_and_skips_when_behind() {
         let mut out = Box::new(CameraDetections::EMPTY);

@@ -360,11 +360,12 @@ impl AdcSource for UdpSource {
     }
 }
 
-/// Simulated frames from `rcmot_sim::live::LiveRadar`, on the shared simulation clock: frame `i`
+/// Simulated frames (feature `sim`) from `rcmot_sim::live::LiveRadar`, on the shared simulation clock: frame `i`
 /// shows the scenario at time `i·period` and is due at `epoch + i·period` (see the module docs
 /// for `t_capture_ns`); during a radar outage it is skipped (counted in `skipped_frames` of the
 /// next frame, nothing returned). A source more than one period behind its schedule skips
 /// ahead to the current frame (counted in `late_frames`) instead of falling further behind.
+#[cfg(feature = "sim")]
 #[derive(Debug)]
 pub struct SimSource {
     radar: rcmot_sim::live::LiveRadar,
@@ -381,8 +382,10 @@ pub struct SimSource {
 }
 
 /// Safety margin of [`SimSource::next_start_ns`] on top of 1.5 × the recent render time.
+#[cfg(feature = "sim")]
 const RENDER_MARGIN_NS: u64 = 2_000_000;
 
+#[cfg(feature = "sim")]
 impl SimSource {
     /// `scenario` = preset name or TOML path; `epoch_ns` = the run's simulation epoch
     /// (monotonic; the camera gets the same). Starts at the first frame not yet due
@@ -432,6 +435,7 @@ impl SimSource {
     }
 }
 
+#[cfg(feature = "sim")]
 impl AdcSource for SimSource {
     fn next_frame(&mut self, out: &mut [CI16]) -> Result<Option<SourceFrame>, IngestError> {
         if self.pacing != Pacing::Fast {
@@ -546,6 +550,7 @@ mod tests {
         assert!(once.finished());
     }
 
+    #[cfg(feature = "sim")]
     #[test]
     fn sim_source_follows_the_shared_epoch() {
         let cfg = RadarConfig::parse(
