@@ -103,66 +103,76 @@ impl Default for CalibConfig {
 /// Why a configuration is invalid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// TOML syntax or shape error (the message names line and column).
+    /// The file could not be read, or TOML syntax or shape error (the message names the file,
+    /// line and column), or a value out of range (it names the dotted field).
     #[error("calibration config: {0}")]
     Parse(String),
     /// A field is out of range.
     #[error("calibration config: field `{field}`: {reason}")]
     Field {
-        /// Field name.
-        field: &'static str,
+        /// Dotted field path (e.g. `ransac.threshold`).
+        field: String,
         /// What is wrong.
         reason: String,
     },
 }
 
+impl From<rcmot_config::ConfigError> for ConfigError {
+    fn from(e: rcmot_config::ConfigError) -> Self {
+        Self::Parse(e.to_string())
+    }
+}
+
 impl CalibConfig {
-    /// Parses TOML text and validates it.
+    /// Parses TOML text and validates it (through `rcmot_config`: errors name line and column,
+    /// or the dotted field).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        c.validate()?;
-        Ok(c)
+        rcmot_config::parse(text, "calibration config").map_err(ConfigError::from)
+    }
+
+    /// Reads and parses a calibration configuration file (errors name the file).
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        rcmot_config::load(path).map_err(ConfigError::from)
     }
 
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let f = |field, reason: &str| {
-            Err(ConfigError::Field {
-                field,
-                reason: reason.to_string(),
-            })
-        };
-        if !(0.0..=1.0).contains(&self.cfd_threshold) {
-            return f("cfd_threshold", "must be in [0, 1]");
-        }
-        if !(self.align_tolerance_ms > 0.0) {
-            return f("align_tolerance_ms", "must be > 0");
-        }
-        if !(self.window_s > 0.0) {
-            return f("window_s", "must be > 0");
-        }
+        rcmot_config::Validate::validate(self).map_err(|e| ConfigError::Field {
+            field: e.field,
+            reason: e.message,
+        })
+    }
+}
+
+impl rcmot_config::Validate for CalibConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        use rcmot_config::{Invalid, check};
+        check::in_range("cfd_threshold", self.cfd_threshold as f64, 0.0, 1.0)?;
+        check::positive("align_tolerance_ms", self.align_tolerance_ms)?;
+        check::positive("window_s", self.window_s)?;
         if self.max_window_pairs < 16 {
-            return f("max_window_pairs", "must be ≥ 16");
+            return Err(Invalid::new("max_window_pairs", "must be ≥ 16"));
         }
         if self.min_pairs < 4 {
-            return f("min_pairs", "must be ≥ 4 (a homography needs 4 pairs)");
+            return Err(Invalid::new(
+                "min_pairs",
+                "must be ≥ 4 (a homography needs 4 pairs)",
+            ));
         }
-        if self.sampling.block_px == 0 || self.sampling.stride == 0 {
-            return f("sampling", "block_px and stride must be ≥ 1");
+        if self.sampling.block_px == 0 {
+            return Err(Invalid::new("sampling.block_px", "must be ≥ 1"));
+        }
+        if self.sampling.stride == 0 {
+            return Err(Invalid::new("sampling.stride", "must be ≥ 1"));
         }
         if !(self.sampling.split_ratio > 0.0 && self.sampling.split_ratio < 1.0) {
-            return f("sampling.split_ratio", "must be in (0, 1)");
+            return Err(Invalid::new("sampling.split_ratio", "must be in (0, 1)"));
         }
-        if !(self.ransac.threshold > 0.0) {
-            return f("ransac.threshold", "must be > 0");
-        }
+        check::positive("ransac.threshold", self.ransac.threshold as f64)?;
         if !(self.ransac.confidence > 0.0 && self.ransac.confidence < 1.0) {
-            return f("ransac.confidence", "must be in (0, 1)");
+            return Err(Invalid::new("ransac.confidence", "must be in (0, 1)"));
         }
-        if self.decal_pairs == 0 || self.decal_pairs > 512 {
-            return f("decal_pairs", "must be in 1..=512");
-        }
-        Ok(())
+        check::int_in_range("decal_pairs", self.decal_pairs as u64, 1, 512)
     }
 }
 
@@ -925,5 +935,31 @@ impl OnlineCalibrator {
         let px = median_in_place(&mut self.errs).unwrap_or(f64::INFINITY) as f32;
         let m = median_in_place(&mut metres).unwrap_or(f64::INFINITY) as f32;
         (px, m)
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[test]
+    fn config_errors_name_line_or_dotted_field() {
+        let c = CalibConfig::from_toml("cfd_threshold = 0.7\n[ransac]\nthreshold = 5.0\n").unwrap();
+        assert_eq!(c.cfd_threshold, 0.7);
+        assert_eq!(c.ransac.threshold, 5.0);
+        assert_eq!(c.min_pairs, CalibConfig::default().min_pairs);
+        let e = CalibConfig::from_toml("\n\nwindow = 3.0\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("calibration config:3:1: unknown field `window`"),
+            "{e}"
+        );
+        let e = CalibConfig::from_toml("[ransac]\nthreshold = -1.0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("ransac.threshold: must be > 0"),
+            "{e}"
+        );
+        let e = CalibConfig::from_toml("[sampling]\nsplit_ratio = 1.5\n").unwrap_err();
+        assert!(e.to_string().contains("sampling.split_ratio"), "{e}");
     }
 }
