@@ -26,19 +26,17 @@ fn bench(c: &mut Criterion) {
     // Defaults, except that the synthetic scene's 50 objects (random, some within 2 m of each
     // other with the same Doppler) must stay 50 tracks: clustering and coalescence are made
     // too tight to fire — their loops still run at full cost.
-    let cfg = TrackConfig {
-        radar_cluster_m: 0.2,
-        merge_distance_m: 0.2,
-        merge_distance_vehicle_m: 0.2,
-        birth_same_body_m: 0.2,
-        birth_same_body_vehicle_m: 0.2,
-        // The scene spans ±76° (x ≤ 12 m at y ≥ 3 m).
-        radar_max_azimuth_deg: 90.0,
-        // Objects moving across the line of sight would be held back for the clutter map's
-        // first 3 s (the bench warms up for 1 s).
-        hide_static_tracks: false,
-        ..TrackConfig::default()
-    };
+    let mut cfg = TrackConfig::default();
+    cfg.cluster.distance_m = 0.2;
+    cfg.merge.distance_m = 0.2;
+    cfg.merge.distance_vehicle_m = 0.2;
+    cfg.birth.same_body_m = 0.2;
+    cfg.birth.same_body_vehicle_m = 0.2;
+    // The scene spans ±76° (x ≤ 12 m at y ≥ 3 m).
+    cfg.cluster.max_azimuth_deg = 90.0;
+    // Objects moving across the line of sight would be held back for the clutter map's
+    // first 3 s (the bench warms up for 1 s).
+    cfg.static_tracks.hide = false;
     let calib = SyntheticScene::calibration();
 
     // Fusion tracker fed with 50 fused measurements (radar detections), 50 confirmed tracks.

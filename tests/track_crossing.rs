@@ -23,10 +23,8 @@ fn truth(k: u64) -> [(ObjectClass, f64, f64); 2] {
 /// Runs the encounter and returns, at the start and at the end, the id of the track nearest
 /// to the person and to the car.
 fn run(category_check: bool) -> ([u64; 2], [u64; 2]) {
-    let cfg = TrackConfig {
-        category_check,
-        ..TrackConfig::default()
-    };
+    let mut cfg = TrackConfig::default();
+    cfg.gate.category_check = category_check;
     let mut tracker = Tracker::new(TrackerKind::Fusion, &cfg);
     let mut out = Box::new(Tracks::EMPTY);
     let nearest = |out: &Tracks, x: f64, y: f64| -> u64 {

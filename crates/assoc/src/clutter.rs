@@ -71,6 +71,16 @@ impl ClutterConfig {
     }
 }
 
+impl rcmot_config::Validate for ClutterConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        use rcmot_config::check;
+        check::in_range("cell_m", self.cell_m as f64, 0.1, 16.0)?;
+        check::non_negative("max_radial_mps", self.max_radial_mps as f64)?;
+        check::non_negative("memory_s", self.memory_s as f64)?;
+        check::non_negative("min_presence_s", self.min_presence_s as f64)
+    }
+}
+
 /// See the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct ClutterMap {

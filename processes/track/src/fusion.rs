@@ -7,10 +7,10 @@
 //!   calibration's `reproj_error_m`. Without a valid calibration a camera detection cannot be
 //!   placed and yields no measurement.
 //! - Fusion ([`Fuser::fuse`]): stage 1 matches radar–camera pairs whose CFD score exceeds
-//!   `cfd_threshold` and whose distance is ≤ `fusion_gate_m` (optimal assignment on `1 − score`;
+//!   `fusion.cfd_threshold` and whose distance is ≤ `fusion.gate_m` (optimal assignment on `1 − score`;
 //!   scores from `rcmot_assoc`'s [`CommonFeatureDiscriminator::score_frame`], by default its
 //!   calibration-free `BuiltinCfd`);
-//!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion_gate_m`, classes
+//!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion.gate_m`, classes
 //!   compatible). A matched pair gives the radar position with the camera class; an unmatched
 //!   radar detection gives the radar position with an unknown class; an unmatched camera
 //!   detection gives its calibrated position with the camera class.
@@ -106,7 +106,10 @@ pub fn camera_measurement(
     }
     // The ground point is the object's nearest face; its centre lies further along the ray.
     let class = ObjectClass::from_u8(d.class);
-    let p = push_back(Vector2::new(x, y), cfg.camera_depth_offset.of(class) as f64);
+    let p = push_back(
+        Vector2::new(x, y),
+        cfg.priors.camera_depth_m.of(class) as f64,
+    );
     let (x, y) = (p.x, p.y);
     let n = &cfg.camera;
     let err = if calib.reproj_error_m.is_finite() {
@@ -137,8 +140,8 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 }
 
 /// Groups radar detections into objects: single linkage on the ground-plane distance
-/// (≤ `radar_cluster_m`) among detections whose radial velocities differ by at most
-/// `radar_cluster_dv_mps`. One [`Measurement`] per group at the mean position, with the mean
+/// (≤ `cluster.distance_m`) among detections whose radial velocities differ by at most
+/// `cluster.dv_mps`. One [`Measurement`] per group at the mean position, with the mean
 /// radial velocity and the radar noise of its range. Buffers preallocated; no allocation per
 /// call.
 #[derive(Debug, Clone)]
@@ -167,7 +170,7 @@ impl RadarClusterer {
             cluster_of: vec![UNASSIGNED; n],
             sums: vec![[0.0; 9]; n],
             clusters: Vec::with_capacity(n),
-            clutter: ClutterMap::new(cfg.clutter()),
+            clutter: ClutterMap::new(cfg.clutter),
             is_clutter: vec![false; n],
             clutter_dropped: 0,
         }
@@ -184,16 +187,16 @@ impl RadarClusterer {
             self.clutter_dropped += usize::from(self.is_clutter[i]);
         }
         self.clusters.clear();
-        let eps = cfg.radar_cluster_m as f64;
-        let dv = cfg.radar_cluster_dv_mps as f64;
-        let vs = cfg.moving_min_radial_mps as f64;
+        let eps = cfg.cluster.distance_m as f64;
+        let dv = cfg.cluster.dv_mps as f64;
+        let vs = cfg.static_tracks.moving_min_radial_mps as f64;
         for i in 0..n {
             self.parent[i] = i;
             self.root_cluster[i] = UNASSIGNED;
             self.cluster_of[i] = UNASSIGNED;
         }
         let clutter = std::mem::take(&mut self.is_clutter);
-        let max_az = (cfg.radar_max_azimuth_deg as f64).to_radians();
+        let max_az = (cfg.cluster.max_azimuth_deg as f64).to_radians();
         let usable = |i: usize, d: &RadarDetection| {
             !clutter[i]
                 && d.x_m.is_finite()
@@ -215,7 +218,7 @@ impl RadarClusterer {
                     // static one (a person passing a pole is not one object).
                     // A body moving across the line of sight shows a Doppler that changes
                     // along its length (each scatterer sees the velocity on its own line of
-                    // sight): allow `radar_cluster_cross_mps` × the sine of the angle between
+                    // sight): allow `cluster.cross_mps` × the sine of the angle between
                     // the two lines of sight on top of `dv`.
                     let (va, vb) = (a.velocity_mps as f64, b.velocity_mps as f64);
                     let (ra, rb) = (
@@ -228,7 +231,7 @@ impl RadarClusterer {
                     } else {
                         0.0
                     };
-                    let dv_ab = dv + cfg.radar_cluster_cross_mps as f64 * sin_ab;
+                    let dv_ab = dv + cfg.cluster.cross_mps as f64 * sin_ab;
                     let vel_ok = !(va.is_finite() && vb.is_finite())
                         || ((va - vb).abs() <= dv_ab && (va.abs() > vs) == (vb.abs() > vs));
                     if d <= eps && vel_ok {
@@ -378,7 +381,7 @@ impl Fuser {
             self.camera_taken[j] = false;
         }
         self.last_stage_pairs = [0; 2];
-        let gate = cfg.fusion_gate_m as f64;
+        let gate = cfg.fusion.gate_m as f64;
 
         if nr > 0 && nc > 0 {
             // Stage 1: CFD score above the threshold, within the gate.
@@ -410,7 +413,7 @@ impl Fuser {
                         && dist(rm, cm) <= gate
                     {
                         let s = self.cluster_scores[i * nc + j];
-                        if s.is_finite() && s > cfg.cfd_threshold {
+                        if s.is_finite() && s > cfg.fusion.cfd_threshold {
                             c = 1.0 - s;
                             any = true;
                         }
@@ -552,10 +555,8 @@ mod tests {
     #[test]
     fn stage_one_cfd_overrides_distance() {
         // Two detections 1.5 m apart: not one object for this test.
-        let cfg = TrackConfig {
-            radar_cluster_m: 0.0,
-            ..TrackConfig::default()
-        };
+        let mut cfg = TrackConfig::default();
+        cfg.cluster.distance_m = 0.0;
         let mut f = Fuser::new(&cfg);
         let mut out = Vec::with_capacity(MAX_MEASUREMENTS);
         // Radar A at (0, 10) tag 1, radar B at (1.5, 10) tag 2.
@@ -613,7 +614,7 @@ mod tests {
             (ObjectClass::Unknown, Track::SRC_RADAR)
         );
         // The car's ground point is its near face: its centre lies `car_m` further away.
-        let k = (200f64.sqrt() + cfg.camera_depth_offset.car_m as f64) / 200f64.sqrt();
+        let k = (200f64.sqrt() + cfg.priors.camera_depth_m.car_m as f64) / 200f64.sqrt();
         assert!((out[1].x - 10.0 * k).abs() < 1e-4 && (out[1].y - 10.0 * k).abs() < 1e-4);
         assert_eq!(
             (out[1].class, out[1].sources),
@@ -661,10 +662,8 @@ mod tests {
         assert!(car.extent_m > 3.4 && car.extent_m < 3.6, "{}", car.extent_m);
         assert_eq!(c.clusters[1].extent_m, 0.0);
         // Off: one measurement per usable detection.
-        let off = TrackConfig {
-            radar_cluster_m: 0.0,
-            ..cfg
-        };
+        let mut off = cfg;
+        off.cluster.distance_m = 0.0;
         c.cluster(&dets, 2, &off);
         assert_eq!(c.clusters.len(), 5);
         // Outside the field of view (±60°): dropped.

@@ -2,16 +2,16 @@
 //! at what cost.
 //!
 //! A pair is allowed ([`pair_cost`]) when
-//! 1. the measurement lies within `gate_m` of the track's predicted position and, with the
+//! 1. the measurement lies within `gate.distance_m` of the track's predicted position and, with the
 //!    category check, its class is compatible with the track's;
 //! 2. the object centre it implies ([`centre_of`]: a radar measurement is pushed back by the
-//!    class's `radar_depth_offset`) is statistically compatible with the prediction
-//!    ([`position_chi2`] ≤ `gate_chi2`, for measurements with Doppler; the innovation covariance
+//!    class's `priors.radar_depth_m`) is statistically compatible with the prediction
+//!    ([`position_chi2`] ≤ `gate.chi2`, for measurements with Doppler; the innovation covariance
 //!    is widened for the object's outline, its extent and a change of sensor);
 //! 3. its Doppler agrees with the radial velocity the track predicts there
-//!    ([`doppler_mismatch`], `doppler_gate_sigma`), unless the position alone confirms it.
+//!    ([`doppler_mismatch`], `gate.doppler_sigma`), unless the position alone confirms it.
 //!
-//! The cost of an allowed pair is the distance plus `doppler_cost_m_per_mps` × |Δvr|. The update
+//! The cost of an allowed pair is the distance plus `gate.doppler_cost_m_per_mps` × |Δvr|. The update
 //! ([`crate::tracker`]) uses the same centre and outline covariance.
 
 use crate::TrackConfig;
@@ -25,22 +25,22 @@ use shm_types::{ObjectClass, Track};
 pub(crate) fn pair_cost(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<f32> {
     let p = s.kf.position();
     let d = ((p.x - m.x).powi(2) + (p.y - m.y).powi(2)).sqrt();
-    let ok = d <= cfg.gate_m as f64
-        && (!cfg.category_check || s.class.compatible(m.class))
+    let ok = d <= cfg.gate.distance_m as f64
+        && (!cfg.gate.category_check || s.class.compatible(m.class))
         && d.is_finite();
     if !ok {
         return None;
     }
     let chi2 = position_chi2(s, m, cfg);
-    if !(cfg.gate_chi2 <= 0.0 || !m.vr_mps.is_finite() || chi2 <= cfg.gate_chi2 as f64) {
+    if !(cfg.gate.chi2 <= 0.0 || !m.vr_mps.is_finite() || chi2 <= cfg.gate.chi2 as f64) {
         return None;
     }
     let dv = doppler_mismatch(s, m, cfg, chi2)?;
-    Some((d + cfg.doppler_cost_m_per_mps as f64 * dv) as f32)
+    Some((d + cfg.gate.doppler_cost_m_per_mps as f64 * dv) as f32)
 }
 
 /// Squared Mahalanobis distance of `m`'s object centre (`centre_of`, the position the update
-/// uses) to the track's predicted position (`gate_chi2`). The innovation covariance is widened
+/// uses) to the track's predicted position (`gate.chi2`). The innovation covariance is widened
 /// for the spread of an extended object's scatterers: by its class's radar outline
 /// (`outline_cov`), isotropically up to half the object's extent (the larger of the track's and
 /// the measurement's) where that is wider, and, when the track
@@ -63,7 +63,7 @@ pub(crate) fn position_chi2(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> f64
 }
 
 /// Where measurement `m` puts the centre of track `s`'s object: a radar measurement sees the
-/// faces turned to it, so the centre lies `radar_depth_offset` of the class (the measurement's,
+/// faces turned to it, so the centre lies `priors.radar_depth_m` of the class (the measurement's,
 /// else the track's) behind it along the line of sight; a camera measurement is already pushed
 /// back by the fuser.
 pub(crate) fn centre_of(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Vector2<f64> {
@@ -75,7 +75,7 @@ pub(crate) fn centre_of(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Vector2
     } else {
         s.class
     };
-    push_back(m.z(), cfg.radar_depth_offset.of(class) as f64)
+    push_back(m.z(), cfg.priors.radar_depth_m.of(class) as f64)
 }
 
 /// The radar outline's σ across the heading relative to along it (a car's width over length,
@@ -83,10 +83,10 @@ pub(crate) fn centre_of(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Vector2
 const OUTLINE_ACROSS_RATIO: f64 = 0.4;
 
 /// Covariance of where on the outline of track `s`'s object a radar measurement lies
-/// (`radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
+/// (`priors.radar_outline_std_m` of its voted class; none while the class is unknown: a fast unknown
 /// track may be a cyclist, and the spread measured on cars costs the filter on them): along the
-/// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `vehicle_speed_mps`
-/// (heading unknown, or `vehicle_speed_mps` = 0). Used in the update and in the gate.
+/// heading σ, across it 0.4 σ; isotropic σ when the track moves slower than `motion.vehicle_speed_mps`
+/// (heading unknown, or `motion.vehicle_speed_mps` = 0). Used in the update and in the gate.
 /// Returns the covariance and its largest variance (σ², the along-heading one); `None` for a
 /// camera measurement or a class without a spread.
 pub(crate) fn outline_cov(
@@ -97,14 +97,17 @@ pub(crate) fn outline_cov(
     if m.sources & Track::SRC_RADAR == 0 {
         return None;
     }
-    let sigma = cfg.radar_outline_std_m.of(s.class) as f64;
+    let sigma = cfg.priors.radar_outline_std_m.of(s.class) as f64;
     if sigma <= 0.0 {
         return None;
     }
     let v = s.kf.velocity();
     let speed = v.norm();
     let var = sigma * sigma;
-    if !speed.is_finite() || cfg.vehicle_speed_mps <= 0.0 || speed <= cfg.vehicle_speed_mps as f64 {
+    if !speed.is_finite()
+        || cfg.motion.vehicle_speed_mps <= 0.0
+        || speed <= cfg.motion.vehicle_speed_mps as f64
+    {
         return Some((Matrix2::identity() * var, var));
     }
     let (c, sn) = (v.x / speed, v.y / speed);
@@ -130,10 +133,10 @@ fn position_sensor(sources: u8) -> u8 {
 
 /// |Δvr| between a radar measurement's Doppler and the radial velocity the track predicts where
 /// it was seen, m/s: `Some(0)` when either has none (or Doppler is off), `None` when the Doppler
-/// gate (`doppler_gate_sigma`) forbids the pair. Only a track whose last hit was the radar's is
+/// gate (`gate.doppler_sigma`) forbids the pair. Only a track whose last hit was the radar's is
 /// Doppler-gated (a velocity estimated from camera positions alone is not Doppler-grade), and
 /// a measurement whose position alone confirms the association (`chi2` ≤
-/// `doppler_gate_exempt_chi2`) never is: a manoeuvre (a walker turning round) changes the
+/// `gate.doppler_exempt_chi2`) never is: a manoeuvre (a walker turning round) changes the
 /// Doppler at once and the position only gradually.
 pub(crate) fn doppler_mismatch(
     s: &Slot,
@@ -145,7 +148,7 @@ pub(crate) fn doppler_mismatch(
         return Some(0.0);
     };
     if s.last_sources & Track::SRC_RADAR != 0
-        && chi2 > cfg.doppler_gate_exempt_chi2 as f64
+        && chi2 > cfg.gate.doppler_exempt_chi2 as f64
         && doppler_outlier(dv, sigma, cfg)
     {
         return None;
@@ -155,23 +158,23 @@ pub(crate) fn doppler_mismatch(
 
 /// Doppler innovation of a radar measurement against `kf`: `(m.vr − u·v, σ)`, σ the track's and
 /// the measurement's radial-velocity uncertainty together. `None` when the measurement has no
-/// Doppler, Doppler is off (`doppler_std_mps` = 0), or it lies at the radar.
+/// Doppler, Doppler is off (`motion.doppler_std_mps` = 0), or it lies at the radar.
 pub(crate) fn doppler_innovation(
     kf: &Kalman,
     m: &Measurement,
     cfg: &TrackConfig,
 ) -> Option<(f64, f64)> {
-    if cfg.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
+    if cfg.motion.doppler_std_mps <= 0.0 || !m.vr_mps.is_finite() {
         return None;
     }
     let (vr, var) = kf.radial_velocity(m.z())?;
-    let sigma = (var + (cfg.doppler_std_mps as f64).powi(2)).sqrt();
+    let sigma = (var + (cfg.motion.doppler_std_mps as f64).powi(2)).sqrt();
     Some((m.vr_mps - vr, sigma))
 }
 
-/// The innovation lies beyond the Doppler gate (`doppler_gate_sigma` σ; 0 = no gate).
+/// The innovation lies beyond the Doppler gate (`gate.doppler_sigma` σ; 0 = no gate).
 pub(crate) fn doppler_outlier(dv: f64, sigma: f64, cfg: &TrackConfig) -> bool {
-    cfg.doppler_gate_sigma > 0.0 && dv.abs() > cfg.doppler_gate_sigma as f64 * sigma
+    cfg.gate.doppler_sigma > 0.0 && dv.abs() > cfg.gate.doppler_sigma as f64 * sigma
 }
 
 /// `z` moved `by_m` further from the sensor origin along its ray.

@@ -1,7 +1,7 @@
 //! Constant-velocity Kalman filter on the radar ground plane, state `(x, y, vx, vy)`.
 //!
 //! Fixed-size nalgebra matrices (stack only, no allocation). Process noise is the discrete white
-//! noise acceleration model with standard deviation `accel_std_mps2`; `dt` comes from timestamps.
+//! noise acceleration model with standard deviation `motion.accel_std_mps2`; `dt` comes from timestamps.
 //! Measurement noise helpers build `R` in polar coordinates (range / cross-range) and rotate it
 //! into x/y ([`polar_noise`]).
 //!

@@ -29,8 +29,8 @@
 //! }
 //! let fused = out[2].as_slice();
 //! assert_eq!(fused.len(), 1);
-//! // The car's centre lies `camera_depth_offset.car_m` beyond its box's ground point (2, 12).
-//! let k = (148f32.sqrt() + TrackConfig::default().camera_depth_offset.car_m) / 148f32.sqrt();
+//! // The car's centre lies `priors.camera_depth_m.car_m` beyond its box's ground point (2, 12).
+//! let k = (148f32.sqrt() + TrackConfig::default().priors.camera_depth_m.car_m) / 148f32.sqrt();
 //! assert!((fused[0].x_m - 2.0 * k).abs() < 1e-3 && (fused[0].y_m - 12.0 * k).abs() < 1e-3);
 //! assert_eq!(fused[0].class, ObjectClass::Car as u8);
 //! assert_ne!(out[2].flags & Tracks::FLAG_RADAR_MISSING, 0);
@@ -49,7 +49,11 @@ pub mod offline;
 pub mod tracker;
 pub mod view;
 
-pub use config::{CameraNoise, DepthOffsets, RadarNoise, TrackConfig, TrackConfigError};
+pub use config::{
+    BirthConfig, CameraNoise, ClassPriors, ClusterConfig, ClutterConfig, DepthOffsets,
+    FusionConfig, GateConfig, LifecycleConfig, MergeConfig, MotionConfig, PairingConfig,
+    RadarNoise, StaticTracksConfig, TrackConfig, TrackConfigError,
+};
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
 pub use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};

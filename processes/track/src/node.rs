@@ -4,12 +4,12 @@
 //! Scheduling (all times are the frames' `t_capture_ns`, or the arrival time `now_ns` when a
 //! frame has none; `now_ns` is only used for timeouts):
 //! - A radar frame is processed once its camera partner is decided: a camera frame at or after
-//!   its time has arrived, or it has waited `pair_wait_ms`, or the camera is down. It is paired
-//!   with the nearest camera frame within `pair_tolerance_ms` (if any).
+//!   its time has arrived, or it has waited `pairing.wait_ms`, or the camera is down. It is paired
+//!   with the nearest camera frame within `pairing.tolerance_ms` (if any).
 //! - The radar tracker updates on every radar frame; the camera tracker on every paired camera
 //!   frame (and with empty updates while the camera is down, so its tracks age out); the fusion
 //!   tracker on every step with the fused measurements.
-//! - The radar is *down* after `radar_timeout_ms` without a radar frame (counted from the first
+//! - The radar is *down* after `pairing.radar_timeout_ms` without a radar frame (counted from the first
 //!   event when none ever came): then every camera frame drives a step on its own
 //!   (`FLAG_RADAR_MISSING`; fusion continues on camera positions, the radar tracker gets empty
 //!   updates). The camera being down is the mirror case (`FLAG_CAMERA_MISSING`).
@@ -149,7 +149,7 @@ impl TrackNode {
         let base = id_base(generation);
         let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg).with_id_base(base));
         trackers[TrackerKind::Fusion as usize]
-            .set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
+            .set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
         let radar_slot = RadarSlot {
             dets: RadarDetections::EMPTY,
             arrival_ns: 0,
@@ -248,21 +248,21 @@ impl TrackNode {
         now_ns.saturating_sub(since) > ms_to_ns(timeout_ms)
     }
 
-    /// True when no radar frame came for `radar_timeout_ms`.
+    /// True when no radar frame came for `pairing.radar_timeout_ms`.
     pub fn radar_down(&self, now_ns: u64) -> bool {
         self.down(
             self.last_radar_arrival_ns,
             now_ns,
-            self.cfg.radar_timeout_ms,
+            self.cfg.pairing.radar_timeout_ms,
         )
     }
 
-    /// True when no camera frame came for `camera_timeout_ms`.
+    /// True when no camera frame came for `pairing.camera_timeout_ms`.
     pub fn camera_down(&self, now_ns: u64) -> bool {
         self.down(
             self.last_camera_arrival_ns,
             now_ns,
-            self.cfg.camera_timeout_ms,
+            self.cfg.pairing.camera_timeout_ms,
         )
     }
 
@@ -271,17 +271,17 @@ impl TrackNode {
         let cam_down_at = self
             .last_camera_arrival_ns
             .or(self.first_event_ns)
-            .map(|t| t + ms_to_ns(self.cfg.camera_timeout_ms) + 1);
+            .map(|t| t + ms_to_ns(self.cfg.pairing.camera_timeout_ms) + 1);
         if self.radar_len > 0 {
             let r = &self.radar_q[self.radar_head];
-            let wait = r.arrival_ns + ms_to_ns(self.cfg.pair_wait_ms);
+            let wait = r.arrival_ns + ms_to_ns(self.cfg.pairing.wait_ms);
             return Some(cam_down_at.map_or(wait, |c| c.min(wait)));
         }
         if !self.camera.is_empty() {
             return self
                 .last_radar_arrival_ns
                 .or(self.first_event_ns)
-                .map(|t| t + ms_to_ns(self.cfg.radar_timeout_ms) + 1);
+                .map(|t| t + ms_to_ns(self.cfg.pairing.radar_timeout_ms) + 1);
         }
         None
     }
@@ -295,11 +295,11 @@ impl TrackNode {
             let t_r = frame_time(&r.dets.frame, r.arrival_ns);
             let decided = self.camera_down(now_ns)
                 || self.camera.any_at_or_after(t_r)
-                || now_ns.saturating_sub(r.arrival_ns) >= ms_to_ns(self.cfg.pair_wait_ms);
+                || now_ns.saturating_sub(r.arrival_ns) >= ms_to_ns(self.cfg.pairing.wait_ms);
             if !decided {
                 return false;
             }
-            let tol = ms_to_ns(self.cfg.pair_tolerance_ms);
+            let tol = ms_to_ns(self.cfg.pairing.tolerance_ms);
             let best = self.camera.nearest(t_r, tol);
             let cam_down = self.camera_down(now_ns);
             self.step_radar(best, cam_down, out);

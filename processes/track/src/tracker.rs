@@ -6,11 +6,11 @@
 //!
 //! Track management, per update:
 //! - a matched track gets a hit, an unmatched one a miss (its state coasts on the prediction);
-//! - a tentative track is confirmed once it has `confirm_hits` hits in its first
-//!   `confirm_window` updates, and deleted as soon as that has become impossible;
-//! - a confirmed track is deleted after more than `max_misses` consecutive misses, or earlier
-//!   ("mostly misses") with `early_delete_misses` consecutive misses and a lifetime hit ratio
-//!   (hits / updates since birth) below `early_delete_hit_ratio`;
+//! - a tentative track is confirmed once it has `lifecycle.confirm_hits` hits in its first
+//!   `lifecycle.confirm_window` updates, and deleted as soon as that has become impossible;
+//! - a confirmed track is deleted after more than `lifecycle.max_misses` consecutive misses, or earlier
+//!   ("mostly misses") with `lifecycle.early_delete_misses` consecutive misses and a lifetime hit ratio
+//!   (hits / updates since birth) below `lifecycle.early_delete_hit_ratio`;
 //! - ids are given at confirmation, from a counter starting at 1 that never goes back;
 //! - a track's class is the majority vote over the classes of its camera-labelled hits
 //!   (`Unknown` until one exists).
@@ -109,7 +109,7 @@ pub(crate) struct Slot {
     pub(crate) moving: bool,
     /// Where the track was born, m.
     pub(crate) birth: Vector2<f64>,
-    /// Radar hits with a radial velocity above `moving_min_radial_mps`.
+    /// Radar hits with a radial velocity above `static_tracks.moving_min_radial_mps`.
     pub(crate) moving_hits: u32,
     /// Hits with a measured radial velocity (the static filter needs Doppler to judge).
     pub(crate) doppler_hits: u32,
@@ -146,15 +146,15 @@ impl Slot {
             if gate::doppler_outlier(dv, sigma, cfg) {
                 s.kf.inflate_radial_velocity(m.z(), dv * dv);
             }
-            let var = (cfg.doppler_std_mps as f64).powi(2);
+            let var = (cfg.motion.doppler_std_mps as f64).powi(2);
             s.kf.update_radial(m.z(), m.vr_mps, var);
         }
         if m.vr_mps.is_finite() {
             s.doppler_hits = s.doppler_hits.saturating_add(1);
         }
-        if m.vr_mps.abs() > cfg.moving_min_radial_mps as f64 {
+        if m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64 {
             s.moving_hits = s.moving_hits.saturating_add(1);
-            if s.moving_hits >= cfg.moving_min_hits {
+            if s.moving_hits >= cfg.static_tracks.moving_min_hits {
                 s.moving = true;
             }
         }
@@ -195,10 +195,11 @@ impl Slot {
         // Displacement counts only with a speed to go with it: a reflector's track jitters
         // around a fixed point.
         if !s.moving
-            && cfg.moving_min_displacement_m > 0.0
-            && (s.kf.position() - s.birth).norm() > cfg.moving_min_displacement_m as f64
-            && s.kf.velocity().norm() > cfg.moving_min_radial_mps as f64
-            && s.hits >= cfg.moving_min_hits
+            && cfg.static_tracks.moving_min_displacement_m > 0.0
+            && (s.kf.position() - s.birth).norm()
+                > cfg.static_tracks.moving_min_displacement_m as f64
+            && s.kf.velocity().norm() > cfg.static_tracks.moving_min_radial_mps as f64
+            && s.hits >= cfg.static_tracks.moving_min_hits
         {
             s.moving = true;
         }
@@ -208,28 +209,30 @@ impl Slot {
         if !s.confirmed {
             // A tentative track is never older than N updates, so all its hits lie in its
             // first N updates.
-            if s.hits >= cfg.confirm_hits {
+            if s.hits >= cfg.lifecycle.confirm_hits {
                 s.confirmed = true;
                 s.id = *next_id;
                 *next_id += 1;
                 return true;
             }
             // Can it still reach M hits within its first N updates?
-            let left = cfg.confirm_window.saturating_sub(s.age);
-            return s.hits + left >= cfg.confirm_hits;
+            let left = cfg.lifecycle.confirm_window.saturating_sub(s.age);
+            return s.hits + left >= cfg.lifecycle.confirm_hits;
         }
         // An established track coasts longer (occlusion by a passing object, a sensor gap).
-        let k = if s.hits >= cfg.established_hits {
-            cfg.max_misses.max(cfg.max_misses_established)
+        let k = if s.hits >= cfg.lifecycle.established_hits {
+            cfg.lifecycle
+                .max_misses
+                .max(cfg.lifecycle.max_misses_established)
         } else {
-            cfg.max_misses
+            cfg.lifecycle.max_misses
         };
         if s.misses > k {
             return false;
         }
-        if s.misses >= cfg.early_delete_misses.max(1) {
+        if s.misses >= cfg.lifecycle.early_delete_misses.max(1) {
             let ratio = s.hits as f32 / s.age.max(1) as f32;
-            if ratio < cfg.early_delete_hit_ratio {
+            if ratio < cfg.lifecycle.early_delete_hit_ratio {
                 return false;
             }
         }
@@ -240,13 +243,13 @@ impl Slot {
     /// that it starts no new one: too close (by class, and by the track's extent: an extended
     /// object's other scatterers are not new objects), another scatterer of its moving body
     /// (near it, with the Doppler its motion predicts there), or statistically compatible with
-    /// it (`birth_gate_chi2`; its prediction's uncertainty grows while it coasts through a
+    /// it (`birth.gate_chi2`; its prediction's uncertainty grows while it coasts through a
     /// sensor gap).
     fn explains(&self, m: &Measurement, cfg: &TrackConfig) -> bool {
         let s = self;
-        let sep2 = (cfg.birth_min_separation_m as f64).powi(2);
-        let sep2_vehicle = (cfg.birth_min_separation_vehicle_m as f64)
-            .max(cfg.birth_min_separation_m as f64)
+        let sep2 = (cfg.birth.min_separation_m as f64).powi(2);
+        let sep2_vehicle = (cfg.birth.min_separation_vehicle_m as f64)
+            .max(cfg.birth.min_separation_m as f64)
             .powi(2);
         let p = s.kf.position();
         let mut lim = if is_vehicle(s.class) {
@@ -254,28 +257,28 @@ impl Slot {
         } else {
             sep2
         };
-        lim = lim.max((cfg.birth_min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
+        lim = lim.max((cfg.birth.min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
         let d2 = (p.x - m.x).powi(2) + (p.y - m.y).powi(2);
         let body_m = if is_vehicle(s.class)
-            || (cfg.vehicle_speed_mps > 0.0
-                && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64)
+            || (cfg.motion.vehicle_speed_mps > 0.0
+                && s.kf.velocity().norm() > cfg.motion.vehicle_speed_mps as f64)
         {
-            cfg.birth_same_body_vehicle_m
+            cfg.birth.same_body_vehicle_m
         } else {
-            cfg.birth_same_body_m
+            cfg.birth.same_body_m
         } as f64;
         let same_body = s.moving && m.vr_mps.is_finite() && d2 < body_m.powi(2) && {
             let r = (m.x * m.x + m.y * m.y).sqrt().max(1e-6);
             let v = s.kf.velocity();
             let vr = (v.x * m.x + v.y * m.y) / r;
-            (vr - m.vr_mps).abs() <= cfg.radar_cluster_dv_mps as f64
+            (vr - m.vr_mps).abs() <= cfg.cluster.dv_mps as f64
         };
         s.confirmed
             && (d2 < lim
                 || same_body
-                || (cfg.birth_gate_chi2 > 0.0
-                    && (!cfg.category_check || s.class.compatible(m.class))
-                    && gate::position_chi2(s, m, cfg) < cfg.birth_gate_chi2 as f64))
+                || (cfg.birth.gate_chi2 > 0.0
+                    && (!cfg.gate.category_check || s.class.compatible(m.class))
+                    && gate::position_chi2(s, m, cfg) < cfg.birth.gate_chi2 as f64))
     }
 
     /// A tentative track born from measurement `m` (one hit, its class vote).
@@ -283,7 +286,7 @@ impl Slot {
         let camera = u32::from(m.sources & Track::SRC_CAMERA != 0);
         let mut s = Slot {
             id: 0,
-            kf: Kalman::new(m.z(), m.r, cfg.init_velocity_std_mps as f64),
+            kf: Kalman::new(m.z(), m.r, cfg.motion.init_velocity_std_mps as f64),
             age: 1,
             hits: 1,
             misses: 0,
@@ -296,7 +299,7 @@ impl Slot {
             camera_chances: 0,
             moving: false,
             birth: m.z(),
-            moving_hits: u32::from(m.vr_mps.abs() > cfg.moving_min_radial_mps as f64),
+            moving_hits: u32::from(m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64),
             doppler_hits: u32::from(m.vr_mps.is_finite()),
             extent_m: m.extent_m,
             cam_hist: camera,
@@ -358,9 +361,9 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    /// A tracker of `kind` with the capacity of `cfg.max_tracks`.
+    /// A tracker of `kind` with the capacity of `cfg.lifecycle.max_tracks`.
     pub fn new(kind: TrackerKind, cfg: &TrackConfig) -> Self {
-        let capacity = cfg.max_tracks.max(1) as usize;
+        let capacity = cfg.lifecycle.max_tracks.max(1) as usize;
         Self {
             kind,
             slots: Vec::with_capacity(capacity),
@@ -445,9 +448,9 @@ impl Tracker {
         self.t_first_ns.get_or_insert(t_ns);
         for s in &mut self.slots {
             let accel = if is_vehicle(prior_class(s, cfg)) {
-                cfg.vehicle_accel_std_mps2
+                cfg.motion.vehicle_accel_std_mps2
             } else {
-                cfg.accel_std_mps2
+                cfg.motion.accel_std_mps2
             };
             s.kf.predict(dt_s, accel as f64);
         }
@@ -510,10 +513,10 @@ impl Tracker {
     }
 
     /// Coalescence: a confirmed track that shadows an older one (same place, same motion,
-    /// compatible class) for `merge_updates` updates is a duplicate — another scatterer of
+    /// compatible class) for `merge.updates` updates is a duplicate — another scatterer of
     /// the same body, or a camera placement of an object the radar already tracks.
     fn merge_duplicates(&mut self, cfg: &TrackConfig) {
-        if cfg.merge_updates == 0 {
+        if cfg.merge.updates == 0 {
             return;
         }
         for i in 0..self.slots.len() {
@@ -527,20 +530,20 @@ impl Tracker {
                     return false;
                 }
                 // Faster than a pedestrian: a vehicle, whatever the class says.
-                let fast = cfg.vehicle_speed_mps > 0.0
-                    && v.norm().max(o.kf.velocity().norm()) > cfg.vehicle_speed_mps as f64;
+                let fast = cfg.motion.vehicle_speed_mps > 0.0
+                    && v.norm().max(o.kf.velocity().norm()) > cfg.motion.vehicle_speed_mps as f64;
                 let lim = if fast || is_vehicle(o.class) || is_vehicle(s.class) {
-                    cfg.merge_distance_vehicle_m
+                    cfg.merge.distance_vehicle_m
                 } else {
-                    cfg.merge_distance_m
+                    cfg.merge.distance_m
                 } as f64;
                 (o.kf.position() - p).norm() < lim
-                    && (o.kf.velocity() - v).norm() < cfg.merge_velocity_mps as f64
+                    && (o.kf.velocity() - v).norm() < cfg.merge.velocity_mps as f64
             });
             let s = &mut self.slots[i];
             s.shadow = if shadowing { s.shadow + 1 } else { 0 };
         }
-        self.slots.retain(|s| s.shadow < cfg.merge_updates);
+        self.slots.retain(|s| s.shadow < cfg.merge.updates);
     }
 
     /// Phase 5: a tentative track for every unassigned measurement that no held track explains
@@ -558,7 +561,7 @@ impl Tracker {
                 continue;
             }
             let mut s = Slot::born(m, cfg);
-            if cfg.confirm_hits <= 1 {
+            if cfg.lifecycle.confirm_hits <= 1 {
                 s.confirmed = true;
                 s.id = self.next_id;
                 self.next_id += 1;
@@ -567,7 +570,7 @@ impl Tracker {
         }
     }
 
-    /// Writes the confirmed tracks (missed at most `output_max_misses` times in a row), sorted by
+    /// Writes the confirmed tracks (missed at most `lifecycle.output_max_misses` times in a row), sorted by
     /// id, into `out.tracks` and sets `out.tracker`, `out.count`, `out.overflow`,
     /// `out.t_update_ns`. Leaves `out.frame` and `out.flags` alone.
     pub fn write(&self, out: &mut Tracks, cfg: &TrackConfig) {
@@ -576,18 +579,18 @@ impl Tracker {
         out.t_update_ns = self.t_ns.unwrap_or(0);
         // Until the clutter map has learned the static scene (or always, without one), a
         // track must show it moves.
-        let warm_ns = ((cfg.clutter_min_presence_s as f64 + 1.0) * 1e9) as u64;
-        let learning = cfg.clutter_min_presence_s <= 0.0
+        let warm_ns = ((cfg.clutter.min_presence_s as f64 + 1.0) * 1e9) as u64;
+        let learning = cfg.clutter.min_presence_s <= 0.0
             || self
                 .t_ns
                 .unwrap_or(0)
                 .saturating_sub(self.t_first_ns.unwrap_or(0))
                 < warm_ns;
         for s in &self.slots {
-            if !s.confirmed || s.misses > cfg.output_max_misses {
+            if !s.confirmed || s.misses > cfg.lifecycle.output_max_misses {
                 continue;
             }
-            if cfg.hide_static_tracks
+            if cfg.static_tracks.hide
                 && learning
                 && !s.moving
                 && s.camera_hits == 0
@@ -599,8 +602,8 @@ impl Tracker {
                 // Never seen by a camera that could have seen it: a radar ghost until shown
                 // otherwise.
                 if s.camera_hits == 0
-                    && cfg.fusion_first_camera_within > 0
-                    && s.camera_chances >= cfg.fusion_first_camera_within
+                    && cfg.fusion.first_camera_within > 0
+                    && s.camera_chances >= cfg.fusion.first_camera_within
                 {
                     continue;
                 }
@@ -610,7 +613,7 @@ impl Tracker {
                 let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
                 let recent_hits = (s.cam_hist & mask).count_ones();
                 if n >= self.hide_radar_only_after.min(32)
-                    && (recent_hits as f32) < cfg.fusion_min_camera_ratio * n as f32
+                    && (recent_hits as f32) < cfg.fusion.min_camera_ratio * n as f32
                 {
                     continue;
                 }
@@ -642,12 +645,12 @@ impl Tracker {
 }
 
 /// The class whose process noise a track gets: its voted class, or a
-/// car for a track of unknown class faster than `vehicle_speed_mps` (no camera class yet, as
+/// car for a track of unknown class faster than `motion.vehicle_speed_mps` (no camera class yet, as
 /// before the first calibration or through a camera outage of a track born in it).
 fn prior_class(s: &Slot, cfg: &TrackConfig) -> ObjectClass {
     if s.class == ObjectClass::Unknown
-        && cfg.vehicle_speed_mps > 0.0
-        && s.kf.velocity().norm() > cfg.vehicle_speed_mps as f64
+        && cfg.motion.vehicle_speed_mps > 0.0
+        && s.kf.velocity().norm() > cfg.motion.vehicle_speed_mps as f64
     {
         ObjectClass::Car
     } else {
@@ -694,7 +697,7 @@ mod tests {
             assert!(k < 100);
         }
         // 3 hits then misses; the early rule (5 misses, ratio 3/8 < 0.5) deletes it after 5.
-        assert_eq!(k - 2, cfg.early_delete_misses as u64);
+        assert_eq!(k - 2, cfg.lifecycle.early_delete_misses as u64);
     }
 
     #[test]
@@ -712,17 +715,20 @@ mod tests {
             k += 1;
             misses += 1;
         }
-        // 40 hits: established, so it may coast `max_misses_established`, unless it becomes
-        // "mostly misses" first (hits / age below `early_delete_hit_ratio`).
-        assert!(40 >= cfg.established_hits);
+        // 40 hits: established, so it may coast `lifecycle.max_misses_established`, unless it becomes
+        // "mostly misses" first (hits / age below `lifecycle.early_delete_hit_ratio`).
+        assert!(40 >= cfg.lifecycle.established_hits);
         let early = (1..)
             .find(|&m| {
-                m >= cfg.early_delete_misses
-                    && (40.0 / (40 + m) as f32) < cfg.early_delete_hit_ratio
+                m >= cfg.lifecycle.early_delete_misses
+                    && (40.0 / (40 + m) as f32) < cfg.lifecycle.early_delete_hit_ratio
             })
             .unwrap();
-        assert_eq!(misses, (cfg.max_misses_established + 1).min(early));
-        assert!(misses > cfg.max_misses + 1);
+        assert_eq!(
+            misses,
+            (cfg.lifecycle.max_misses_established + 1).min(early)
+        );
+        assert!(misses > cfg.lifecycle.max_misses + 1);
     }
 
     #[test]
@@ -811,10 +817,8 @@ mod tests {
 
     #[test]
     fn class_is_the_majority_of_camera_labelled_hits() {
-        let cfg = TrackConfig {
-            category_check: false,
-            ..TrackConfig::default()
-        };
+        let mut cfg = TrackConfig::default();
+        cfg.gate.category_check = false;
         let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
         let classes = [
             ObjectClass::Unknown,
@@ -848,7 +852,7 @@ mod tests {
     fn radar_only_tracks_are_hidden_once_the_camera_could_have_seen_them() {
         let cfg = TrackConfig::default();
         let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
-        t.set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
+        t.set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
         let mut out = Tracks::EMPTY;
         let visible =
             |out: &Tracks, x: f32| out.as_slice().iter().any(|tr| (tr.x_m - x).abs() < 0.5);
@@ -858,7 +862,7 @@ mod tests {
         }
         t.write(&mut out, &cfg);
         assert!(visible(&out, 1.0) && visible(&out, -5.0));
-        // Camera up, it never sees the one in view: hidden after `fusion_first_camera_within`
+        // Camera up, it never sees the one in view: hidden after `fusion.first_camera_within`
         // chances; the one outside its view stays.
         t.set_camera_view(Some(identity_view()));
         let cam =
@@ -873,7 +877,7 @@ mod tests {
             let chances = (i - 10 + 1) as u32;
             assert_eq!(
                 visible(&out, 1.0),
-                chances < cfg.fusion_first_camera_within,
+                chances < cfg.fusion.first_camera_within,
                 "frame {i}"
             );
             assert!(visible(&out, -5.0), "frame {i}");
@@ -882,7 +886,7 @@ mod tests {
         assert!(visible(&out, 5.0));
         // The person walks out of the camera's reach but the radar keeps it: recent camera
         // support falls below the ratio and it is hidden, after
-        // `fusion_hide_radar_only_after` visible updates at most.
+        // `fusion.hide_radar_only_after` visible updates at most.
         let mut hidden_at = None;
         for i in 20..80u64 {
             t.update(
@@ -896,7 +900,7 @@ mod tests {
             }
         }
         let n = hidden_at.expect("hidden once the camera stopped confirming it");
-        assert!(n <= cfg.fusion_hide_radar_only_after as u64, "{n}");
+        assert!(n <= cfg.fusion.hide_radar_only_after as u64, "{n}");
     }
 
     #[test]
@@ -974,11 +978,9 @@ mod tests {
         assert_eq!(before, after, "walker's id changed");
         assert!(stray < 0.5, "walker's track strayed {stray} m");
         // Position only (the paper's model): the car drags the walker's track away.
-        let plain = TrackConfig {
-            doppler_std_mps: 0.0,
-            gate_chi2: 0.0,
-            ..cfg
-        };
+        let mut plain = cfg;
+        plain.motion.doppler_std_mps = 0.0;
+        plain.gate.chi2 = 0.0;
         let (_, _, stray) = walker_behind_crossing_car(&plain);
         assert!(
             stray > 1.0,
@@ -1091,7 +1093,7 @@ mod tests {
         // As a point target the filter follows each jump: the corners become tracks of their
         // own (or the one track's speed is off).
         let mut point = cfg;
-        point.radar_outline_std_m.car_m = 0.0;
+        point.priors.radar_outline_std_m.car_m = 0.0;
         let (v_err_point, _, most_point) = car_seen_at_either_end(&point);
         eprintln!(
             "outline: {v_err:.2} m/s, {worst:.2} m, {most} tracks; point: {v_err_point:.2} m/s, {most_point} tracks"
