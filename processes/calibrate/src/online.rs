@@ -168,7 +168,7 @@ impl rcmot_config::Validate for CalibConfig {
         if !(self.sampling.split_ratio > 0.0 && self.sampling.split_ratio < 1.0) {
             return Err(Invalid::new("sampling.split_ratio", "must be in (0, 1)"));
         }
-        check::positive("ransac.threshold", self.ransac.threshold as f64)?;
+        check::positive("ransac.threshold", self.ransac.threshold)?;
         if !(self.ransac.confidence > 0.0 && self.ransac.confidence < 1.0) {
             return Err(Invalid::new("ransac.confidence", "must be in (0, 1)"));
         }
