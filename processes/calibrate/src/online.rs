@@ -105,7 +105,7 @@ impl Default for CalibConfig {
 pub enum ConfigError {
     /// The file could not be read, or TOML syntax or shape error (the message names the file,
     /// line and column), or a value out of range (it names the dotted field).
-    #[error("calibration config: {0}")]
+    #[error("{0}")]
     Parse(String),
     /// A field is out of range.
     #[error("calibration config: field `{field}`: {reason}")]
@@ -951,7 +951,7 @@ mod config_tests {
         let e = CalibConfig::from_toml("\n\nwindow = 3.0\n").unwrap_err();
         assert!(
             e.to_string()
-                .contains("calibration config:3:1: unknown field `window`"),
+                .starts_with("calibration config:3:1: unknown field `window`"),
             "{e}"
         );
         let e = CalibConfig::from_toml("[ransac]\nthreshold = -1.0\n").unwrap_err();

@@ -24,7 +24,7 @@ pub use rcmot_assoc::clutter::ClutterConfig;
 pub enum TrackConfigError {
     /// The file could not be read, the TOML does not parse or has unknown or mistyped fields
     /// (the message names file, line and column), or a value is out of range (dotted field).
-    #[error("track config: {0}")]
+    #[error("{0}")]
     Config(#[from] rcmot_config::ConfigError),
     /// A field has a value outside its range (dotted field path, e.g. `gate.distance_m`).
     #[error("track config: {0}")]
@@ -790,7 +790,7 @@ mod tests {
         let e = TrackConfig::parse("\ngate_m = 2.5").unwrap_err();
         assert!(
             e.to_string()
-                .contains("track config:2:1: unknown field `gate_m`"),
+                .starts_with("track config:2:1: unknown field `gate_m`"),
             "{e}"
         );
         let e = TrackConfig::parse("[gate]\ndistance = 2.5").unwrap_err();
