@@ -7,6 +7,7 @@ use crate::cfd::{
 };
 use crate::homography::{HomographyError, Ransac, RansacConfig, median_in_place};
 use crate::sampling::{BlockSampler, Part, SamplingConfig, part_of};
+use rcmot_assoc::pairing::FrameRing;
 use shm_types::{CalibMode, Calibration, CameraDetections, RadarDetections};
 use tracing::{debug, info, trace};
 
@@ -102,66 +103,76 @@ impl Default for CalibConfig {
 /// Why a configuration is invalid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// TOML syntax or shape error (the message names line and column).
-    #[error("calibration config: {0}")]
+    /// The file could not be read, or TOML syntax or shape error (the message names the file,
+    /// line and column), or a value out of range (it names the dotted field).
+    #[error("{0}")]
     Parse(String),
     /// A field is out of range.
     #[error("calibration config: field `{field}`: {reason}")]
     Field {
-        /// Field name.
-        field: &'static str,
+        /// Dotted field path (e.g. `ransac.threshold`).
+        field: String,
         /// What is wrong.
         reason: String,
     },
 }
 
+impl From<rcmot_config::ConfigError> for ConfigError {
+    fn from(e: rcmot_config::ConfigError) -> Self {
+        Self::Parse(e.to_string())
+    }
+}
+
 impl CalibConfig {
-    /// Parses TOML text and validates it.
+    /// Parses TOML text and validates it (through `rcmot_config`: errors name line and column,
+    /// or the dotted field).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        c.validate()?;
-        Ok(c)
+        rcmot_config::parse(text, "calibration config").map_err(ConfigError::from)
+    }
+
+    /// Reads and parses a calibration configuration file (errors name the file).
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        rcmot_config::load(path).map_err(ConfigError::from)
     }
 
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let f = |field, reason: &str| {
-            Err(ConfigError::Field {
-                field,
-                reason: reason.to_string(),
-            })
-        };
-        if !(0.0..=1.0).contains(&self.cfd_threshold) {
-            return f("cfd_threshold", "must be in [0, 1]");
-        }
-        if !(self.align_tolerance_ms > 0.0) {
-            return f("align_tolerance_ms", "must be > 0");
-        }
-        if !(self.window_s > 0.0) {
-            return f("window_s", "must be > 0");
-        }
+        rcmot_config::Validate::validate(self).map_err(|e| ConfigError::Field {
+            field: e.field,
+            reason: e.message,
+        })
+    }
+}
+
+impl rcmot_config::Validate for CalibConfig {
+    fn validate(&self) -> Result<(), rcmot_config::Invalid> {
+        use rcmot_config::{Invalid, check};
+        check::in_range("cfd_threshold", self.cfd_threshold as f64, 0.0, 1.0)?;
+        check::positive("align_tolerance_ms", self.align_tolerance_ms)?;
+        check::positive("window_s", self.window_s)?;
         if self.max_window_pairs < 16 {
-            return f("max_window_pairs", "must be ≥ 16");
+            return Err(Invalid::new("max_window_pairs", "must be ≥ 16"));
         }
         if self.min_pairs < 4 {
-            return f("min_pairs", "must be ≥ 4 (a homography needs 4 pairs)");
+            return Err(Invalid::new(
+                "min_pairs",
+                "must be ≥ 4 (a homography needs 4 pairs)",
+            ));
         }
-        if self.sampling.block_px == 0 || self.sampling.stride == 0 {
-            return f("sampling", "block_px and stride must be ≥ 1");
+        if self.sampling.block_px == 0 {
+            return Err(Invalid::new("sampling.block_px", "must be ≥ 1"));
+        }
+        if self.sampling.stride == 0 {
+            return Err(Invalid::new("sampling.stride", "must be ≥ 1"));
         }
         if !(self.sampling.split_ratio > 0.0 && self.sampling.split_ratio < 1.0) {
-            return f("sampling.split_ratio", "must be in (0, 1)");
+            return Err(Invalid::new("sampling.split_ratio", "must be in (0, 1)"));
         }
-        if !(self.ransac.threshold > 0.0) {
-            return f("ransac.threshold", "must be > 0");
-        }
+        check::positive("ransac.threshold", self.ransac.threshold)?;
         if !(self.ransac.confidence > 0.0 && self.ransac.confidence < 1.0) {
-            return f("ransac.confidence", "must be in (0, 1)");
+            return Err(Invalid::new("ransac.confidence", "must be in (0, 1)"));
         }
-        if self.decal_pairs == 0 || self.decal_pairs > 512 {
-            return f("decal_pairs", "must be in 1..=512");
-        }
-        Ok(())
+        check::int_in_range("decal_pairs", self.decal_pairs as u64, 1, 512)
     }
 }
 
@@ -268,9 +279,8 @@ impl PairRing {
 pub struct OnlineCalibrator {
     cfg: CalibConfig,
     cfd: Box<dyn CommonFeatureDiscriminator + Send>,
-    radar: Box<[RadarDetections]>,
-    radar_head: usize,
-    radar_len: usize,
+    /// Recent radar frames (the shared pairer; a radar frame may pair several camera frames).
+    radar: FrameRing<RadarDetections>,
     camera: Box<[CameraDetections]>,
     camera_head: usize,
     camera_len: usize,
@@ -375,9 +385,7 @@ impl OnlineCalibrator {
             ransac: Ransac::new(cfg.ransac),
             sampler: BlockSampler::new(cfg.sampling, 0, 0).with_capacity(n_window),
             cfd,
-            radar: vec![RadarDetections::EMPTY; RADAR_RING].into_boxed_slice(),
-            radar_head: 0,
-            radar_len: 0,
+            radar: FrameRing::new(RADAR_RING, RadarDetections::EMPTY),
             camera: vec![CameraDetections::EMPTY; CAMERA_RING].into_boxed_slice(),
             camera_head: 0,
             camera_len: 0,
@@ -454,11 +462,7 @@ impl OnlineCalibrator {
     /// for this radar frame completes one.
     pub fn on_radar(&mut self, d: &RadarDetections) -> Option<Calibration> {
         self.stats.radar_frames += 1;
-        if let Some(slot) = self.radar.get_mut(self.radar_head) {
-            *slot = *d;
-        }
-        self.radar_head = (self.radar_head + 1) % RADAR_RING;
-        self.radar_len = (self.radar_len + 1).min(RADAR_RING);
+        self.radar.push(d, d.frame.t_capture_ns);
         self.drain(false)
     }
 
@@ -484,51 +488,26 @@ impl OnlineCalibrator {
         self.drain(true)
     }
 
-    fn latest_radar_t(&self) -> Option<u64> {
-        (0..self.radar_len)
-            .filter_map(|k| {
-                self.radar
-                    .get((self.radar_head + RADAR_RING - 1 - k) % RADAR_RING)
-            })
-            .map(|r| r.frame.t_capture_ns)
-            .max()
-    }
-
-    fn nearest_radar(&self, t: u64) -> Option<(usize, u64)> {
-        let mut best: Option<(usize, u64)> = None;
-        for k in 0..self.radar_len {
-            let i = (self.radar_head + RADAR_RING - 1 - k) % RADAR_RING;
-            if let Some(r) = self.radar.get(i) {
-                let dt = r.frame.t_capture_ns.abs_diff(t);
-                if best.is_none_or(|b| dt < b.1) {
-                    best = Some((i, dt));
-                }
-            }
-        }
-        best
-    }
-
     fn drain(&mut self, flush: bool) -> Option<Calibration> {
         let tol = (self.cfg.align_tolerance_ms * 1e6) as u64;
         let mut result = None;
         while self.camera_len > 0 {
             let ci = self.camera_head;
             let t_cam = self.camera.get(ci).map_or(0, |c| c.frame.t_capture_ns);
-            let latest = self.latest_radar_t();
             // Wait while a later radar frame could still be nearer.
-            let settled = flush || latest.is_some_and(|l| l >= t_cam);
+            let settled = flush || self.radar.any_at_or_after(t_cam);
             if !settled {
                 break;
             }
             self.camera_head = (self.camera_head + 1) % CAMERA_RING;
             self.camera_len -= 1;
-            match self.nearest_radar(t_cam) {
-                Some((ri, dt)) if dt <= tol => {
+            match self.radar.nearest(t_cam, tol) {
+                Some(ri) => {
                     if let Some(c) = self.process_frame(ci, ri) {
                         result = Some(c);
                     }
                 }
-                _ => {
+                None => {
                     self.stats.unaligned_frames += 1;
                     trace!(t_cam, "camera frame without a radar frame within tolerance");
                 }
@@ -552,7 +531,7 @@ impl OnlineCalibrator {
     }
 
     fn process_frame(&mut self, ci: usize, ri: usize) -> Option<Calibration> {
-        let (Some(cam), Some(rad)) = (self.camera.get(ci), self.radar.get(ri)) else {
+        let (Some(cam), Some((rad, _))) = (self.camera.get(ci), self.radar.get(ri)) else {
             return None;
         };
         let (w, h) = self.image_size(cam);
@@ -956,5 +935,31 @@ impl OnlineCalibrator {
         let px = median_in_place(&mut self.errs).unwrap_or(f64::INFINITY) as f32;
         let m = median_in_place(&mut metres).unwrap_or(f64::INFINITY) as f32;
         (px, m)
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[test]
+    fn config_errors_name_line_or_dotted_field() {
+        let c = CalibConfig::from_toml("cfd_threshold = 0.7\n[ransac]\nthreshold = 5.0\n").unwrap();
+        assert_eq!(c.cfd_threshold, 0.7);
+        assert_eq!(c.ransac.threshold, 5.0);
+        assert_eq!(c.min_pairs, CalibConfig::default().min_pairs);
+        let e = CalibConfig::from_toml("\n\nwindow = 3.0\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("calibration config:3:1: unknown field `window`"),
+            "{e}"
+        );
+        let e = CalibConfig::from_toml("[ransac]\nthreshold = -1.0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("ransac.threshold: must be > 0"),
+            "{e}"
+        );
+        let e = CalibConfig::from_toml("[sampling]\nsplit_ratio = 1.5\n").unwrap_err();
+        assert!(e.to_string().contains("sampling.split_ratio"), "{e}");
     }
 }

@@ -1,7 +1,8 @@
 //! Radar, camera and fusion multi-object trackers (the logic of process `rcmot-track`, no IPC).
 //!
 //! - [`kalman`]: constant-velocity Kalman filter in the radar ground plane, `dt` from timestamps.
-//! - [`tracker`]: one tracker — gated optimal assignment (LSAP from [`rcmot_eval::lsap`]) with
+//! - [`tracker`]: one tracker — `update` in phases predict → gate → assign → lifecycle →
+//!   birth, the gate maths in module `gate`; gated optimal assignment (LSAP from [`rcmot_assoc::lsap`]) with
 //!   the category-consistency check, M-of-N confirmation, deletion, class vote.
 //! - [`fusion`]: measurements from detections and the paper's two-stage radar–camera fusion
 //!   (CFD score > 0.8 first, then distance).
@@ -28,27 +29,33 @@
 //! }
 //! let fused = out[2].as_slice();
 //! assert_eq!(fused.len(), 1);
-//! // The car's centre lies `camera_depth_offset.car_m` beyond its box's ground point (2, 12).
-//! let k = (148f32.sqrt() + TrackConfig::default().camera_depth_offset.car_m) / 148f32.sqrt();
+//! // The car's centre lies `priors.camera_depth_m.car_m` beyond its box's ground point (2, 12).
+//! let k = (148f32.sqrt() + TrackConfig::default().priors.camera_depth_m.car_m) / 148f32.sqrt();
 //! assert!((fused[0].x_m - 2.0 * k).abs() < 1e-3 && (fused[0].y_m - 12.0 * k).abs() < 1e-3);
 //! assert_eq!(fused[0].class, ObjectClass::Car as u8);
 //! assert_ne!(out[2].flags & Tracks::FLAG_RADAR_MISSING, 0);
 //! ```
 
-pub mod clutter;
+/// The static-clutter map moved to `rcmot-assoc` (one map for the tracker and the CFD);
+/// re-exported so `rcmot_track::clutter::*` keeps working.
+pub use rcmot_assoc::clutter;
 pub mod config;
 pub mod fusion;
+pub(crate) mod gate;
 pub mod kalman;
 pub mod node;
 #[cfg(feature = "offline")]
 pub mod offline;
-pub mod synthetic;
 pub mod tracker;
 pub mod view;
 
-pub use config::{CameraNoise, DepthOffsets, RadarNoise, TrackConfig, TrackConfigError};
+pub use config::{
+    BirthConfig, CameraNoise, ClassPriors, ClusterConfig, ClutterConfig, DepthOffsets,
+    FusionConfig, GateConfig, LifecycleConfig, MergeConfig, MotionConfig, PairingConfig,
+    RadarNoise, StaticTracksConfig, TrackConfig, TrackConfigError,
+};
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
-pub use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
-pub use tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+pub use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+pub use tracker::{IDS_PER_GENERATION, MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 pub use view::CameraView;

@@ -4,12 +4,12 @@
 //! Scheduling (all times are the frames' `t_capture_ns`, or the arrival time `now_ns` when a
 //! frame has none; `now_ns` is only used for timeouts):
 //! - A radar frame is processed once its camera partner is decided: a camera frame at or after
-//!   its time has arrived, or it has waited `pair_wait_ms`, or the camera is down. It is paired
-//!   with the nearest camera frame within `pair_tolerance_ms` (if any).
+//!   its time has arrived, or it has waited `pairing.wait_ms`, or the camera is down. It is paired
+//!   with the nearest camera frame within `pairing.tolerance_ms` (if any).
 //! - The radar tracker updates on every radar frame; the camera tracker on every paired camera
 //!   frame (and with empty updates while the camera is down, so its tracks age out); the fusion
 //!   tracker on every step with the fused measurements.
-//! - The radar is *down* after `radar_timeout_ms` without a radar frame (counted from the first
+//! - The radar is *down* after `pairing.radar_timeout_ms` without a radar frame (counted from the first
 //!   event when none ever came): then every camera frame drives a step on its own
 //!   (`FLAG_RADAR_MISSING`; fusion continues on camera positions, the radar tracker gets empty
 //!   updates). The camera being down is the mirror case (`FLAG_CAMERA_MISSING`).
@@ -43,9 +43,12 @@
 
 use crate::config::{TrackConfig, TrackConfigError};
 use crate::fusion::{Fuser, camera_measurement};
-use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker};
+#[cfg(test)]
+use crate::tracker::IDS_PER_GENERATION;
+use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 use crate::view::CameraView;
-use rcmot_calibrate::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+use rcmot_assoc::pairing::FrameRing;
 use shm_types::{Calibration, CameraDetections, FrameHeader, RadarDetections, TrackerKind, Tracks};
 use tracing::{info, trace};
 
@@ -79,13 +82,6 @@ struct RadarSlot {
     arrival_ns: u64,
 }
 
-#[derive(Debug, Clone)]
-struct CameraSlot {
-    dets: CameraDetections,
-    t_ns: u64,
-    valid: bool,
-}
-
 /// The tracking node: see the [module docs](self).
 pub struct TrackNode {
     cfg: TrackConfig,
@@ -99,7 +95,8 @@ pub struct TrackNode {
     radar_q: Box<[RadarSlot]>,
     radar_head: usize,
     radar_len: usize,
-    camera: Box<[CameraSlot]>,
+    /// Camera frames waiting for a radar partner (the shared pairer, each frame used once).
+    camera: FrameRing<CameraDetections>,
     meas: Vec<Measurement>,
     first_event_ns: Option<u64>,
     last_radar_arrival_ns: Option<u64>,
@@ -132,21 +129,30 @@ fn ms_to_ns(ms: f32) -> u64 {
 }
 
 impl TrackNode {
-    /// A node with the given configuration (validated) and `rcmot_calibrate`'s calibration-free
+    /// A node with the given configuration (validated) and `rcmot_assoc`'s calibration-free
     /// `BuiltinCfd` for fusion stage 1 (replace it with [`TrackNode::set_cfd`]).
+    ///
+    /// Track ids start at [`id_base`]`(rcmot_ipc::start_generation())`: 1 for a first start (and
+    /// wherever `RCMOT_START_GENERATION` is unset, e.g. the offline replay), above every id of
+    /// the earlier starts when the supervisor restarted `track`, so that ids are never reused
+    /// within a run.
     pub fn new(cfg: TrackConfig) -> Result<Self, TrackConfigError> {
+        Self::with_start_generation(cfg, rcmot_ipc::start_generation())
+    }
+
+    /// [`TrackNode::new`] for an explicit start generation (ids from [`id_base`]`(generation)`).
+    pub fn with_start_generation(
+        cfg: TrackConfig,
+        generation: u64,
+    ) -> Result<Self, TrackConfigError> {
         cfg.validate()?;
-        let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg));
+        let base = id_base(generation);
+        let mut trackers = TrackerKind::ALL.map(|k| Tracker::new(k, &cfg).with_id_base(base));
         trackers[TrackerKind::Fusion as usize]
-            .set_hide_radar_only_after(cfg.fusion_hide_radar_only_after);
+            .set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
         let radar_slot = RadarSlot {
             dets: RadarDetections::EMPTY,
             arrival_ns: 0,
-        };
-        let camera_slot = CameraSlot {
-            dets: CameraDetections::EMPTY,
-            t_ns: 0,
-            valid: false,
         };
         Ok(Self {
             cfg,
@@ -159,7 +165,7 @@ impl TrackNode {
             radar_q: vec![radar_slot; RADAR_QUEUE].into_boxed_slice(),
             radar_head: 0,
             radar_len: 0,
-            camera: vec![camera_slot; CAMERA_RING].into_boxed_slice(),
+            camera: FrameRing::new(CAMERA_RING, CameraDetections::EMPTY),
             meas: Vec::with_capacity(MAX_MEASUREMENTS),
             first_event_ns: None,
             last_radar_arrival_ns: None,
@@ -219,23 +225,9 @@ impl TrackNode {
         self.stats.camera_frames += 1;
         let t = frame_time(&dets.frame, now_ns);
         // Free slot, else the oldest.
-        let mut k = 0;
-        for (i, c) in self.camera.iter().enumerate() {
-            if !c.valid {
-                k = i;
-                break;
-            }
-            if c.t_ns < self.camera[k].t_ns {
-                k = i;
-            }
-        }
-        let slot = &mut self.camera[k];
-        if slot.valid {
+        if self.camera.push(dets, t) {
             self.stats.camera_unused += 1;
         }
-        slot.dets.clone_from(dets);
-        slot.t_ns = t;
-        slot.valid = true;
     }
 
     /// Uses `calib` from now on (ignored unless `calib.is_valid()`).
@@ -256,21 +248,21 @@ impl TrackNode {
         now_ns.saturating_sub(since) > ms_to_ns(timeout_ms)
     }
 
-    /// True when no radar frame came for `radar_timeout_ms`.
+    /// True when no radar frame came for `pairing.radar_timeout_ms`.
     pub fn radar_down(&self, now_ns: u64) -> bool {
         self.down(
             self.last_radar_arrival_ns,
             now_ns,
-            self.cfg.radar_timeout_ms,
+            self.cfg.pairing.radar_timeout_ms,
         )
     }
 
-    /// True when no camera frame came for `camera_timeout_ms`.
+    /// True when no camera frame came for `pairing.camera_timeout_ms`.
     pub fn camera_down(&self, now_ns: u64) -> bool {
         self.down(
             self.last_camera_arrival_ns,
             now_ns,
-            self.cfg.camera_timeout_ms,
+            self.cfg.pairing.camera_timeout_ms,
         )
     }
 
@@ -279,17 +271,17 @@ impl TrackNode {
         let cam_down_at = self
             .last_camera_arrival_ns
             .or(self.first_event_ns)
-            .map(|t| t + ms_to_ns(self.cfg.camera_timeout_ms) + 1);
+            .map(|t| t + ms_to_ns(self.cfg.pairing.camera_timeout_ms) + 1);
         if self.radar_len > 0 {
             let r = &self.radar_q[self.radar_head];
-            let wait = r.arrival_ns + ms_to_ns(self.cfg.pair_wait_ms);
+            let wait = r.arrival_ns + ms_to_ns(self.cfg.pairing.wait_ms);
             return Some(cam_down_at.map_or(wait, |c| c.min(wait)));
         }
-        if self.camera.iter().any(|c| c.valid) {
+        if !self.camera.is_empty() {
             return self
                 .last_radar_arrival_ns
                 .or(self.first_event_ns)
-                .map(|t| t + ms_to_ns(self.cfg.radar_timeout_ms) + 1);
+                .map(|t| t + ms_to_ns(self.cfg.pairing.radar_timeout_ms) + 1);
         }
         None
     }
@@ -302,53 +294,29 @@ impl TrackNode {
             let r = &self.radar_q[self.radar_head];
             let t_r = frame_time(&r.dets.frame, r.arrival_ns);
             let decided = self.camera_down(now_ns)
-                || self.camera.iter().any(|c| c.valid && c.t_ns >= t_r)
-                || now_ns.saturating_sub(r.arrival_ns) >= ms_to_ns(self.cfg.pair_wait_ms);
+                || self.camera.any_at_or_after(t_r)
+                || now_ns.saturating_sub(r.arrival_ns) >= ms_to_ns(self.cfg.pairing.wait_ms);
             if !decided {
                 return false;
             }
-            let tol = ms_to_ns(self.cfg.pair_tolerance_ms);
-            let mut best: Option<(usize, u64)> = None;
-            for (j, c) in self.camera.iter().enumerate() {
-                if !c.valid {
-                    continue;
-                }
-                let d = c.t_ns.abs_diff(t_r);
-                if d <= tol && best.is_none_or(|(_, bd)| d < bd) {
-                    best = Some((j, d));
-                }
-            }
+            let tol = ms_to_ns(self.cfg.pairing.tolerance_ms);
+            let best = self.camera.nearest(t_r, tol);
             let cam_down = self.camera_down(now_ns);
-            self.step_radar(best.map(|b| b.0), cam_down, out);
+            self.step_radar(best, cam_down, out);
             self.radar_head = (self.radar_head + 1) % RADAR_QUEUE;
             self.radar_len -= 1;
             // Camera frames too old for any later radar frame are dropped.
-            for c in self.camera.iter_mut() {
-                if c.valid && c.t_ns.saturating_add(tol) < t_r {
-                    c.valid = false;
-                    self.stats.camera_unused += 1;
-                }
-            }
+            let stale = self.camera.retire(|t| t.saturating_add(tol) < t_r);
+            self.stats.camera_unused += stale as u64;
             self.delay();
             return true;
         }
         if self.radar_down(now_ns) {
             let last = self.last_step_ns;
-            let mut oldest: Option<(usize, u64)> = None;
-            for (j, c) in self.camera.iter_mut().enumerate() {
-                if !c.valid {
-                    continue;
-                }
-                if last.is_some_and(|l| c.t_ns <= l) {
-                    c.valid = false;
-                    self.stats.camera_unused += 1;
-                    continue;
-                }
-                if oldest.is_none_or(|(_, t)| c.t_ns < t) {
-                    oldest = Some((j, c.t_ns));
-                }
-            }
-            if let Some((j, _)) = oldest {
+            // Frames not after the last step can no longer be stepped in order.
+            let late = self.camera.retire(|t| last.is_some_and(|l| t <= l));
+            self.stats.camera_unused += late as u64;
+            if let Some(j) = self.camera.oldest() {
                 self.step_camera(j, out);
                 self.delay();
                 return true;
@@ -392,15 +360,14 @@ impl TrackNode {
         // Camera tracker.
         let camera = cam.and_then(|j| self.camera.get(j));
         match (camera, calib.as_ref()) {
-            (Some(c), Some(cal)) => {
+            (Some((c, t_c)), Some(cal)) => {
                 self.meas.clear();
                 self.meas.extend(
-                    c.dets
-                        .as_slice()
+                    c.as_slice()
                         .iter()
                         .filter_map(|d| camera_measurement(d, cal, &cfg)),
                 );
-                self.trackers[TrackerKind::Camera as usize].update(c.t_ns, &self.meas, &cfg);
+                self.trackers[TrackerKind::Camera as usize].update(t_c, &self.meas, &cfg);
             }
             (None, _) if camera_down => {
                 self.trackers[TrackerKind::Camera as usize].update(t_r, &[], &cfg);
@@ -410,21 +377,21 @@ impl TrackNode {
 
         // Fusion.
         let view = match (camera, calib.as_ref()) {
-            (Some(c), Some(cal)) => {
-                let (w, h) = (c.dets.image_width, c.dets.image_height);
+            (Some((c, _)), Some(cal)) => {
+                let (w, h) = (c.image_width, c.image_height);
                 Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
             }
             _ => None,
         };
         self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
-        let cam_dets = camera.map_or(&[][..], |c| c.dets.as_slice());
+        let cam_dets = camera.map_or(&[][..], |(c, _)| c.as_slice());
         let view = FrameView {
             t_radar_ns: t_r,
-            t_camera_ns: camera.map_or(t_r, |c| c.t_ns),
+            t_camera_ns: camera.map_or(t_r, |(_, t)| t),
             radar,
             camera: cam_dets,
-            image_width: camera.map_or(0, |c| c.dets.image_width),
-            image_height: camera.map_or(0, |c| c.dets.image_height),
+            image_width: camera.map_or(0, |(c, _)| c.image_width),
+            image_height: camera.map_or(0, |(c, _)| c.image_height),
         };
         self.fuser.fuse(
             &view,
@@ -455,9 +422,7 @@ impl TrackNode {
         self.stats.radar_steps += 1;
         if let Some(j) = cam {
             self.stats.paired_steps += 1;
-            if let Some(c) = self.camera.get_mut(j) {
-                c.valid = false;
-            }
+            self.camera.take(j);
         }
         self.last_step_ns = Some(self.last_step_ns.map_or(t_r, |l| l.max(t_r)));
         self.write(out, &header, t_r, flags);
@@ -466,14 +431,14 @@ impl TrackNode {
     fn step_camera(&mut self, j: usize, out: &mut [Tracks; 3]) {
         let calib = self.note_calibration();
         let cfg = self.cfg;
-        let Some(c) = self.camera.get(j) else { return };
-        let t_c = c.t_ns;
+        let Some((c, t_c)) = self.camera.get(j) else {
+            return;
+        };
         self.trackers[TrackerKind::Radar as usize].update(t_c, &[], &cfg);
         self.meas.clear();
         if let Some(cal) = calib.as_ref() {
             self.meas.extend(
-                c.dets
-                    .as_slice()
+                c.as_slice()
                     .iter()
                     .filter_map(|d| camera_measurement(d, cal, &cfg)),
             );
@@ -482,7 +447,7 @@ impl TrackNode {
         // Fusion without radar: unmatched camera detections at their calibrated positions.
         let view = match calib.as_ref() {
             Some(cal) => {
-                let (w, h) = (c.dets.image_width, c.dets.image_height);
+                let (w, h) = (c.image_width, c.image_height);
                 Self::update_view(&mut self.view, &mut self.view_key, cal, w, h)
             }
             None => None,
@@ -493,16 +458,10 @@ impl TrackNode {
         if calib.is_none() {
             flags |= Tracks::FLAG_UNCALIBRATED;
         }
-        trace!(
-            seq = c.dets.frame.seq,
-            camera = self.meas.len(),
-            "camera step"
-        );
-        let header = c.dets.frame;
+        trace!(seq = c.frame.seq, camera = self.meas.len(), "camera step");
+        let header = c.frame;
         self.stats.camera_steps += 1;
-        if let Some(c) = self.camera.get_mut(j) {
-            c.valid = false;
-        }
+        self.camera.take(j);
         self.last_step_ns = Some(self.last_step_ns.map_or(t_c, |l| l.max(t_c)));
         self.write(out, &header, t_c, flags);
     }
@@ -530,5 +489,50 @@ impl TrackNode {
             o.t_update_ns = t_ns;
             o.flags = flags;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::{RadarDetection, RadarDetections};
+
+    /// Fused ids a node of `generation` confirms for one object moving away, radar only.
+    fn fused_ids(generation: u64) -> Vec<u64> {
+        let mut node = TrackNode::with_start_generation(TrackConfig::default(), generation)
+            .expect("default config is valid");
+        let mut out = Box::new([Tracks::EMPTY; 3]);
+        let mut dets = Box::new(RadarDetections::EMPTY);
+        let mut ids = Vec::new();
+        for i in 0..10u64 {
+            let t = 1 + i * 33_333_333;
+            dets.clear();
+            dets.frame.seq = i;
+            dets.frame.t_capture_ns = t;
+            dets.push(RadarDetection {
+                x_m: 0.0,
+                y_m: 10.0 + 0.033 * i as f32,
+                range_m: 10.0,
+                velocity_mps: 1.0,
+                ..RadarDetection::ZERO
+            });
+            node.on_radar(&dets, t);
+            while node.poll(t + 200_000_000, &mut out) {}
+            ids.extend(
+                out[TrackerKind::Fusion as usize]
+                    .as_slice()
+                    .iter()
+                    .map(|tr| tr.id),
+            );
+        }
+        ids.dedup();
+        ids
+    }
+
+    #[test]
+    fn a_restarted_node_continues_above_the_ids_of_earlier_starts() {
+        assert_eq!(fused_ids(0), vec![1]);
+        assert_eq!(fused_ids(1), vec![IDS_PER_GENERATION + 1]);
+        assert_eq!(fused_ids(3), vec![3 * IDS_PER_GENERATION + 1]);
     }
 }
