@@ -55,7 +55,7 @@ fn controlled_1_converges_without_truth() {
     );
     let mut cart_updown = f32::NAN;
     for (i, (_, _, name)) in SETUPS.iter().enumerate() {
-        let st = run.summary.stats[i];
+        let st = run.summary.calibrator_stats[i];
         let first = run.estimates[i].first().map(|e| e.0 as f64 * 1e-9);
         let mut online: Vec<f32> = run.online[i].iter().map(|x| x.1).collect();
         let (px, m, bins, n) = match run.summary.final_calibrations[i] {
@@ -118,7 +118,7 @@ fn decalibration_is_detected_and_reconverges() {
         "decalibration at {t_e} s: error {before:.3} m before, {just_after:.3} m just after; \
          decalibrations detected {}; first re-estimate at {:?} s; back within 1.5x (or +0.3 m) of \
          the pre-event error {recovered_at:?} s after the event",
-        run.summary.stats[i].decalibrations,
+        run.summary.calibrator_stats[i].decalibrations,
         reest.first()
     );
     assert!(
@@ -130,7 +130,7 @@ fn decalibration_is_detected_and_reconverges() {
         "the error did not rise: {before} → {just_after}"
     );
     assert!(
-        run.summary.stats[i].decalibrations >= 1,
+        run.summary.calibrator_stats[i].decalibrations >= 1,
         "decalibration not detected"
     );
     assert!(

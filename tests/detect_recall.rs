@@ -4,8 +4,8 @@
 //! static reflectors of the scenario (poles, parked cars, ground clutter) that have no
 //! ground-truth entry, so it is a floor.
 
+use rcmot_offline::detect_recording;
 use rcmot_radar_detect::DetectorConfig;
-use rcmot_radar_detect::offline::detect_recording;
 use rcmot_radar_fft::FftOptions;
 use rcmot_sim::{RecordOptions, Scenario, write_recording};
 use std::collections::HashMap;

@@ -1,5 +1,6 @@
-//! Tracking on simulated presets through the whole offline chain (`rcmot_track::offline::replay`:
-//! ADC → FFT → CFAR → online calibration → TrackNode), scored with `rcmot_eval` against gt.csv.
+//! Tracking on simulated presets through the offline pipeline (`rcmot_offline::replay`: the live
+//! stage structs, ADC → FFT with RA power → CFAR → online calibration → TrackNode), scored with
+//! `rcmot_eval` against gt.csv.
 //!
 //! These simulate and replay several hundred radar frames each: they are `#[ignore]`d in the
 //! README test command and meant for `cargo test --release -p rcmot-workspace --test
@@ -7,10 +8,10 @@
 //! issue 6.
 
 use rcmot_eval::{EvalConfig, Object, evaluate};
+use rcmot_offline::{ReplayOutput, TrackerSetup, replay};
 use rcmot_recording::{GtRow, read_gt_csv};
 use rcmot_sim::{RecordOptions, Scenario, write_recording};
 use rcmot_track::TrackConfig;
-use rcmot_track::offline::{ReplayOutput, replay};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -36,15 +37,12 @@ fn objects(rows: &[GtRow]) -> Vec<Object> {
 }
 
 fn run(dir: &Path, initial: Option<shm_types::Calibration>) -> ReplayOutput {
-    replay(
-        dir,
-        TrackConfig::default(),
-        Default::default(),
-        true,
+    let setup = TrackerSetup {
+        config: TrackConfig::default(),
+        use_cfd: true,
         initial,
-        &mut |_, _| {},
-    )
-    .unwrap()
+    };
+    replay(dir, setup, Default::default(), &mut |_, _| {}).unwrap()
 }
 
 #[test]

@@ -3,8 +3,9 @@
 
 #![allow(dead_code)]
 
-use rcmot_calibrate::offline::{Event, Summary, error_of, run_recording};
 use rcmot_calibrate::{CalibConfig, TargetPlane};
+use rcmot_offline::calib_report::error_of;
+use rcmot_offline::{Event, PipelineConfig, Summary, run_recording};
 use shm_types::Calibration;
 use std::path::Path;
 
@@ -63,7 +64,11 @@ pub fn run_scored(dir: &Path) -> Run {
     let mut online = vec![Vec::new(); cfgs.len()];
     let mut estimates = vec![Vec::new(); cfgs.len()];
     let mut frame = Vec::new();
-    let summary = run_recording(dir, &Default::default(), &cfgs, |ev| match ev {
+    let cfg = PipelineConfig {
+        calibrators: cfgs.clone(),
+        ..Default::default()
+    };
+    let summary = run_recording(dir, &cfg, |ev| match ev {
         Event::Camera {
             detections,
             calibrations,
@@ -84,7 +89,7 @@ pub fn run_scored(dir: &Path) -> Run {
         Event::Estimate { index, calibration } => {
             estimates[index].push((calibration.frame.t_capture_ns, calibration.flags));
         }
-        Event::Radar(_) => {}
+        Event::Radar(_) | Event::Tracks(_) => {}
     })
     .expect("offline run");
     Run {

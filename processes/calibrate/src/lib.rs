@@ -34,8 +34,6 @@
 
 pub mod cfd;
 pub mod homography;
-#[cfg(feature = "offline")]
-pub mod offline;
 pub mod online;
 #[cfg(feature = "onnx")]
 pub mod onnx_cfd;

@@ -212,6 +212,13 @@ fn fill_builtin(out: &mut CameraDetections) {
 
 /// A recording's `camera.csv`, one frame per distinct frame index (frames without rows — no
 /// detections or an outage — are not emitted), paced by its timestamps or as fast as possible.
+///
+/// Rows are ordered by `(frame, t_ns)` (a stable sort: boxes of one frame keep their file
+/// order), so an unsorted file gives the same frames as a sorted one; the offline pipeline
+/// (`rcmot-offline`) reads camera.csv through this same source. Exact duplicate rows (same
+/// frame, time, class, confidence and box) are dropped, and boxes beyond a frame's capacity
+/// ([`shm_types::MAX_CAMERA_DETECTIONS`]) are truncated; both are warned about with counts and
+/// totalled in [`CsvSource::stats`].
 #[derive(Debug)]
 pub struct CsvSource {
     rows: Vec<rcmot_recording::CameraRow>,
@@ -221,6 +228,58 @@ pub struct CsvSource {
     period_ns: u64,
     start: Option<(u64, u64)>,
     epoch_ns: Option<u64>,
+    stats: CsvStats,
+}
+
+/// What a [`CsvSource`] did to the rows of its file.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CsvStats {
+    /// Rows read from the file.
+    pub rows: u64,
+    /// Rows that were out of `(frame, t_ns)` order in the file (they were sorted into place).
+    pub unsorted_rows: u64,
+    /// Exact duplicate rows dropped.
+    pub duplicate_rows: u64,
+    /// Rows dropped because their frame already held the maximum number of detections.
+    pub truncated_rows: u64,
+    /// Frames that had rows truncated.
+    pub truncated_frames: u64,
+}
+
+impl CsvStats {
+    /// Rows read but not emitted (duplicates and truncated rows).
+    pub fn rejected_rows(&self) -> u64 {
+        self.duplicate_rows + self.truncated_rows
+    }
+}
+
+/// Orders camera.csv rows as every reader of a recording must: by `(frame, t_ns)`, stable, then
+/// drops exact duplicates within a frame. Returns (rows out of order, duplicates dropped).
+pub fn order_camera_rows(rows: &mut Vec<rcmot_recording::CameraRow>) -> (u64, u64) {
+    let key = |r: &rcmot_recording::CameraRow| (r.frame, r.t_ns);
+    let unsorted = rows.windows(2).filter(|w| key(&w[1]) < key(&w[0])).count() as u64;
+    if unsorted > 0 {
+        rows.sort_by_key(key);
+    }
+    let bits = |r: &rcmot_recording::CameraRow| {
+        (
+            r.frame,
+            r.t_ns,
+            r.class as u8,
+            [r.conf, r.u0, r.v0, r.u1, r.v1].map(f32::to_bits),
+        )
+    };
+    let before = rows.len();
+    let mut seen = std::collections::HashSet::new();
+    let mut frame = None;
+    rows.retain(|r| {
+        if frame != Some(r.frame) {
+            frame = Some(r.frame);
+            seen.clear();
+        }
+        seen.insert(bits(r))
+    });
+    (unsorted, (before - rows.len()) as u64)
 }
 
 impl CsvSource {
@@ -244,7 +303,22 @@ impl CsvSource {
         pacing: Pacing,
     ) -> Result<Self, CameraError> {
         let mut rows = rcmot_recording::read_camera_csv(path)?;
-        rows.sort_by_key(|r| (r.frame, r.t_ns));
+        let read = rows.len() as u64;
+        let (unsorted_rows, duplicate_rows) = order_camera_rows(&mut rows);
+        if unsorted_rows > 0 {
+            tracing::info!(
+                path = %path.display(),
+                unsorted_rows,
+                "camera.csv rows are not in frame order: sorted by (frame, t_ns)"
+            );
+        }
+        if duplicate_rows > 0 {
+            tracing::warn!(
+                path = %path.display(),
+                duplicate_rows,
+                "camera.csv has exact duplicate rows: dropped"
+            );
+        }
         Ok(Self {
             rows,
             pos: 0,
@@ -253,6 +327,12 @@ impl CsvSource {
             period_ns,
             start: None,
             epoch_ns: None,
+            stats: CsvStats {
+                rows: read,
+                unsorted_rows,
+                duplicate_rows,
+                ..CsvStats::default()
+            },
         })
     }
 
@@ -262,6 +342,11 @@ impl CsvSource {
     pub fn with_epoch(mut self, epoch_ns: u64) -> Self {
         self.epoch_ns = Some(epoch_ns);
         self
+    }
+
+    /// Rows read, sorted, dropped and truncated so far.
+    pub fn stats(&self) -> CsvStats {
+        self.stats
     }
 }
 
@@ -293,6 +378,25 @@ impl CameraSource for CsvSource {
                 [r.u0, r.v0, r.u1, r.v1],
             ));
             self.pos += 1;
+        }
+        if out.overflow > 0 {
+            // Not a per-frame log in a healthy run: only a malformed file gets here.
+            if self.stats.truncated_frames == 0 {
+                tracing::warn!(
+                    frame = first.frame,
+                    dropped_rows = out.overflow,
+                    capacity = shm_types::MAX_CAMERA_DETECTIONS,
+                    "camera.csv frame has more boxes than a frame holds: truncated (further frames at debug)"
+                );
+            } else {
+                tracing::debug!(
+                    frame = first.frame,
+                    dropped_rows = out.overflow,
+                    "camera.csv frame truncated"
+                );
+            }
+            self.stats.truncated_frames += 1;
+            self.stats.truncated_rows += out.overflow as u64;
         }
         fill_builtin(out);
         let info = CameraFrameInfo {

@@ -41,8 +41,6 @@
 pub mod cfar;
 pub mod features;
 pub mod heatmap;
-#[cfg(feature = "offline")]
-pub mod offline;
 pub mod stats;
 pub mod yolo;
 

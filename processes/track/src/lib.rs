@@ -40,8 +40,6 @@ pub mod config;
 pub mod fusion;
 pub mod kalman;
 pub mod node;
-#[cfg(feature = "offline")]
-pub mod offline;
 pub mod synthetic;
 pub mod tracker;
 pub mod view;

@@ -1,8 +1,10 @@
-//! `rcmot detect`: radar detection on a recording, one CSV row per detection.
+//! `rcmot detect`: radar detection on a recording, one CSV row per detection, through the
+//! offline pipeline's radar chain (`rcmot_offline::radar`: the live file source, FFT with the
+//! fused RA power map, `detect_with_power`). The CSV format is documented in docs/detection.md.
 
 use anyhow::{Context, Result};
+use rcmot_offline::{CSV_HEADER, detect_recording, write_csv_rows};
 use rcmot_radar_detect::DetectorConfig;
-use rcmot_radar_detect::offline::{CSV_HEADER, detect_recording, write_csv_rows};
 use rcmot_radar_fft::FftOptions;
 use std::io::Write;
 use std::path::PathBuf;

@@ -6,7 +6,7 @@
 //! fixed ramp from the frame's 5th percentile to its maximum.
 
 use anyhow::{Context, Result};
-use rcmot_radar_detect::offline::detect_recording;
+use rcmot_offline::detect_recording;
 use rcmot_radar_fft::FftOptions;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -4,21 +4,22 @@
 //! rcmot replay rec/c1 --out out/c1 [--track-config track.toml] [--no-cfd] [--quiet]
 //! ```
 //!
-//! Chain (the same stage structs as the processes): `adc.bin` → `RadFft` → `RadarDetector`,
-//! `camera.csv` → `CameraDetections`, both in time order into `OnlineCalibrator`
-//! (`rcmot_calibrate::offline::run_recording`) and into `TrackNode`; each input is followed by
+//! The chain is the offline pipeline (`rcmot_offline::replay`): the live processes' stage
+//! structs on their data paths — the file source, `RadFft::process_with_power`,
+//! `RadarDetector::detect_with_power`, the csv camera source with its features, the
+//! `OnlineCalibrator` and the `TrackNode` — merged in time order; each input is followed by
 //! `poll` with `now` = that frame's timestamp, so pairing and timeouts behave as live.
 //!
 //! Writes `tracks_radar.csv`, `tracks_camera.csv`, `tracks_fusion.csv`
 //! (`frame,t_ns,id,class,x,y,vx,vy`, frame = radar frame index of the update time), `calibration.json`
-//! (final calibration, if one was estimated), `detections_radar.csv` and `replay.json` (counters).
-//! Same input → byte-identical output.
+//! (final calibration, if one was estimated), `detections_radar.csv` (the `rcmot detect` format,
+//! docs/detection.md) and `replay.json` (counters). Same input → byte-identical output.
 
 use anyhow::{Context, Result};
 use rcmot_calibrate::CalibConfig;
+use rcmot_offline::{TrackerSetup, replay};
 use rcmot_recording::write_tracks_csv;
 use rcmot_track::TrackConfig;
-use rcmot_track::offline::replay;
 use shm_types::TrackerKind;
 use std::path::{Path, PathBuf};
 
@@ -98,17 +99,16 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| rcmot_calibrate::load(p).with_context(|| format!("loading {}", p.display())))
         .transpose()?;
-    let r = replay(
-        &args.recording,
-        track_cfg,
-        calib_cfg,
-        !args.no_cfd,
+    let setup = TrackerSetup {
+        config: track_cfg,
+        use_cfd: !args.no_cfd,
         initial,
-        &mut |done, total| {
-            bar.set_length(total);
-            bar.set_position(done);
-        },
-    )?;
+    };
+    let r = replay(&args.recording, setup, calib_cfg, &mut |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    })
+    .with_context(|| format!("replaying {}", args.recording.display()))?;
     bar.finish_and_clear();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -138,10 +138,11 @@ pub fn run(args: Args) -> Result<()> {
             tracing::warn!("no calibration was estimated: camera detections were never placed");
         }
     }
-    let s = r.stats;
-    let info = serde_json::json!({
+    let s = r.stats();
+    let rows = r.summary.camera_rows;
+    let mut info = serde_json::json!({
         "recording": args.recording.display().to_string(),
-        "radar_frames": r.frames.0, "camera_frames": r.frames.1,
+        "radar_frames": r.summary.radar_frames, "camera_frames": r.summary.camera_frames,
         "radar_steps": s.radar_steps, "paired_steps": s.paired_steps,
         "camera_steps": s.camera_steps, "uncalibrated_steps": s.uncalibrated_steps,
         "radar_dropped": s.radar_dropped, "camera_unused": s.camera_unused,
@@ -149,14 +150,19 @@ pub fn run(args: Args) -> Result<()> {
         "calibration_error_m": r.calibration.map(|c| c.reproj_error_m),
         "track_rows": { "radar": r.tracks[0].len(), "camera": r.tracks[1].len(), "fusion": r.tracks[2].len() },
     });
+    if rows.rejected_rows() > 0 {
+        // Only a malformed camera.csv has these (clean recordings keep the same replay.json).
+        info["camera_rows_duplicate"] = rows.duplicate_rows.into();
+        info["camera_rows_truncated"] = rows.truncated_rows.into();
+    }
     let p = args.out.join("replay.json");
     std::fs::write(&p, serde_json::to_string_pretty(&info)? + "\n")
         .with_context(|| format!("writing {}", p.display()))?;
     eprintln!(
         "replayed {} radar / {} camera frames: {} radar steps ({} paired), {} camera-only steps, \
          calibration epoch {} → {}",
-        r.frames.0,
-        r.frames.1,
+        r.summary.radar_frames,
+        r.summary.camera_frames,
         s.radar_steps,
         s.paired_steps,
         s.camera_steps,
