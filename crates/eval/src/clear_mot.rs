@@ -77,6 +77,10 @@ pub enum EvalError {
         /// Id.
         id: u64,
     },
+    /// The ground truth has no object: every rate would divide by zero (MOTA −∞, or 1.0 when
+    /// the hypothesis is empty too), so there is no number to report.
+    #[error("the ground truth holds no object: nothing to evaluate against")]
+    EmptyGroundTruth,
     /// The same id appears twice in one frame.
     #[error("{which} id {id} appears twice in frame {frame}")]
     DuplicateId {
@@ -167,6 +171,9 @@ pub struct Metrics {
 pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metrics, EvalError> {
     if !(cfg.max_dist_m.is_finite() && cfg.max_dist_m > 0.0) {
         return Err(EvalError::BadThreshold(cfg.max_dist_m));
+    }
+    if gt.is_empty() {
+        return Err(EvalError::EmptyGroundTruth);
     }
     let mut frames: BTreeMap<u64, (Vec<Object>, Vec<Object>)> = BTreeMap::new();
     for (which, list, is_gt) in [("ground truth", gt, true), ("hypothesis", hyp, false)] {
@@ -401,6 +408,20 @@ mod tests {
         let hyp = [o(0, 10, Car, 0.9, 0.0), o(0, 11, Car, -1.0, 0.0)];
         let m = evaluate(&gt, &hyp, &EvalConfig::default()).unwrap();
         assert_eq!((m.total.matches, m.total.fn_, m.total.fp), (2, 0, 0));
+    }
+
+    #[test]
+    fn empty_ground_truth_is_an_error_not_a_number() {
+        let cfg = EvalConfig::default();
+        let hyp = [o(0, 1, ObjectClass::Car, 1.0, 2.0)];
+        assert!(matches!(
+            evaluate(&[], &hyp, &cfg),
+            Err(EvalError::EmptyGroundTruth)
+        ));
+        assert!(matches!(
+            evaluate(&[], &[], &cfg),
+            Err(EvalError::EmptyGroundTruth)
+        ));
     }
 
     #[test]

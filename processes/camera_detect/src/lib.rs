@@ -840,6 +840,43 @@ mod tests {
     use super::*;
 
     #[test]
+    fn csv_source_sorts_drops_duplicates_and_counts_truncated_rows() {
+        let dir = std::env::temp_dir().join(format!("rcmot-csvsource-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("camera.csv");
+        let mut text = String::from("frame,t_ns,class,conf,u0,v0,u1,v1\n");
+        // Frame 1 before frame 0, one duplicated row, and 70 boxes in frame 2.
+        text.push_str("1,33,car,0.9,10,10,20,20\n");
+        text.push_str("0,0,person,0.8,1,1,2,2\n");
+        text.push_str("1,33,car,0.9,10,10,20,20\n");
+        text.push_str("0,0,car,0.7,3,3,4,4\n");
+        for k in 0..70 {
+            text.push_str(&format!("2,66,person,0.5,{k},0,{},5\n", k + 1));
+        }
+        std::fs::write(&path, text).unwrap();
+        let mut src = CsvSource::from_csv(&path, (640, 480), 33, Pacing::AsFastAsPossible).unwrap();
+        let mut out = Box::new(CameraDetections::EMPTY);
+        let mut frames = Vec::new();
+        while let Some(info) = src.next(&mut out).unwrap() {
+            frames.push((info.seq, out.count));
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(
+            frames,
+            [(0, 2), (1, 1), (2, shm_types::MAX_CAMERA_DETECTIONS as u32)]
+        );
+        let st = src.stats();
+        assert_eq!(st.rows, 74);
+        assert_eq!(st.duplicate_rows, 1);
+        assert_eq!(
+            st.truncated_rows,
+            70 - shm_types::MAX_CAMERA_DETECTIONS as u64
+        );
+        assert_eq!(st.truncated_frames, 1);
+        assert!(st.unsorted_rows > 0);
+    }
+
+    #[test]
     fn builtin_feature_encodes_class_and_geometry() {
         let d = CameraDetection::from_box(ObjectClass::Person, 0.8, [600.0, 300.0, 680.0, 500.0]);
         let f = builtin_feature(&d, 1280, 720);
