@@ -509,3 +509,85 @@ impl fmt::Display for CalibrationReport {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report() -> CalibrationReport {
+        let c = Calibration {
+            epoch: 3,
+            upper: [1., 0., 0., 0., 1., 0., 0., 0., 1.],
+            ..Default::default()
+        };
+        CalibrationReport {
+            recording: "rec".into(),
+            radar_frames: 10,
+            camera_frames: 9,
+            radar_detections: 42,
+            image_size: [640, 480],
+            setups: vec![SetupReport {
+                setup: SETUPS[0].2,
+                pairs: 100,
+                estimates: 2,
+                decalibrations_detected: 1,
+                first_estimate_s: Some(1.5),
+                calibration: Some(CalibrationSummary::from(&c)),
+                final_errors: Some(FinalErrors {
+                    detections: 7,
+                    rad_to_cam_px_median: 3.25,
+                    rad_to_cam_px_mean: 3.5,
+                    cam_to_rad_m_median: 0.25,
+                    cam_to_rad_m_mean: 0.3,
+                    cam_to_rad_bins_median: f32::NAN,
+                }),
+                online: None,
+                decalibration: vec![Recovery {
+                    event_s: 15.0,
+                    pre_m: Some(0.25),
+                    peak_m: Some(3.0),
+                    reconverged_after_s: None,
+                }],
+                online_per_second_m: Vec::new(),
+            }],
+            default_calibration: Some(c),
+        }
+    }
+
+    #[test]
+    fn json_keeps_the_report_field_names() {
+        let v = serde_json::to_value(report()).unwrap();
+        let s = &v["setups"][0];
+        assert_eq!(v["image_size"], serde_json::json!([640, 480]));
+        assert_eq!(s["setup"], "cartesian + Up/Down");
+        assert_eq!(s["final"]["rad_to_cam_px_median"], 3.25);
+        // Non-finite numbers are null, absent sections are left out.
+        assert!(s["final"]["cam_to_rad_bins_median"].is_null());
+        assert!(s.get("online").is_none());
+        assert!(s.get("online_per_second_m").is_none());
+        assert_eq!(s["calibration"]["epoch"], 3);
+        assert_eq!(s["calibration"]["mode"], "cartesian");
+        assert!(s["decalibration"][0]["reconverged_after_s"].is_null());
+        assert!(v.get("default_calibration").is_none());
+    }
+
+    #[test]
+    fn display_is_the_table() {
+        let text = report().to_string();
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(lines[0].starts_with(
+            "online calibration of rec: 10 radar frames (42 detections), 9 camera frames"
+        ));
+        assert!(lines[2].starts_with("cartesian + Up/Down"), "{text}");
+        assert!(
+            lines[2].contains("3.25") && lines[2].contains("0.25"),
+            "{text}"
+        );
+        assert!(
+            lines[3].contains(
+                "decalibration at 15.00 s: error 0.25 m before, peak 3.00 m, re-converged after - s"
+            ),
+            "{text}"
+        );
+    }
+}
