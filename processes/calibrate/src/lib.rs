@@ -36,8 +36,6 @@
 /// re-exported so `rcmot_calibrate::cfd::*` keeps working.
 pub use rcmot_assoc::cfd;
 pub mod homography;
-#[cfg(feature = "offline")]
-pub mod offline;
 pub mod online;
 #[cfg(feature = "onnx")]
 pub mod onnx_cfd;

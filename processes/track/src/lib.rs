@@ -44,8 +44,6 @@ pub mod fusion;
 pub(crate) mod gate;
 pub mod kalman;
 pub mod node;
-#[cfg(feature = "offline")]
-pub mod offline;
 pub mod tracker;
 pub mod view;
 
