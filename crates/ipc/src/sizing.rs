@@ -41,6 +41,91 @@ pub const SIZING_FIELDS: [&str; 7] = [
     "max_nodes",
 ];
 
+/// Largest accepted value of any sizing field (queues, subscribers, loans, history, nodes):
+/// iceoryx2 preallocates every sample these allow, so an unbounded value is an unbounded
+/// /dev/shm (and RSS) allocation.
+pub const MAX_SIZING_VALUE: usize = 64;
+/// Largest accepted `max_nodes`.
+pub const MAX_SIZING_NODES: usize = 256;
+/// Ceiling on the /dev/shm bytes one publisher of a service preallocates
+/// ([`service_shm_bytes`]).
+pub const SERVICE_SHM_CEILING_BYTES: u64 = 512 << 20;
+/// Ceiling on the /dev/shm bytes all services of a pipeline preallocate together.
+pub const PIPELINE_SHM_CEILING_BYTES: u64 = 1 << 30;
+
+/// Bytes of one sample of `service` with the default radar profile (256 samples, 64 loops,
+/// 3 TX × 4 RX, 256 azimuth bins) and the fixed-size messages: what [`service_shm_bytes`]
+/// multiplies the preallocated sample count with.
+pub fn nominal_sample_bytes(service: &str) -> u64 {
+    use service_names as n;
+    let bytes = match service {
+        n::ADC => 64 * 3 * 4 * 256 * 4,
+        n::RAD => 256 * 256 * 64 * 8,
+        n::RA_POWER => 256 * 256 * 4,
+        n::RADAR_DETECTIONS | n::CAMERA_DETECTIONS => {
+            size_of::<shm_types::RadarDetections>().max(size_of::<shm_types::CameraDetections>())
+        }
+        n::CALIBRATION => size_of::<shm_types::Calibration>(),
+        n::TELEMETRY => shm_types::TELEMETRY_MAX_BYTES,
+        _ => size_of::<shm_types::Tracks>(),
+    };
+    bytes as u64
+}
+
+/// /dev/shm bytes one publisher of `service` preallocates with `sizing`
+/// (`samples_per_publisher × nominal_sample_bytes`, saturating).
+pub fn service_shm_bytes(service: &str, sizing: &ServiceSizing) -> u64 {
+    let samples = sizing
+        .max_subscribers
+        .saturating_mul(
+            sizing
+                .subscriber_max_buffer_size
+                .saturating_add(sizing.subscriber_max_borrowed_samples),
+        )
+        .saturating_add(sizing.history_size)
+        .saturating_add(sizing.max_loaned_samples);
+    (samples as u64).saturating_mul(nominal_sample_bytes(service))
+}
+
+/// Checks one sizing field value: the ≥ 1 fields and the upper bounds
+/// ([`MAX_SIZING_VALUE`], [`MAX_SIZING_NODES`]). The error says what is allowed.
+pub fn check_field(field: &str, value: usize) -> Result<(), String> {
+    let at_least_one = [
+        "max_publishers",
+        "max_subscribers",
+        "subscriber_max_buffer_size",
+        "max_nodes",
+    ];
+    if value == 0 && at_least_one.contains(&field) {
+        return Err(format!("{field} must be ≥ 1"));
+    }
+    let max = if field == "max_nodes" {
+        MAX_SIZING_NODES
+    } else {
+        MAX_SIZING_VALUE
+    };
+    if value > max {
+        return Err(format!("{field} = {value} is more than the maximum {max}"));
+    }
+    Ok(())
+}
+
+/// Checks a whole service sizing against [`SERVICE_SHM_CEILING_BYTES`].
+pub fn check_service(service: &str, sizing: &ServiceSizing) -> Result<(), String> {
+    let bytes = service_shm_bytes(service, sizing);
+    if bytes > SERVICE_SHM_CEILING_BYTES {
+        return Err(format!(
+            "this sizing preallocates {} samples of {} KiB = {} MiB of /dev/shm per publisher, \
+             more than the ceiling of {} MiB",
+            bytes / nominal_sample_bytes(service).max(1),
+            nominal_sample_bytes(service) >> 10,
+            bytes >> 20,
+            SERVICE_SHM_CEILING_BYTES >> 20
+        ));
+    }
+    Ok(())
+}
+
 /// Error parsing [`SERVICE_SIZING_ENV`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{SERVICE_SIZING_ENV} entry {entry:?}: {reason}")]
@@ -138,22 +223,16 @@ impl SizingOverrides {
                 let value: usize = v
                     .parse()
                     .map_err(|_| bad(format!("{k}: {v:?} is not a non-negative integer")))?;
-                let at_least_one = [
-                    "max_publishers",
-                    "max_subscribers",
-                    "subscriber_max_buffer_size",
-                    "max_nodes",
-                ];
-                if value == 0 && at_least_one.contains(&k) {
-                    return Err(bad(format!("{k} must be ≥ 1")));
-                }
                 if !patch.set(k, value) {
                     return Err(bad(format!(
                         "unknown field {k:?}; known: {}",
                         SIZING_FIELDS.join(", ")
                     )));
                 }
+                check_field(k, value).map_err(bad)?;
             }
+            check_service(service, &patch.apply(ServiceSizing::for_service(service)))
+                .map_err(bad)?;
         }
         by_service.retain(|_, p| !p.is_empty());
         Ok(Self { by_service })
@@ -276,6 +355,22 @@ mod tests {
     }
 
     #[test]
+    fn default_sizings_fit_their_ceilings() {
+        let mut total = 0u64;
+        for name in service_names::ALL {
+            let s = ServiceSizing::for_service(name);
+            check_service(name, &s).unwrap();
+            total += service_shm_bytes(name, &s);
+        }
+        assert!(total <= PIPELINE_SHM_CEILING_BYTES, "{total}");
+        // RAD: 2 × (1 + 1) + 0 + 1 = 5 samples of 32 MiB.
+        assert_eq!(
+            service_shm_bytes("rad", &ServiceSizing::RAD),
+            5 * (32 << 20)
+        );
+    }
+
+    #[test]
     fn bad_entries_name_the_entry_and_the_problem() {
         for (text, needle) in [
             ("radd:history_size=1", "unknown service \"radd\""),
@@ -283,6 +378,11 @@ mod tests {
             ("rad:history_size=x", "not a non-negative integer"),
             ("rad:max_subscribers=0", "must be ≥ 1"),
             ("rad", "expected service:field=value"),
+            (
+                "rad:subscriber_max_buffer_size=100000",
+                "more than the maximum 64",
+            ),
+            ("rad:subscriber_max_buffer_size=20", "ceiling"),
             ("rad:history_size", "expected field=value"),
         ] {
             let e = SizingOverrides::parse(text).unwrap_err();
