@@ -56,8 +56,9 @@ pub mod telemetry;
 
 pub use latency::{HIST_MAX_NS, HIST_SIGFIG, LatencyId, LatencySet};
 pub use node::{
-    IpcNode, NodeError, file_prefix, iceoryx_config, namespace_leftovers, remove_namespace_segment,
-    validate_namespace,
+    GROUP_ACCESS_ENV, IPC_ROOT_ENV, IpcNode, NodeError, ensure_private_root, evict_foreign_files,
+    file_prefix, group_access, iceoryx_config, ipc_root_dir, namespace_leftovers,
+    remove_namespace_segment, set_group_access, validate_namespace,
 };
 pub use process::{
     CommonArgs, PinError, ProcessContext, START_GENERATION_ENV, StartError, init_tracing,

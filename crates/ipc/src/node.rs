@@ -29,6 +29,34 @@ pub enum NodeError {
     /// `RCMOT_SERVICE_SIZING` is malformed.
     #[error(transparent)]
     Sizing(#[from] SizingEnvError),
+    /// The iceoryx2 root directory is not private to this user (another user created it, it
+    /// is a symbolic link, or it is open to others) or could not be created.
+    #[error(
+        "iceoryx2 root directory {path}: {reason}; rcmot keeps its service and node files in a \
+         directory private to the user (set {IPC_ROOT_ENV} to another directory or remove this one)"
+    )]
+    UnsafeRoot {
+        /// The directory.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A file of the namespace in /dev/shm belongs to another user (who may have created it to
+    /// block or spy on the run) and cannot be removed.
+    #[error(
+        "{path} belongs to uid {owner}, not to this user (uid {me}): another user created a file \
+         of namespace {namespace:?}; choose another namespace or have root remove the file"
+    )]
+    ForeignFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// This process's effective uid.
+        me: u32,
+        /// Namespace.
+        namespace: String,
+    },
     /// iceoryx2 could not create the node.
     #[error("creating iceoryx2 node {name:?} in namespace {namespace:?}: {reason}")]
     Create {
@@ -62,21 +90,190 @@ pub fn file_prefix(namespace: &str) -> String {
     format!("rcmot_{namespace}_")
 }
 
+/// Environment variable naming the iceoryx2 root directory (default [`ipc_root_dir`]).
+pub const IPC_ROOT_ENV: &str = "RCMOT_IPC_ROOT";
+/// Environment variable (`1`) that opens a run's files to the user's group (0660 / 0770 instead
+/// of 0600 / 0700); the supervisor sets it from `[run] group_access`.
+pub const GROUP_ACCESS_ENV: &str = "RCMOT_GROUP_ACCESS";
+
+/// 0 = not set (read [`GROUP_ACCESS_ENV`]), 1 = private, 2 = group.
+static GROUP_ACCESS: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Sets this process's choice of [`group_access`] (the supervisor, from `[run] group_access`),
+/// overriding [`GROUP_ACCESS_ENV`].
+pub fn set_group_access(on: bool) {
+    GROUP_ACCESS.store(if on { 2 } else { 1 }, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// True when the run's files are open to the user's group: [`set_group_access`], else
+/// [`GROUP_ACCESS_ENV`] = `1`.
+pub fn group_access() -> bool {
+    match GROUP_ACCESS.load(std::sync::atomic::Ordering::Relaxed) {
+        1 => false,
+        2 => true,
+        _ => {
+            std::env::var(GROUP_ACCESS_ENV).is_ok_and(|v| matches!(v.trim(), "1" | "true" | "yes"))
+        }
+    }
+}
+
+fn euid() -> u32 {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() }
+}
+
+/// The iceoryx2 root directory of this user (where iceoryx2 keeps node and service files):
+/// `$RCMOT_IPC_ROOT` when set, else `<temp dir>/rcmot-<euid>` (`/tmp/rcmot-0` for root),
+/// never iceoryx2's shared default `/tmp/iceoryx2`, which any local user can create first.
+pub fn ipc_root_dir() -> std::path::PathBuf {
+    match std::env::var_os(IPC_ROOT_ENV).filter(|v| !v.is_empty()) {
+        Some(dir) => std::path::PathBuf::from(dir),
+        None => std::env::temp_dir().join(format!("rcmot-{}", euid())),
+    }
+}
+
+/// Creates [`ipc_root_dir`] with mode 0700 (0770 with [`group_access`]), or checks the one
+/// that exists: a real directory (no symbolic link) owned by this user and closed to others
+/// (write access for others or, without group access, for the group is refused). Called by
+/// [`IpcNode::new`] before iceoryx2 writes anything into it.
+pub fn ensure_private_root() -> Result<std::path::PathBuf, NodeError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let path = ipc_root_dir();
+    let unsafe_root = |reason: String| NodeError::UnsafeRoot {
+        path: path.clone(),
+        reason,
+    };
+    let mode = if group_access() { 0o770 } else { 0o700 };
+    match std::fs::DirBuilder::new().mode(mode).create(&path) {
+        Ok(()) => {
+            // The umask may have taken bits away; make the mode exact.
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode))
+                .map_err(|e| unsafe_root(format!("cannot set mode {mode:o}: {e}")))?;
+            return Ok(path);
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(unsafe_root(format!("cannot create it: {e}"))),
+    }
+    let meta =
+        std::fs::symlink_metadata(&path).map_err(|e| unsafe_root(format!("cannot stat: {e}")))?;
+    if !meta.file_type().is_dir() {
+        return Err(unsafe_root(
+            "is not a directory (or is a symbolic link)".into(),
+        ));
+    }
+    if meta.uid() != euid() {
+        return Err(unsafe_root(format!(
+            "belongs to uid {}, not to this user (uid {})",
+            meta.uid(),
+            euid()
+        )));
+    }
+    let open = meta.mode() & 0o777 & !mode;
+    if open != 0 {
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode)).map_err(|e| {
+            unsafe_root(format!(
+                "mode {:o} is open to others and cannot be changed: {e}",
+                meta.mode() & 0o777
+            ))
+        })?;
+    }
+    Ok(path)
+}
+
+/// Files of `namespace` in /dev/shm owned by another user: removed when this process may
+/// (root), otherwise an error naming the first one. A local user who creates a file with a
+/// predictable name of the namespace first (the node counter `…node.<version>.global_mgmt`, a
+/// service's `….dynamic`) would otherwise stop the run from starting. Returns what it removed.
+pub fn evict_foreign_files(namespace: &str) -> Result<Vec<std::path::PathBuf>, NodeError> {
+    use std::os::unix::fs::MetadataExt;
+    let prefix = file_prefix(namespace);
+    let me = euid();
+    let mut removed = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return Ok(removed);
+    };
+    for e in rd.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&prefix) {
+            continue;
+        }
+        let Ok(meta) = std::fs::symlink_metadata(e.path()) else {
+            continue;
+        };
+        if meta.uid() == me {
+            continue;
+        }
+        let foreign = || NodeError::ForeignFile {
+            path: e.path(),
+            owner: meta.uid(),
+            me,
+            namespace: namespace.to_owned(),
+        };
+        if me != 0 {
+            return Err(foreign());
+        }
+        std::fs::remove_file(e.path()).map_err(|_| foreign())?;
+        tracing::warn!(
+            "removed {} of namespace {namespace:?}, created by another user (uid {})",
+            e.path().display(),
+            meta.uid()
+        );
+        removed.push(e.path());
+    }
+    Ok(removed)
+}
+
+/// iceoryx2 creates the namespace's node counter (`/dev/shm/<prefix>…node.<version>.global_mgmt`)
+/// readable and writable by everyone (0666, `enable_global_access`, set with `fchmod`, so the
+/// umask does not help): this narrows it to 0600 (0660 with [`group_access`]) right after the
+/// first node of the namespace created it.
+fn restrict_node_counter(namespace: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = file_prefix(namespace);
+    let mode = if group_access() { 0o660 } else { 0o600 };
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with(&prefix) && name.ends_with(".global_mgmt")) {
+            continue;
+        }
+        if let Ok(meta) = std::fs::symlink_metadata(e.path())
+            && meta.uid() == euid()
+            && meta.mode() & 0o777 != mode
+            && let Err(err) =
+                std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(mode))
+        {
+            tracing::warn!("cannot restrict {} to {mode:o}: {err}", e.path().display());
+        }
+    }
+}
+
 /// The iceoryx2 [`Config`] every rcmot process of `namespace` uses: iceoryx2's built-in defaults
 /// (no `iceoryx2.toml` is read, so every process of a run agrees whatever its working directory)
-/// with `global.prefix` set to [`file_prefix`]. A consumer outside rcmot opens its node with
-/// this config too.
+/// with `global.prefix` set to [`file_prefix`] and the root directory set to the user's private
+/// [`ipc_root_dir`]. A consumer outside rcmot opens its node with this config too.
 pub fn iceoryx_config(namespace: &str) -> Result<Config, NodeError> {
     validate_namespace(namespace)?;
     let mut config = Config::default();
     let prefix = file_prefix(namespace);
     config.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|_| NodeError::InvalidNamespace(namespace.to_owned()))?;
+    let root = ipc_root_dir();
+    let mut root_text = root.display().to_string();
+    if !root_text.ends_with('/') {
+        root_text.push('/');
+    }
+    let root_path = Path::new(root_text.as_bytes()).map_err(|e| NodeError::UnsafeRoot {
+        path: root.clone(),
+        reason: format!("not usable as an iceoryx2 path: {e:?}"),
+    })?;
+    config.global.set_root_path(&root_path);
     Ok(config)
 }
 
 /// Files of `namespace` still present under `/dev/shm` and the iceoryx2 root directory
-/// (`/tmp/iceoryx2`): empty after a clean shutdown of every process of the namespace and
+/// ([`ipc_root_dir`]): empty after a clean shutdown of every process of the namespace and
 /// [`remove_namespace_segment`].
 pub fn namespace_leftovers(namespace: &str) -> Vec<std::path::PathBuf> {
     fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
@@ -155,6 +352,8 @@ impl IpcNode {
             tracing::info!(node = %name, overrides = %sizing.to_env(), "service sizing overrides");
         }
         let config = iceoryx_config(namespace)?;
+        ensure_private_root()?;
+        evict_foreign_files(namespace)?;
         let node_name = NodeName::new(name).map_err(|e| NodeError::InvalidName {
             name: name.to_owned(),
             reason: format!("{e:?}"),
@@ -169,6 +368,7 @@ impl IpcNode {
                 namespace: namespace.to_owned(),
                 reason: e.to_string(),
             })?;
+        restrict_node_counter(namespace);
         let me = Self {
             node,
             namespace: namespace.to_owned(),
