@@ -150,6 +150,9 @@ pub struct Child {
     pub state: ChildState,
     /// Restarts done so far (whole run).
     pub restarts: u32,
+    /// Starts done so far (whole run): the next start gets this as
+    /// [`rcmot_ipc::START_GENERATION_ENV`].
+    pub starts: u64,
     /// Warnings collected while starting (pinning, real-time fallback).
     pub warnings: Vec<String>,
     proc: Option<std::process::Child>,
@@ -165,6 +168,7 @@ impl Child {
             launch,
             state: ChildState::Pending,
             restarts: 0,
+            starts: 0,
             warnings: Vec::new(),
             proc: None,
             restart_at: None,
@@ -179,14 +183,38 @@ impl Child {
     }
 
     /// Spawns the process in its own process group (so a terminal's Ctrl-C reaches only the
-    /// supervisor, which forwards it), pinned to `core` when given.
+    /// supervisor, which forwards it), pinned to `core` when given, with
+    /// [`rcmot_ipc::START_GENERATION_ENV`] = the number of earlier starts, and a parent-death
+    /// signal: when the supervisor's thread that started it dies (even by SIGKILL), the child
+    /// gets SIGTERM and shuts down cleanly. systemd's notify variables are not passed on.
     pub fn start(&mut self) -> Result<u32, SpawnError> {
         let l = &self.launch;
         let mut cmd = Command::new(&l.program);
         cmd.args(&l.args)
             .envs(l.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+            .env(rcmot_ipc::START_GENERATION_ENV, self.starts.to_string())
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("WATCHDOG_USEC")
+            .env_remove("WATCHDOG_PID")
             .stdin(Stdio::null())
             .process_group(0);
+        // SAFETY: getpid has no preconditions.
+        let supervisor_pid = unsafe { libc::getpid() };
+        // SAFETY: the closure runs between fork and exec and only calls the async-signal-safe
+        // `prctl`, `getppid` and `_exit` syscalls; it allocates nothing.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM, 0, 0, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The supervisor may have died between fork and prctl: then the signal never
+                // comes, and the parent is no longer the supervisor.
+                if libc::getppid() != supervisor_pid {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
         if let Some(path) = &l.log_path {
             let open = || {
                 std::fs::OpenOptions::new()
@@ -233,7 +261,8 @@ impl Child {
             tracing::warn!("{w}");
             self.warnings.push(w);
         }
-        tracing::debug!(name = %l.name, pid, "started");
+        tracing::debug!(name = %l.name, pid, generation = self.starts, "started");
+        self.starts += 1;
         self.proc = Some(proc);
         self.state = ChildState::Running(pid);
         self.restart_at = None;
