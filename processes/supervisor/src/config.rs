@@ -95,6 +95,13 @@ pub struct RunConfig {
     pub status_period_ms: u64,
     /// Interval of the latency interval log (`latency.hlog`).
     pub hlog_interval_ms: u64,
+    /// Default stall timeout of every process (see [`ProcessConfig::stall_timeout_ms`]); 0 = off.
+    pub stall_timeout_ms: u64,
+    /// Default stall policy of every process.
+    pub on_stall: StallPolicy,
+    /// Let the run's group read and write its files (/dev/shm, run directory: 0660 / 0770
+    /// instead of 0600 / 0700).
+    pub group_access: bool,
 }
 
 impl Default for RunConfig {
@@ -113,9 +120,30 @@ impl Default for RunConfig {
             shutdown_grace_ms: 3000,
             status_period_ms: 1000,
             hlog_interval_ms: 1000,
+            stall_timeout_ms: 3000,
+            on_stall: StallPolicy::Restart,
+            group_access: false,
         }
     }
 }
+
+/// What the supervisor does with a stalled process (no telemetry, or no progress while its
+/// upstream produced frames, for longer than the stall timeout).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StallPolicy {
+    /// Log it, count it, SIGKILL the process; its restart policy then applies.
+    #[default]
+    Restart,
+    /// Log it and count it only.
+    Report,
+}
+
+/// Largest accepted duration in milliseconds (one day): keeps every `Instant + Duration` and
+/// `ms × 10⁶` of the supervisor far from overflow.
+pub const MAX_DURATION_MS: u64 = 86_400_000;
+/// Largest accepted run duration / restart window in seconds (one year).
+pub const MAX_DURATION_S: f64 = 31_536_000.0;
 
 /// Restart policy of a process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -166,6 +194,31 @@ pub struct ProcessConfig {
     /// Start this process (false keeps it in the file but skips it).
     #[serde(default = "default_true")]
     pub enabled: bool,
+    /// Stall timeout of this process in ms (default `[run] stall_timeout_ms`; 0 = off): it is
+    /// stalled when it sends no telemetry (its heartbeat) for this long, or when its counters do
+    /// not advance for this long while a process of `upstream` produced frames.
+    #[serde(default)]
+    pub stall_timeout_ms: Option<u64>,
+    /// Stall policy of this process (default `[run] on_stall`).
+    #[serde(default)]
+    pub on_stall: Option<StallPolicy>,
+    /// Names of the processes whose output this one consumes (for the progress rule of the
+    /// stall check; empty = heartbeat rule only).
+    #[serde(default)]
+    pub upstream: Vec<String>,
+}
+
+impl ProcessConfig {
+    /// The effective stall timeout (`None` = off).
+    pub fn stall_timeout(&self, run: &RunConfig) -> Option<std::time::Duration> {
+        let ms = self.stall_timeout_ms.unwrap_or(run.stall_timeout_ms);
+        (ms > 0).then(|| std::time::Duration::from_millis(ms))
+    }
+
+    /// The effective stall policy.
+    pub fn stall_policy(&self, run: &RunConfig) -> StallPolicy {
+        self.on_stall.unwrap_or(run.on_stall)
+    }
 }
 
 fn default_max_restarts() -> u32 {
@@ -310,10 +363,13 @@ impl PipelineConfig {
             message,
         };
         let r = &self.run;
-        if !(r.duration_s.is_finite() && r.duration_s >= 0.0) {
+        if !(r.duration_s.is_finite() && (0.0..=MAX_DURATION_S).contains(&r.duration_s)) {
             return Err(bad(
                 "run.duration_s".into(),
-                format!("must be ≥ 0 (0 = until Ctrl-C), got {}", r.duration_s),
+                format!(
+                    "must be 0..={MAX_DURATION_S} s (0 = until Ctrl-C), got {}",
+                    r.duration_s
+                ),
             ));
         }
         if r.namespace.is_empty()
@@ -341,6 +397,15 @@ impl PipelineConfig {
             if v == 0 {
                 return Err(bad(key.into(), "must be > 0".into()));
             }
+        }
+        for (key, v) in [
+            ("run.shutdown_grace_ms", r.shutdown_grace_ms),
+            ("run.status_period_ms", r.status_period_ms),
+            ("run.hlog_interval_ms", r.hlog_interval_ms),
+            ("run.sim_start_delay_ms", r.sim_start_delay_ms),
+            ("run.stall_timeout_ms", r.stall_timeout_ms),
+        ] {
+            check_ms(v).map_err(|m| bad(key.into(), m))?;
         }
         check_placeholders(&r.output_dir, true).map_err(|m| bad("run.output_dir".into(), m))?;
         if self.process.is_empty() {
@@ -392,12 +457,33 @@ impl PipelineConfig {
                     .map_err(|m| bad(format!("process[{i}].env.{k}"), m))?;
             }
             if p.restart == RestartPolicy::OnFailure
-                && !(p.restart_window_s.is_finite() && p.restart_window_s > 0.0)
+                && !(p.restart_window_s.is_finite()
+                    && p.restart_window_s > 0.0
+                    && p.restart_window_s <= MAX_DURATION_S)
             {
                 return Err(bad(
                     at("restart_window_s"),
-                    format!("must be > 0, got {}", p.restart_window_s),
+                    format!(
+                        "must be > 0 and ≤ {MAX_DURATION_S} s, got {}",
+                        p.restart_window_s
+                    ),
                 ));
+            }
+            check_ms(p.restart_delay_ms).map_err(|m| bad(at("restart_delay_ms"), m))?;
+            if let Some(ms) = p.stall_timeout_ms {
+                check_ms(ms).map_err(|m| bad(at("stall_timeout_ms"), m))?;
+            }
+        }
+        let names: std::collections::BTreeSet<&str> =
+            self.process.iter().map(|p| p.name.as_str()).collect();
+        for (i, p) in self.process.iter().enumerate() {
+            for (j, u) in p.upstream.iter().enumerate() {
+                if !names.contains(u.as_str()) || *u == p.name {
+                    return Err(bad(
+                        format!("process[{i}].upstream[{j}]"),
+                        format!("{u:?} is not the name of another [[process]]"),
+                    ));
+                }
             }
         }
         for (name, o) in &self.services {
@@ -410,17 +496,27 @@ impl PipelineConfig {
                     ),
                 ));
             }
-            let s = o.apply(ServiceSizing::for_service(name));
-            for (k, v) in [
-                ("max_publishers", s.max_publishers),
-                ("max_subscribers", s.max_subscribers),
-                ("subscriber_max_buffer_size", s.subscriber_max_buffer_size),
-                ("max_nodes", s.max_nodes),
-            ] {
-                if v == 0 {
-                    return Err(bad(format!("services.{name}.{k}"), "must be ≥ 1".into()));
-                }
+            for (field, value) in o.pairs() {
+                rcmot_ipc::sizing::check_field(field, value)
+                    .map_err(|m| bad(format!("services.{name}.{field}"), m))?;
             }
+            let s = o.apply(ServiceSizing::for_service(name));
+            rcmot_ipc::sizing::check_service(name, &s)
+                .map_err(|m| bad(format!("services.{name}"), m))?;
+        }
+        let total: u64 = service_names::ALL
+            .iter()
+            .map(|n| rcmot_ipc::sizing::service_shm_bytes(n, &self.sizing(n)))
+            .fold(0u64, u64::saturating_add);
+        if total > rcmot_ipc::sizing::PIPELINE_SHM_CEILING_BYTES {
+            return Err(bad(
+                "services".into(),
+                format!(
+                    "the services would preallocate {} MiB of /dev/shm, more than the ceiling of {} MiB",
+                    total >> 20,
+                    rcmot_ipc::sizing::PIPELINE_SHM_CEILING_BYTES >> 20
+                ),
+            ));
         }
         Ok(())
     }
@@ -453,6 +549,17 @@ impl PipelineConfig {
     /// The enabled processes.
     pub fn enabled(&self) -> impl Iterator<Item = &ProcessConfig> {
         self.process.iter().filter(|p| p.enabled)
+    }
+}
+
+/// A duration field in ms must lie within [`MAX_DURATION_MS`].
+fn check_ms(v: u64) -> Result<(), String> {
+    if v > MAX_DURATION_MS {
+        Err(format!(
+            "{v} ms is more than the largest accepted value, {MAX_DURATION_MS} ms (one day)"
+        ))
+    } else {
+        Ok(())
     }
 }
 
@@ -599,6 +706,74 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("no [[process]]"), "{msg}");
+    }
+
+    #[test]
+    fn durations_sizes_and_stall_settings_are_bounded() {
+        for (text, field) in [
+            (
+                format!("[run]\nsim_start_delay_ms = 18446744073709551615\n{MIN}"),
+                "run.sim_start_delay_ms",
+            ),
+            (
+                format!("[run]\nduration_s = 1e300\n{MIN}"),
+                "run.duration_s",
+            ),
+            (
+                format!("[run]\nstall_timeout_ms = 86400001\n{MIN}"),
+                "run.stall_timeout_ms",
+            ),
+            (
+                format!("{MIN}restart_delay_ms = 99999999999\n"),
+                "process[0].restart_delay_ms",
+            ),
+            (
+                format!("{MIN}restart_window_s = 1e20\n"),
+                "process[0].restart_window_s",
+            ),
+            (
+                format!("{MIN}stall_timeout_ms = 86400001\n"),
+                "process[0].stall_timeout_ms",
+            ),
+            (
+                format!("{MIN}upstream = [\"nope\"]\n"),
+                "process[0].upstream[0]",
+            ),
+            (
+                format!("{MIN}[services.rad]\nsubscriber_max_buffer_size = 100000\n"),
+                "services.rad.subscriber_max_buffer_size",
+            ),
+            (
+                format!("{MIN}[services.rad]\nsubscriber_max_buffer_size = 40\n"),
+                "services.rad",
+            ),
+            (
+                format!("{MIN}[services.telemetry]\nmax_nodes = 100000\n"),
+                "services.telemetry.max_nodes",
+            ),
+        ] {
+            let msg = PipelineConfig::parse(&text, "b.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(msg.contains(field), "{field}: {msg}");
+        }
+        let ok = format!(
+            "[run]\nstall_timeout_ms = 0\non_stall = \"report\"\n{MIN}stall_timeout_ms = 500\n\
+             on_stall = \"restart\"\n"
+        );
+        let c = PipelineConfig::parse(&ok, "s.toml").unwrap();
+        let p = &c.process[0];
+        assert_eq!(
+            p.stall_timeout(&c.run),
+            Some(std::time::Duration::from_millis(500))
+        );
+        assert_eq!(p.stall_policy(&c.run), StallPolicy::Restart);
+        let c = PipelineConfig::parse(MIN, "d.toml").unwrap();
+        assert_eq!(
+            c.process[0].stall_timeout(&c.run),
+            Some(std::time::Duration::from_millis(3000))
+        );
+        assert_eq!(c.process[0].stall_policy(&c.run), StallPolicy::Restart);
     }
 
     #[test]

@@ -3,6 +3,8 @@
 //! - [`config`]: the pipeline TOML (`[run]`, `[[process]]`, `[services.*]`).
 //! - [`child`]: one child process (own process group, pinning, reaping, restart policy).
 //! - [`locate`]: finding `rcmot-*` executables (next to the running exe, then `PATH`).
+//! - [`runtime`]: the supervised run, a [`runtime::Supervisor`] in phases launch / tick / shutdown / report.
+//! - [`notify`]: systemd readiness and watchdog (`NOTIFY_SOCKET`).
 //!
 //! ```
 //! let dirs = rcmot_supervisor::locate::default_search_dirs();
@@ -12,5 +14,6 @@
 pub mod child;
 pub mod config;
 pub mod locate;
+pub mod notify;
 pub mod report;
 pub mod runtime;

@@ -259,6 +259,10 @@ pub struct ProcessSummary {
     pub restarts: u32,
     /// True when the supervisor stopped restarting it (max_restarts reached).
     pub gave_up: bool,
+    /// Times it was found stalled (no heartbeat, or no progress while its input had frames,
+    /// for longer than its stall timeout).
+    #[serde(default)]
+    pub stalls: u32,
     /// Frame accounting from telemetry.
     pub accounting: Accounting,
     /// Telemetry samples received.
@@ -305,6 +309,26 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// What makes the run a failure, one sentence per process: it failed and was not
+    /// restarted, the supervisor gave up restarting it, or it stalled. Empty for a good run.
+    pub fn failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for p in &self.processes {
+            if p.gave_up {
+                out.push(format!(
+                    "{} gave up after {} restarts (last: {})",
+                    p.name, p.restarts, p.exit
+                ));
+            } else if p.state == "failed" {
+                out.push(format!("{} failed: {}", p.name, p.exit));
+            }
+            if p.stalls > 0 {
+                out.push(format!("{} stalled {} time(s)", p.name, p.stalls));
+            }
+        }
+        out
+    }
+
     /// Reads `run.json`.
     pub fn load(path: &Path) -> Result<Self, ReportError> {
         let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io {
@@ -388,7 +412,7 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
     let _ = writeln!(s, "frame accounting");
     let _ = writeln!(
         s,
-        "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8}  {:<10} {:>8} {:>9}",
+        "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9}",
         "process",
         "produced",
         "received",
@@ -396,15 +420,19 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
         "dropped",
         "late",
         "errors",
+        "incomplete",
+        "missing B",
+        "rejected",
         "state",
         "restarts",
+        "stalls",
         "rss MiB"
     );
     for p in &summary.processes {
         let a = &p.accounting;
         let _ = writeln!(
             s,
-            "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8}  {:<10} {:>8} {:>9.1}",
+            "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9.1}",
             p.name,
             a.produced,
             a.received,
@@ -412,9 +440,20 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
             a.dropped_overflow,
             a.dropped_late,
             a.errors,
+            a.incomplete,
+            a.missing_bytes,
+            a.rejected,
             p.state,
             p.restarts,
+            p.stalls,
             p.peak_rss_kib as f64 / 1024.0
+        );
+    }
+    for p in summary.processes.iter().filter(|p| p.stalls > 0) {
+        let _ = writeln!(
+            s,
+            "  ! {} stalled {} time(s) (no heartbeat or no progress for longer than its stall timeout)",
+            p.name, p.stalls
         );
     }
     for p in summary.processes.iter().filter(|p| p.gave_up) {
@@ -492,17 +531,17 @@ pub fn format_markdown(
     let _ = writeln!(s, "\n## Frame accounting\n");
     let _ = writeln!(
         s,
-        "| process | produced | received | processed | dropped | late | errors | state | restarts | last exit | peak RSS MiB |"
+        "| process | produced | received | processed | dropped | late | errors | incomplete | missing bytes | rejected | state | restarts | stalls | last exit | peak RSS MiB |"
     );
     let _ = writeln!(
         s,
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- | ---: |"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | --- | ---: |"
     );
     for p in &summary.processes {
         let a = &p.accounting;
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} | {} | {:.1} |",
             p.name,
             a.produced,
             a.received,
@@ -510,6 +549,9 @@ pub fn format_markdown(
             a.dropped_overflow,
             a.dropped_late,
             a.errors,
+            a.incomplete,
+            a.missing_bytes,
+            a.rejected,
             p.state,
             if p.gave_up {
                 " (max_restarts reached)"
@@ -517,6 +559,7 @@ pub fn format_markdown(
                 ""
             },
             p.restarts,
+            p.stalls,
             p.exit,
             p.peak_rss_kib as f64 / 1024.0
         );
@@ -653,9 +696,13 @@ mod tests {
                 restarts: 3,
                 gave_up: true,
                 exit: "signal 6 (SIGABRT)".into(),
+                stalls: 2,
                 accounting: Accounting {
                     received: 10,
                     dropped_overflow: 2,
+                    incomplete: 7,
+                    missing_bytes: 123_456,
+                    rejected: 9,
                     ..Default::default()
                 },
                 ..Default::default()
@@ -674,8 +721,25 @@ mod tests {
         assert!(e2e_line < fft_line, "end to end first:\n{t}");
         assert!(t.contains("10.0"), "{t}");
         assert!(t.contains("max_restarts reached"), "{t}");
+        let row = t
+            .lines()
+            .find(|l| l.trim_start().starts_with("crashy"))
+            .unwrap();
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        // produced received processed dropped late errors incomplete missing rejected state
+        // restarts stalls
+        assert_eq!(
+            &cols[7..13],
+            ["7", "123456", "9", "gave-up", "3", "2"],
+            "{row}"
+        );
+        assert!(t.contains("crashy stalled 2 time(s)"), "{t}");
         let md = format_markdown(&summary, &lt, "[run]\n");
         assert!(md.contains("| crashy |") && md.contains("```toml"), "{md}");
+        assert!(
+            md.contains("| 7 | 123456 | 9 | gave-up (max_restarts reached) | 3 | 2 |"),
+            "{md}"
+        );
         let json = serde_json::to_string(&summary).unwrap();
         let back: RunSummary = serde_json::from_str(&json).unwrap();
         assert_eq!(back, summary);

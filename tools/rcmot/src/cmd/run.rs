@@ -82,17 +82,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     opts.stop_after_tracks = args.stop_after_tracks;
     let outcome =
         runtime::run(&cfg, &opts).with_context(|| format!("running {}", path.display()))?;
-    let failed: Vec<&str> = outcome
-        .summary
-        .processes
-        .iter()
-        .filter(|p| p.gave_up || p.state == "failed")
-        .map(|p| p.name.as_str())
-        .collect();
-    if !failed.is_empty() {
+    let failures = outcome.summary.failures();
+    if !failures.is_empty() {
         anyhow::bail!(
-            "process(es) {} failed (see {}/logs)",
-            failed.join(", "),
+            "the run had failures: {} (see {}/latency.txt and {}/logs)",
+            failures.join("; "),
+            outcome.output_dir.display(),
             outcome.output_dir.display()
         );
     }
