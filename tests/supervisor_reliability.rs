@@ -192,6 +192,8 @@ fn a_process_whose_counters_freeze_while_upstream_produces_is_a_stall() {
     assert!(text.contains("stalls"), "stall column: {text}");
 }
 
+/// With the defaults (`stall_timeout_ms = 3000`, `on_stall = "restart"`), as in the issue: a
+/// process SIGSTOPped for 5 s.
 #[test]
 fn a_sigstopped_process_is_detected_and_the_run_fails() {
     let dir = tempfile::tempdir().unwrap();
@@ -203,30 +205,35 @@ fn a_sigstopped_process_is_detected_and_the_run_fails() {
         &pipeline(
             &ns,
             &out,
-            "stall_timeout_ms = 1000\non_stall = \"report\"",
+            "",
             "[[process]]\nname = \"frozen\"\nbinary = \"rcmot-misbehave\"\n\
-             args = [\"--name\", \"frozen\", \"--tracks-hz\", \"30\"]\n",
+             args = [\"--name\", \"frozen\", \"--tracks-hz\", \"30\"]\nrestart_delay_ms = 50\n",
         ),
     );
     let r = s::run_with(&p, &[], |_| {
         s::wait_rows(&out.join("tracks_fusion.csv"), 10, Duration::from_secs(30));
-        let pids = s::pids_of("rcmot-misbehave", &ns);
-        let pids = if pids.is_empty() {
-            children_of_namespace(&ns)
-        } else {
-            pids
-        };
+        let pids = children_of_namespace(&ns);
         assert_eq!(pids.len(), 1, "{pids:?}");
         s::kill(pids[0], libc::SIGSTOP);
-        std::thread::sleep(Duration::from_secs(3));
+        std::thread::sleep(Duration::from_secs(5));
         s::kill(pids[0], libc::SIGCONT);
-        std::thread::sleep(Duration::from_millis(500));
+        // The restarted instance publishes again.
+        let n = s::tracks_csv(&out.join("tracks_fusion.csv")).len();
+        s::wait_rows(
+            &out.join("tracks_fusion.csv"),
+            n + 10,
+            Duration::from_secs(30),
+        );
     });
     assert!(!r.status.success(), "{}", r.stderr);
     assert!(r.stderr.contains("frozen stalled"), "{}", r.stderr);
     let sum = s::summary(&out);
     let f = s::process(&sum, "frozen");
     assert_eq!(f["stalls"], 1, "{f:#}");
+    assert_eq!(
+        f["restarts"], 1,
+        "killed and restarted (on_stall = restart): {f:#}"
+    );
     assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
 }
 
@@ -420,10 +427,14 @@ fn kill_9_of_track_never_reuses_a_fused_track_id() {
         !before.is_empty() && !after.is_empty(),
         "{before:?} {after:?}"
     );
-    let reused: Vec<&u64> = before.intersection(&after).collect();
+    // The tracker hands out ids in increasing order, so the first one handed out every id up to
+    // the largest it published: any id of the restarted tracker at or below it is a reuse.
+    let first_max = before.iter().max().copied().unwrap_or(0);
+    let reused: Vec<&u64> = after.iter().filter(|id| **id <= first_max).collect();
     assert!(
         reused.is_empty(),
-        "ids of the first tracker reused by the restarted one: {reused:?} (before {before:?}, after {after:?})"
+        "ids the first tracker had already handed out (≤ {first_max}) reused by the restarted \
+         one: {reused:?} (before {before:?}, after {after:?})"
     );
     let sum = s::summary(&run);
     assert_eq!(s::process(&sum, "track")["restarts"], 1);
