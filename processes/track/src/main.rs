@@ -116,6 +116,11 @@ fn main() -> Result<()> {
         inbox.wait(timeout.max(Duration::from_micros(50)))?;
 
         loop {
+            // Input faster than the tracker keeps this loop busy: telemetry (the supervisor's
+            // heartbeat and counters) still goes out on time.
+            if let Err(e) = ctx.telemetry.maybe_publish(monotonic_ns()) {
+                tracing::warn!(error = %e, "telemetry publish failed");
+            }
             let mut any = false;
             if let Some(c) = calibration.receive()? {
                 any = true;
