@@ -32,6 +32,12 @@ pub mod service_names {
     pub const TRACKS_CAMERA: &str = "tracks/camera";
     /// Telemetry to the supervisor (`[u8]` + `TelemetryHeader`).
     pub const TELEMETRY: &str = "telemetry";
+    /// Lockstep runs only: the last stages (calibrate, track) acknowledge every consumed
+    /// radar/camera frame (`FrameHeader` of the input, stamped by the consumer).
+    pub const LOCKSTEP_ACK: &str = "lockstep/ack";
+    /// Lockstep runs only: each source announces its next frame (`FrameHeader`: `seq` = 1 + last
+    /// published seq, `t_capture_ns` = next sensor time, `u64::MAX` at the end).
+    pub const LOCKSTEP_TURN: &str = "lockstep/turn";
 
     /// Every service name, for cleanup and listing.
     pub const ALL: [&str; 10] = [

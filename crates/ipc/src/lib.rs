@@ -14,7 +14,9 @@
 //!   [`decode_telemetry`] for the supervisor.
 //! - [`SlicePublisher::prefault`] ([`prefault`]): a publisher's data segment made resident at
 //!   start-up, so no frame pays first-touch page faults.
-//! - [`CommonArgs`], [`init_tracing`], [`ProcessContext`] for the process mains.
+//! - [`CommonArgs`], [`init_tracing`], [`ProcessContext`] for the process mains, and the node
+//!   runtime every process main calls ([`runtime`]: the [`runtime::Source`] and
+//!   [`runtime::Stage`] traits, their runners, pacing, lockstep).
 //! - [`SizingOverrides`] (`RCMOT_SERVICE_SIZING`: a pipeline file's `[services.*]` sizing, applied
 //!   by every node to every service it opens) and [`lock_memory`] (`RCMOT_MLOCKALL=1`, done by
 //!   [`ProcessContext::start`]).
@@ -49,6 +51,7 @@ pub mod latency;
 pub mod node;
 pub mod prefault;
 pub mod process;
+pub mod runtime;
 pub mod service;
 pub mod sizing;
 pub mod stats;

@@ -54,6 +54,10 @@ pub struct CommonArgs {
     /// mode). Warns and continues when not permitted.
     #[arg(long)]
     pub mlockall: bool,
+    /// Lockstep mode on a recording (also env RCMOT_LOCKSTEP=1, set by `rcmot run` for
+    /// `[run] lockstep = true`): see `rcmot_ipc::runtime::lockstep`.
+    #[arg(long)]
+    pub lockstep: bool,
 }
 
 impl CommonArgs {
@@ -157,6 +161,8 @@ pub struct ProcessContext {
     pub node: IpcNode,
     /// Counters and histograms, sent periodically.
     pub telemetry: TelemetryPublisher,
+    /// `--lockstep` was given (see [`crate::runtime::lockstep_requested`] for the env too).
+    pub lockstep: bool,
 }
 
 impl ProcessContext {
@@ -185,7 +191,11 @@ impl ProcessContext {
         }
         let telemetry = TelemetryPublisher::open(&node, args.telemetry_ms)?;
         tracing::info!(%name, %namespace, pid = std::process::id(), "started");
-        Ok(Self { node, telemetry })
+        Ok(Self {
+            node,
+            telemetry,
+            lockstep: args.lockstep,
+        })
     }
 
     /// Once per loop iteration: false when shutdown was requested; sends telemetry when due

@@ -78,6 +78,7 @@ pub fn wake_service(service: &str) -> Cow<'static, str> {
         names::TRACKS_FUSION | names::TRACKS_RADAR | names::TRACKS_CAMERA => {
             Cow::Borrowed("wake/tracks")
         }
+        names::LOCKSTEP_ACK | names::LOCKSTEP_TURN => Cow::Borrowed("wake/lockstep"),
         other => Cow::Owned(format!("wake/{other}")),
     }
 }

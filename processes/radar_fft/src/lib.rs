@@ -36,6 +36,7 @@
 
 #![warn(missing_docs)]
 
+pub mod node;
 pub mod npy;
 
 use std::f64::consts::PI;

@@ -1,0 +1,291 @@
+//! Lockstep: the live pipeline on a recording, frame by frame, in sensor-time order, nothing
+//! dropped or reordered (what makes "live equals replay" testable).
+//!
+//! Enabled by `--lockstep` or env [`LOCKSTEP_ENV`]`=1` (the supervisor sets it for every child
+//! when the pipeline file says `[run] lockstep = true`). Two small value services carry
+//! [`FrameHeader`]s:
+//!
+//! - [`service_names::LOCKSTEP_ACK`]: each *consumer* ([`CONSUMERS`]: calibrate and track, the
+//!   last stages) publishes the header of every radar/camera input it has fully handled,
+//!   stamped with its own stage.
+//! - [`service_names::LOCKSTEP_TURN`]: each *source* ([`SOURCES`]) announces its next frame: `seq`
+//!   = 1 + the seq of its last published frame (0 = none yet), `t_capture_ns` = the sensor time
+//!   of the next frame (`u64::MAX` once it has ended).
+//!
+//! A source publishes its next frame only when every consumer has acknowledged every frame
+//! published so far by every source (the pipeline is empty) and its next frame is the earliest
+//! of all sources' next frames (ties: radar first). So exactly one frame is in flight, in the
+//! order `rcmot replay` feeds its stages. Every wait is bounded ([`LOCKSTEP_TIMEOUT`]: then a
+//! warning and the frame goes anyway) and shutdown-aware, and telemetry keeps flowing.
+//! In lockstep the sources do not sleep until frame times, and frames carry their recorded
+//! time as `t_capture_ns` (as in replay): latencies measured in lockstep are meaningless.
+
+use std::time::{Duration, Instant};
+
+use shm_types::{FrameHeader, ServiceSizing, Stage, service_names};
+
+use super::pacing::Slept;
+use crate::node::IpcNode;
+use crate::process::ProcessContext;
+use crate::service::{
+    Inbox, OpenError, PublishError, ReceiveError, ValuePublisher, ValueSubscriber, WaitError,
+};
+
+/// Environment variable that turns lockstep on (`1`, `true`).
+pub const LOCKSTEP_ENV: &str = "RCMOT_LOCKSTEP";
+/// The stages that acknowledge consumed frames.
+pub const CONSUMERS: [Stage; 2] = [Stage::Calibrate, Stage::Track];
+/// The sources that take turns.
+pub const SOURCES: [Stage; 2] = [Stage::RadarIngest, Stage::CameraDetect];
+/// Longest wait for a turn before the frame is published anyway (with a warning).
+pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a source waits, before its first frame, for the consumers and the other sources to
+/// appear (the supervisor starts the processes one after another).
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Sizing of the two lockstep services (tiny values; every peer may have a few queued).
+pub const LOCKSTEP_SIZING: ServiceSizing = ServiceSizing {
+    max_publishers: 4,
+    max_subscribers: 4,
+    subscriber_max_buffer_size: 16,
+    subscriber_max_borrowed_samples: 1,
+    history_size: 1,
+    max_loaned_samples: 1,
+    max_nodes: 8,
+};
+
+/// True when lockstep is requested by the flag or by [`LOCKSTEP_ENV`].
+pub fn lockstep_requested(flag: bool) -> bool {
+    flag || std::env::var(LOCKSTEP_ENV)
+        .map(|v| matches!(v.trim(), "1" | "true" | "yes"))
+        .unwrap_or(false)
+}
+
+/// Errors of the lockstep services.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    /// A lockstep service could not be opened.
+    #[error("lockstep: {0}")]
+    Open(#[from] OpenError),
+    /// Publishing an ack or a turn failed.
+    #[error("lockstep: {0}")]
+    Publish(#[from] PublishError),
+    /// Receiving failed.
+    #[error("lockstep: {0}")]
+    Receive(#[from] ReceiveError),
+    /// Waiting failed.
+    #[error("lockstep: {0}")]
+    Wait(#[from] WaitError),
+}
+
+fn source_index(frame: &FrameHeader) -> Option<usize> {
+    SOURCES.iter().position(|s| frame.stamp_of(*s).is_some())
+}
+
+/// One process's side of lockstep: a consumer's ack publisher, or a source's turn taking.
+#[derive(Debug)]
+pub struct Lockstep {
+    me: Stage,
+    ack_out: Option<ValuePublisher<FrameHeader>>,
+    source: Option<SourceSide>,
+}
+
+#[derive(Debug)]
+struct SourceSide {
+    index: usize,
+    turn_out: ValuePublisher<FrameHeader>,
+    turn_in: ValueSubscriber<FrameHeader>,
+    ack_in: ValueSubscriber<FrameHeader>,
+    inbox: Inbox,
+    /// `acked[consumer][source]`: 1 + highest acknowledged seq.
+    acked: [[u64; SOURCES.len()]; CONSUMERS.len()],
+    /// Every source's latest announcement: (1 + last published seq, next sensor time).
+    turns: [Option<(u64, u64)>; SOURCES.len()],
+    /// Which consumers were heard of (hello or ack).
+    consumers_seen: [bool; CONSUMERS.len()],
+    started: Instant,
+    first_turn_done: bool,
+}
+
+impl Lockstep {
+    /// The consumer side of `me` (calibrate, track).
+    pub fn consumer(node: &IpcNode, me: Stage) -> Result<Self, LockstepError> {
+        let ack_out = ValuePublisher::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
+        // Hello: an ack of no frame tells the sources this consumer is up (history 1 delivers
+        // it, or a later ack, to a source that starts after it).
+        let mut hello = FrameHeader::default();
+        hello.stamp(me, 1);
+        ack_out.publish_copy(&hello)?;
+        Ok(Self {
+            me,
+            ack_out: Some(ack_out),
+            source: None,
+        })
+    }
+
+    /// The source side of `me` (radar ingest, camera).
+    pub fn source(node: &IpcNode, me: Stage) -> Result<Self, LockstepError> {
+        let index = SOURCES.iter().position(|s| *s == me).unwrap_or(0);
+        let turn_out = ValuePublisher::open(node, service_names::LOCKSTEP_TURN, &LOCKSTEP_SIZING)?;
+        let turn_in = ValueSubscriber::open(node, service_names::LOCKSTEP_TURN, &LOCKSTEP_SIZING)?;
+        let ack_in = ValueSubscriber::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
+        let inbox = Inbox::open(
+            node,
+            &[service_names::LOCKSTEP_ACK, service_names::LOCKSTEP_TURN],
+        )?;
+        Ok(Self {
+            me,
+            ack_out: None,
+            source: Some(SourceSide {
+                index,
+                turn_out,
+                turn_in,
+                ack_in,
+                inbox,
+                acked: [[0; SOURCES.len()]; CONSUMERS.len()],
+                turns: [None; SOURCES.len()],
+                consumers_seen: [false; CONSUMERS.len()],
+                started: Instant::now(),
+                first_turn_done: false,
+            }),
+        })
+    }
+
+    /// Consumer: acknowledges the input frame `frame` (a failure is logged: the source's
+    /// bounded wait covers it).
+    pub fn ack(&self, frame: &FrameHeader) {
+        let Some(out) = &self.ack_out else { return };
+        let mut h = *frame;
+        h.stamp(self.me, 1);
+        if let Err(e) = out.publish_copy(&h) {
+            tracing::warn!(error = %e, seq = frame.seq, "lockstep ack failed");
+        }
+    }
+
+    /// Source: waits until it is this source's turn to publish a frame with sensor time `key`
+    /// (see the module docs). Bounded by [`LOCKSTEP_TIMEOUT`]; heartbeat continues.
+    pub fn wait_turn(
+        &mut self,
+        ctx: &mut ProcessContext,
+        key: u64,
+    ) -> Result<Slept, LockstepError> {
+        let Some(s) = self.source.as_mut() else {
+            return Ok(Slept::Due);
+        };
+        let mine = s.turns[s.index].map_or(0, |t| t.0);
+        s.announce(mine, key)?;
+        let start = Instant::now();
+        loop {
+            if !ctx.running() {
+                return Ok(Slept::Shutdown);
+            }
+            s.drain()?;
+            if s.my_turn(key) {
+                s.first_turn_done = true;
+                return Ok(Slept::Due);
+            }
+            if start.elapsed() >= LOCKSTEP_TIMEOUT {
+                tracing::warn!(
+                    source = self.me.name(),
+                    key,
+                    acked = ?s.acked,
+                    turns = ?s.turns,
+                    "lockstep: no turn within the timeout; publishing anyway"
+                );
+                return Ok(Slept::Due);
+            }
+            s.inbox
+                .wait(ctx.wait_timeout().min(Duration::from_millis(20)))?;
+        }
+    }
+
+    /// Source: the frame with header `frame` was published.
+    pub fn published(&mut self, frame: &FrameHeader) {
+        if let Some(s) = self.source.as_mut() {
+            let next = s.turns[s.index].map_or(u64::MAX, |t| t.1);
+            s.turns[s.index] = Some((frame.seq + 1, next));
+        }
+    }
+
+    /// Source: no frame will come again.
+    pub fn finished(&mut self) {
+        if let Some(s) = self.source.as_mut() {
+            let mine = s.turns[s.index].map_or(0, |t| t.0);
+            if let Err(e) = s.announce(mine, u64::MAX) {
+                tracing::warn!(error = %e, "lockstep: announcing the end failed");
+            }
+        }
+    }
+}
+
+impl SourceSide {
+    fn announce(&mut self, published: u64, key: u64) -> Result<(), LockstepError> {
+        self.turns[self.index] = Some((published, key));
+        let mut h = FrameHeader {
+            seq: published,
+            t_capture_ns: key,
+            ..FrameHeader::default()
+        };
+        h.stamp(SOURCES[self.index], 1);
+        self.turn_out.publish_copy(&h)?;
+        Ok(())
+    }
+
+    fn drain(&mut self) -> Result<(), LockstepError> {
+        while let Some(t) = self.turn_in.receive()? {
+            if let Some(i) = source_index(&t).filter(|i| *i != self.index) {
+                self.turns[i] = Some((t.seq, t.t_capture_ns));
+            }
+        }
+        while let Some(a) = self.ack_in.receive()? {
+            let Some(c) = CONSUMERS.iter().position(|c| a.stamp_of(*c).is_some()) else {
+                continue;
+            };
+            self.consumers_seen[c] = true;
+            let Some(src) = source_index(&a) else {
+                continue; // hello
+            };
+            let v = &mut self.acked[c][src];
+            *v = (*v).max(a.seq + 1);
+        }
+        Ok(())
+    }
+
+    fn my_turn(&self, key: u64) -> bool {
+        let joining = !self.first_turn_done && self.started.elapsed() < JOIN_TIMEOUT;
+        if joining && self.consumers_seen.iter().any(|seen| !seen) {
+            return false;
+        }
+        // Every published frame of every source consumed by every consumer.
+        for (i, turn) in self.turns.iter().enumerate() {
+            let Some((published, _)) = turn else { continue };
+            if self
+                .acked
+                .iter()
+                .any(|per_source| per_source[i] < *published)
+            {
+                return false;
+            }
+        }
+        // The earliest next frame of all sources (ties: the lower index, radar first); a
+        // source not heard of yet is waited for (up to JOIN_TIMEOUT) before the first frame.
+        for (i, turn) in self.turns.iter().enumerate() {
+            if i == self.index {
+                continue;
+            }
+            match turn {
+                Some((_, other)) => {
+                    if *other < key || (*other == key && i < self.index) {
+                        return false;
+                    }
+                }
+                None => {
+                    if joining {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+}
