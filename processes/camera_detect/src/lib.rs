@@ -18,6 +18,8 @@
 
 #![warn(missing_docs)]
 
+pub mod node;
+
 use rcmot_onnx::{
     ExecutionProvider, FeatureModel, ModelOptions, YoloLayout, YoloModel, YoloOptions,
 };

@@ -30,6 +30,8 @@
 
 #![warn(missing_docs)]
 
+pub mod node;
+
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
