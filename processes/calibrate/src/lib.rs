@@ -34,6 +34,7 @@
 
 pub mod cfd;
 pub mod homography;
+pub mod node;
 #[cfg(feature = "offline")]
 pub mod offline;
 pub mod online;

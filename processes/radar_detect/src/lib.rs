@@ -38,6 +38,8 @@
 
 #![warn(missing_docs)]
 
+pub mod node;
+
 pub mod cfar;
 pub mod features;
 pub mod heatmap;

@@ -42,6 +42,7 @@ pub mod kalman;
 pub mod node;
 #[cfg(feature = "offline")]
 pub mod offline;
+pub mod stage;
 pub mod synthetic;
 pub mod tracker;
 pub mod view;
