@@ -181,7 +181,7 @@ impl<'a> Setup<'a> {
 #[derive(Debug)]
 pub struct Io<'a> {
     ctx: &'a mut ProcessContext,
-    lockstep: Option<&'a Lockstep>,
+    lockstep: Option<&'a mut Lockstep>,
 }
 
 impl<'a> Io<'a> {
@@ -208,8 +208,21 @@ impl<'a> Io<'a> {
     /// In lockstep mode, tells the sources that the input frame `frame` was consumed (a last
     /// stage calls it after handling each radar and camera frame); no-op otherwise.
     pub fn consumed(&mut self, frame: &shm_types::FrameHeader) {
-        if let Some(l) = self.lockstep {
+        if let Some(l) = self.lockstep.as_deref() {
             l.ack(frame);
+        }
+    }
+
+    /// In lockstep mode, waits (bounded, shutdown-aware, heartbeat flowing) until the consumer
+    /// `peer` (listed before this one in [`lockstep::CONSUMERS`]) acknowledged `frame`; no-op
+    /// otherwise.
+    pub fn await_consumed_by(&mut self, peer: StageId, frame: &shm_types::FrameHeader) {
+        if let Some(Err(e)) = self
+            .lockstep
+            .as_deref_mut()
+            .map(|l| l.await_peer(self.ctx, peer, frame))
+        {
+            tracing::warn!(error = %e, "lockstep: waiting for {} failed", peer.name());
         }
     }
 

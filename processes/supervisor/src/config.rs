@@ -95,6 +95,10 @@ pub struct RunConfig {
     pub status_period_ms: u64,
     /// Interval of the latency interval log (`latency.hlog`).
     pub hlog_interval_ms: u64,
+    /// Lockstep on a recording (env `RCMOT_LOCKSTEP=1` for every child): each source publishes
+    /// its next frame only after the last stages consumed the previous one, in sensor-time
+    /// order, so nothing is dropped or reordered (see `rcmot_ipc::runtime::lockstep`).
+    pub lockstep: bool,
 }
 
 impl Default for RunConfig {
@@ -113,6 +117,7 @@ impl Default for RunConfig {
             shutdown_grace_ms: 3000,
             status_period_ms: 1000,
             hlog_interval_ms: 1000,
+            lockstep: false,
         }
     }
 }

@@ -433,6 +433,10 @@ pub fn run(cfg: &PipelineConfig, opts: &RunOptions) -> Result<RunOutcome, RunErr
             rcmot_ipc::MLOCKALL_ENV.into(),
             if cfg.run.realtime { "1" } else { "0" }.into(),
         ));
+        env.push((
+            rcmot_ipc::runtime::LOCKSTEP_ENV.into(),
+            if cfg.run.lockstep { "1" } else { "0" }.into(),
+        ));
         env.extend(
             p.env
                 .iter()

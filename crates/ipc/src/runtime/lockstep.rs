@@ -14,7 +14,7 @@
 //!
 //! A source publishes its next frame only when every consumer has acknowledged every frame
 //! published so far by every source (the pipeline is empty) and its next frame is the earliest
-//! of all sources' next frames (ties: radar first). So exactly one frame is in flight, in the
+//! of all sources' next frames (ties: camera first, as in replay). So exactly one frame is in flight, in the
 //! order `rcmot replay` feeds its stages. Every wait is bounded ([`LOCKSTEP_TIMEOUT`]: then a
 //! warning and the frame goes anyway) and shutdown-aware, and telemetry keeps flowing.
 //! In lockstep the sources do not sleep until frame times, and frames carry their recorded
@@ -36,7 +36,9 @@ pub const LOCKSTEP_ENV: &str = "RCMOT_LOCKSTEP";
 /// The stages that acknowledge consumed frames.
 pub const CONSUMERS: [Stage; 2] = [Stage::Calibrate, Stage::Track];
 /// The sources that take turns.
-pub const SOURCES: [Stage; 2] = [Stage::RadarIngest, Stage::CameraDetect];
+/// Order breaks ties of equal sensor time: camera first, as `rcmot replay` feeds camera frames
+/// up to and including a radar frame's time before it.
+pub const SOURCES: [Stage; 2] = [Stage::CameraDetect, Stage::RadarIngest];
 /// Longest wait for a turn before the frame is published anyway (with a warning).
 pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long a source waits, before its first frame, for the consumers and the other sources to
@@ -82,12 +84,65 @@ fn source_index(frame: &FrameHeader) -> Option<usize> {
     SOURCES.iter().position(|s| frame.stamp_of(*s).is_some())
 }
 
+/// Counts one ack in `acked[consumer][source]` (1 + highest seq); returns the consumer's index
+/// (also for a hello, an ack of no frame).
+fn record_ack(
+    acked: &mut [[u64; SOURCES.len()]; CONSUMERS.len()],
+    a: &FrameHeader,
+) -> Option<usize> {
+    let c = CONSUMERS.iter().position(|c| a.stamp_of(*c).is_some())?;
+    if let Some(src) = source_index(a) {
+        let v = &mut acked[c][src];
+        *v = (*v).max(a.seq + 1);
+    }
+    Some(c)
+}
+
 /// One process's side of lockstep: a consumer's ack publisher, or a source's turn taking.
 #[derive(Debug)]
 pub struct Lockstep {
     me: Stage,
     ack_out: Option<ValuePublisher<FrameHeader>>,
+    peer: Option<PeerSide>,
     source: Option<SourceSide>,
+}
+
+/// A stage's view of the acks and turns: a consumer waits for the consumers listed before it
+/// (track waits for calibrate, so a calibration estimated from frame k is applied after frame
+/// k, as in replay), and every stage ends once the sources ended and the pipeline is empty.
+#[derive(Debug)]
+struct PeerSide {
+    ack_in: ValueSubscriber<FrameHeader>,
+    turn_in: ValueSubscriber<FrameHeader>,
+    inbox: Inbox,
+    /// `acked[consumer][source]`: 1 + highest acknowledged seq.
+    acked: [[u64; SOURCES.len()]; CONSUMERS.len()],
+    /// Every source's latest announcement: (1 + last published seq, next sensor time).
+    turns: [Option<(u64, u64)>; SOURCES.len()],
+}
+
+impl PeerSide {
+    fn open(node: &IpcNode) -> Result<Self, LockstepError> {
+        Ok(Self {
+            ack_in: ValueSubscriber::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?,
+            turn_in: ValueSubscriber::open(node, service_names::LOCKSTEP_TURN, &LOCKSTEP_SIZING)?,
+            inbox: Inbox::open(node, &[service_names::LOCKSTEP_ACK])?,
+            acked: [[0; SOURCES.len()]; CONSUMERS.len()],
+            turns: [None; SOURCES.len()],
+        })
+    }
+
+    fn drain(&mut self) -> Result<(), LockstepError> {
+        while let Some(a) = self.ack_in.receive()? {
+            record_ack(&mut self.acked, &a);
+        }
+        while let Some(t) = self.turn_in.receive()? {
+            if let Some(i) = source_index(&t) {
+                self.turns[i] = Some((t.seq, t.t_capture_ns));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug)]
@@ -108,19 +163,42 @@ struct SourceSide {
 }
 
 impl Lockstep {
-    /// The consumer side of `me` (calibrate, track).
-    pub fn consumer(node: &IpcNode, me: Stage) -> Result<Self, LockstepError> {
-        let ack_out = ValuePublisher::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
-        // Hello: an ack of no frame tells the sources this consumer is up (history 1 delivers
-        // it, or a later ack, to a source that starts after it).
-        let mut hello = FrameHeader::default();
-        hello.stamp(me, 1);
-        ack_out.publish_copy(&hello)?;
+    /// The stage side of `me`: every stage watches for the end of the run; a consumer
+    /// ([`CONSUMERS`]: calibrate, track) also acknowledges frames.
+    pub fn stage(node: &IpcNode, me: Stage) -> Result<Self, LockstepError> {
+        let peer = Some(PeerSide::open(node)?);
+        let ack_out = if CONSUMERS.contains(&me) {
+            let out = ValuePublisher::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
+            // Hello: an ack of no frame tells the sources this consumer is up (history 1
+            // delivers it, or a later ack, to a source that starts after it).
+            let mut hello = FrameHeader::default();
+            hello.stamp(me, 1);
+            out.publish_copy(&hello)?;
+            Some(out)
+        } else {
+            None
+        };
         Ok(Self {
             me,
-            ack_out: Some(ack_out),
+            ack_out,
+            peer,
             source: None,
         })
+    }
+
+    /// Stage: true once every source announced its end and every frame any source published
+    /// was acknowledged by every consumer: nothing is left in the pipeline, the stage ends.
+    pub fn pipeline_done(&mut self) -> Result<bool, LockstepError> {
+        let Some(p) = self.peer.as_mut() else {
+            return Ok(false);
+        };
+        p.drain()?;
+        let done = p.turns.iter().enumerate().all(|(i, t)| {
+            t.is_some_and(|(published, next)| {
+                next == u64::MAX && p.acked.iter().all(|per_source| per_source[i] >= published)
+            })
+        });
+        Ok(done)
     }
 
     /// The source side of `me` (radar ingest, camera).
@@ -136,6 +214,7 @@ impl Lockstep {
         Ok(Self {
             me,
             ack_out: None,
+            peer: None,
             source: Some(SourceSide {
                 index,
                 turn_out,
@@ -159,6 +238,43 @@ impl Lockstep {
         h.stamp(self.me, 1);
         if let Err(e) = out.publish_copy(&h) {
             tracing::warn!(error = %e, seq = frame.seq, "lockstep ack failed");
+        }
+    }
+
+    /// Consumer: waits until the consumer `peer` acknowledged `frame` (bounded by
+    /// [`LOCKSTEP_TIMEOUT`], shutdown-aware, heartbeat flowing).
+    pub fn await_peer(
+        &mut self,
+        ctx: &mut ProcessContext,
+        peer: Stage,
+        frame: &FrameHeader,
+    ) -> Result<Slept, LockstepError> {
+        let (Some(p), Some(c), Some(src)) = (
+            self.peer.as_mut(),
+            CONSUMERS.iter().position(|c| *c == peer),
+            source_index(frame),
+        ) else {
+            return Ok(Slept::Due);
+        };
+        let start = Instant::now();
+        loop {
+            p.drain()?;
+            if p.acked[c][src] > frame.seq {
+                return Ok(Slept::Due);
+            }
+            if !ctx.running() {
+                return Ok(Slept::Shutdown);
+            }
+            if start.elapsed() >= LOCKSTEP_TIMEOUT {
+                tracing::warn!(
+                    seq = frame.seq,
+                    peer = peer.name(),
+                    "lockstep: no ack from the peer within the timeout"
+                );
+                return Ok(Slept::Due);
+            }
+            p.inbox
+                .wait(ctx.wait_timeout().min(Duration::from_millis(20)))?;
         }
     }
 
@@ -238,15 +354,9 @@ impl SourceSide {
             }
         }
         while let Some(a) = self.ack_in.receive()? {
-            let Some(c) = CONSUMERS.iter().position(|c| a.stamp_of(*c).is_some()) else {
-                continue;
-            };
-            self.consumers_seen[c] = true;
-            let Some(src) = source_index(&a) else {
-                continue; // hello
-            };
-            let v = &mut self.acked[c][src];
-            *v = (*v).max(a.seq + 1);
+            if let Some(c) = record_ack(&mut self.acked, &a) {
+                self.consumers_seen[c] = true;
+            }
         }
         Ok(())
     }
@@ -267,7 +377,7 @@ impl SourceSide {
                 return false;
             }
         }
-        // The earliest next frame of all sources (ties: the lower index, radar first); a
+        // The earliest next frame of all sources (ties: the lower index, camera first); a
         // source not heard of yet is waited for (up to JOIN_TIMEOUT) before the first frame.
         for (i, turn) in self.turns.iter().enumerate() {
             if i == self.index {

@@ -81,7 +81,7 @@ impl<S: Stage> StageRunner<S> {
         })?;
         let inbox = Inbox::open(&ctx.node, S::WAKE)?;
         let lockstep = if super::lockstep_requested(ctx.lockstep) {
-            Some(Lockstep::consumer(&ctx.node, S::ID)?)
+            Some(Lockstep::stage(&ctx.node, S::ID)?)
         } else {
             None
         };
@@ -116,7 +116,7 @@ impl<S: Stage> StageRunner<S> {
         loop {
             let mut io = Io {
                 ctx: &mut self.ctx,
-                lockstep: self.lockstep.as_ref(),
+                lockstep: self.lockstep.as_mut(),
             };
             let work = self
                 .stage
@@ -131,6 +131,13 @@ impl<S: Stage> StageRunner<S> {
                 return Ok(false);
             }
             if work == Work::Idle {
+                // Lockstep: the sources ended and every frame went through: done.
+                if let Some(l) = self.lockstep.as_mut()
+                    && l.pipeline_done()?
+                {
+                    tracing::info!("lockstep: all sources ended and the pipeline is empty");
+                    return Ok(false);
+                }
                 return Ok(true);
             }
             if self.ctx.node.shutdown_requested() {
@@ -156,7 +163,7 @@ impl<S: Stage> StageRunner<S> {
     pub fn finish(mut self) {
         let mut io = Io {
             ctx: &mut self.ctx,
-            lockstep: self.lockstep.as_ref(),
+            lockstep: self.lockstep.as_mut(),
         };
         self.stage.shutdown(&mut io);
         drop(self.stage);
