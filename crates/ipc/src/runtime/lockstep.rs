@@ -46,14 +46,15 @@ pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(5);
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Sizing of the two lockstep services (tiny values; every peer may have a few queued).
+/// Subscribers: both sources and the four stages watch acks and turns.
 pub const LOCKSTEP_SIZING: ServiceSizing = ServiceSizing {
     max_publishers: 4,
-    max_subscribers: 4,
+    max_subscribers: 8,
     subscriber_max_buffer_size: 16,
     subscriber_max_borrowed_samples: 1,
     history_size: 1,
     max_loaned_samples: 1,
-    max_nodes: 8,
+    max_nodes: 12,
 };
 
 /// True when lockstep is requested by the flag or by [`LOCKSTEP_ENV`].
