@@ -36,6 +36,7 @@
 /// re-exported so `rcmot_calibrate::cfd::*` keeps working.
 pub use rcmot_assoc::cfd;
 pub mod homography;
+pub mod node;
 pub mod online;
 #[cfg(feature = "onnx")]
 pub mod onnx_cfd;

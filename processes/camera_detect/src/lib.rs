@@ -18,6 +18,8 @@
 
 #![warn(missing_docs)]
 
+pub mod node;
+
 use rcmot_onnx::{
     ExecutionProvider, FeatureModel, ModelOptions, YoloLayout, YoloModel, YoloOptions,
 };
@@ -104,6 +106,11 @@ pub trait CameraSource: Send {
     fn period_ns(&self) -> u64;
     /// Image size `(width, height)`.
     fn image_size(&self) -> (u32, u32);
+    /// Rows or detections the source dropped so far (duplicates, beyond a frame's capacity):
+    /// counted as `rejected` in the process's telemetry.
+    fn rejected(&self) -> u64 {
+        0
+    }
 }
 
 fn sleep_until(deadline_ns: u64) {
@@ -351,6 +358,10 @@ impl CsvSource {
 }
 
 impl CameraSource for CsvSource {
+    fn rejected(&self) -> u64 {
+        self.stats.rejected_rows()
+    }
+
     fn next(&mut self, out: &mut CameraDetections) -> Result<Option<CameraFrameInfo>, CameraError> {
         out.clear();
         let Some(first) = self.rows.get(self.pos).copied() else {

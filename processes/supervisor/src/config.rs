@@ -102,6 +102,10 @@ pub struct RunConfig {
     /// Let the run's group read and write its files (/dev/shm, run directory: 0660 / 0770
     /// instead of 0600 / 0700).
     pub group_access: bool,
+    /// Lockstep on a recording (env `RCMOT_LOCKSTEP=1` for every child): each source publishes
+    /// its next frame only after the last stages consumed the previous one, in sensor-time
+    /// order, so nothing is dropped or reordered (see `rcmot_ipc::runtime::lockstep`).
+    pub lockstep: bool,
 }
 
 impl Default for RunConfig {
@@ -123,6 +127,7 @@ impl Default for RunConfig {
             stall_timeout_ms: 3000,
             on_stall: StallPolicy::Restart,
             group_access: false,
+            lockstep: false,
         }
     }
 }

@@ -695,6 +695,10 @@ impl<'a> Supervisor<'a> {
             rcmot_ipc::GROUP_ACCESS_ENV.into(),
             if cfg.run.group_access { "1" } else { "0" }.into(),
         ));
+        env.push((
+            rcmot_ipc::runtime::LOCKSTEP_ENV.into(),
+            if cfg.run.lockstep { "1" } else { "0" }.into(),
+        ));
         env.extend(
             p.env
                 .iter()

@@ -44,6 +44,7 @@ pub mod fusion;
 pub(crate) mod gate;
 pub mod kalman;
 pub mod node;
+pub mod stage;
 pub mod tracker;
 pub mod view;
 
