@@ -3,8 +3,8 @@
 //!
 //! - `rcmot eval` against a ground truth without objects is an error (it printed MOTA −inf, or
 //!   1.000 when the tracks were empty too).
-//! - `rcmot replay` orders camera.csv rows as the live `CsvSource` does (it is the same source):
-//!   an unsorted file replays exactly like the sorted one (it made 1221 frames out of 449).
+//! - `rcmot replay` reads camera.csv with the live `CsvSource` (it is the same source), which
+//!   refuses rows out of frame order with their line (it made 1221 frames out of 449).
 //! - Duplicated rows are dropped and boxes beyond a frame's capacity truncated, each warned
 //!   about with its count and written to replay.json (they were dropped silently).
 //! - An empty or short `adc.bin` against `meta.json` is an error naming both files and the
@@ -133,7 +133,7 @@ fn eval_refuses_a_ground_truth_without_objects() {
 }
 
 #[test]
-fn replay_of_unsorted_camera_rows_equals_the_sorted_replay() {
+fn replay_refuses_camera_rows_out_of_frame_order_with_the_line() {
     let d = tempfile::tempdir().expect("tempdir");
     let rec = d.path().join("rec");
     simulate(&rec, 2.0);
@@ -166,26 +166,14 @@ fn replay_of_unsorted_camera_rows_equals_the_sorted_replay() {
     variant(&rec, &shuffled, Some(&join(&shuffled_rows)), None);
     let (a, err_a) = replay(&sorted, &d.path().join("out_a"));
     assert!(a.status.success(), "{err_a}");
+    // Replay reads camera.csv with the live CsvSource's reader, which refuses rows out of
+    // frame order with their line (the live source and replay agree: neither guesses).
     let (b, err_b) = replay(&shuffled, &d.path().join("out_b"));
-    assert!(b.status.success(), "{err_b}");
-    let (ja, jb) = (
-        json(d.path().join("out_a/replay.json")),
-        json(d.path().join("out_b/replay.json")),
+    assert!(!b.status.success(), "an unsorted camera.csv must be refused");
+    assert!(
+        err_b.contains("camera.csv:") && err_b.contains("rows must be ordered by frame"),
+        "{err_b}"
     );
-    assert_eq!(ja["camera_frames"], jb["camera_frames"], "{ja} vs {jb}");
-    for f in [
-        "tracks_radar.csv",
-        "tracks_camera.csv",
-        "tracks_fusion.csv",
-        "detections_radar.csv",
-    ] {
-        let x = std::fs::read(d.path().join("out_a").join(f)).expect("a");
-        let y = std::fs::read(d.path().join("out_b").join(f)).expect("b");
-        assert!(
-            x == y,
-            "{f} differs between the sorted and the unsorted camera.csv"
-        );
-    }
 }
 
 #[test]
@@ -194,24 +182,33 @@ fn replay_counts_duplicated_and_truncated_camera_rows() {
     let rec = d.path().join("rec");
     simulate(&rec, 1.0);
     let (header, rows) = camera_lines(&rec);
-    // Every row twice, and 2000 distinct boxes more in frame 5.
+    // Every row twice (each copy right after its row: frame order is kept), and 2000
+    // distinct boxes more in frame 5.
     let frame5: Vec<&String> = rows.iter().filter(|r| r.starts_with("5,")).collect();
     let t5 = frame5
         .first()
         .and_then(|r| r.split(',').nth(1))
         .expect("frame 5 has a detection")
         .to_owned();
+    let last5 = rows
+        .iter()
+        .rposition(|r| r.starts_with("5,"))
+        .expect("frame 5 row");
     let mut text = format!("{header}\n");
-    for r in rows.iter().chain(rows.iter()) {
-        text.push_str(r);
-        text.push('\n');
-    }
-    for k in 0..2000 {
-        let u = (k % 600) as f32 + 0.25 * (k / 600) as f32;
-        text.push_str(&format!(
-            "5,{t5},person,0.5000,{u:.3},100.000,{:.3},200.000\n",
-            u + 10.0
-        ));
+    for (i, r) in rows.iter().enumerate() {
+        for _ in 0..2 {
+            text.push_str(r);
+            text.push('\n');
+        }
+        if i == last5 {
+            for k in 0..2000 {
+                let u = (k % 600) as f32 + 0.25 * (k / 600) as f32;
+                text.push_str(&format!(
+                    "5,{t5},person,0.5000,{u:.3},100.000,{:.3},200.000\n",
+                    u + 10.0
+                ));
+            }
+        }
     }
     let bad = d.path().join("bad");
     variant(&rec, &bad, Some(&text), None);
