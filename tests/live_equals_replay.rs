@@ -47,9 +47,10 @@ fn rows(path: &Path) -> Vec<String> {
 }
 
 #[test]
-#[ignore = "not yet seen passing: the first run failed on the lockstep services' subscriber limit \
-            (fixed since, not re-run before the deadline); replay also still detects from the cube \
-            until branch `offline` lands (DESIGN.md / issue 13), a legitimate cause of differences"]
+#[ignore = "not yet equal: with the offline pipeline on the live data path (merged) the lockstep run \
+            completes on campus-street 3 s, but gives 767 fused rows against replay's 772, first \
+            difference at the first rows (live frame 3, replay frame 2): open work of issue 13 \
+            (frame numbering of the tracks CSV, who drives the first steps)"]
 fn lockstep_run_gives_the_tracks_of_replay() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("rec");

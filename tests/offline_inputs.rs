@@ -169,7 +169,10 @@ fn replay_refuses_camera_rows_out_of_frame_order_with_the_line() {
     // Replay reads camera.csv with the live CsvSource's reader, which refuses rows out of
     // frame order with their line (the live source and replay agree: neither guesses).
     let (b, err_b) = replay(&shuffled, &d.path().join("out_b"));
-    assert!(!b.status.success(), "an unsorted camera.csv must be refused");
+    assert!(
+        !b.status.success(),
+        "an unsorted camera.csv must be refused"
+    );
     assert!(
         err_b.contains("camera.csv:") && err_b.contains("rows must be ordered by frame"),
         "{err_b}"

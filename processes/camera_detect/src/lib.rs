@@ -984,7 +984,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rcmot-csvunsorted-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("camera.csv");
-        let text = "frame,t_ns,class,conf,u0,v0,u1,v1\n1,33,car,0.9,10,10,20,20\n0,0,person,0.8,1,1,2,2\n";
+        let text =
+            "frame,t_ns,class,conf,u0,v0,u1,v1\n1,33,car,0.9,10,10,20,20\n0,0,person,0.8,1,1,2,2\n";
         std::fs::write(&path, text).unwrap();
         let e = CsvSource::from_csv(&path, (640, 480), 33, Pacing::AsFastAsPossible).unwrap_err();
         std::fs::remove_dir_all(&dir).unwrap();
