@@ -21,7 +21,7 @@
 use serde::{Deserialize, Serialize};
 use shm_types::{ServiceSizing, service_names};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Placeholders accepted in `args`, `env` values and `output_dir`, with their meaning.
 pub const PLACEHOLDERS: [(&str, &str); 8] = [
@@ -300,40 +300,9 @@ impl SizingOverride {
     }
 }
 
-/// Error of [`PipelineConfig::load`] / [`PipelineConfig::parse`].
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read pipeline file {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// TOML syntax error, unknown key or wrong type.
-    #[error("{path}:{line}:{column}: {message}")]
-    Parse {
-        /// The file.
-        path: String,
-        /// 1-based line of the offending key/value.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What is wrong (names the key for unknown or mistyped keys).
-        message: String,
-    },
-    /// Well-formed TOML with a value that makes no sense.
-    #[error("{path}: {field}: {message}")]
-    Invalid {
-        /// The file.
-        path: String,
-        /// Dotted key path, e.g. `process[2].restart_window_s`.
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
-}
+/// Error of [`PipelineConfig::load`] / [`PipelineConfig::parse`]: the one config error of
+/// rcmot (file, line and column, or the dotted field).
+pub use rcmot_config::{ConfigError, line_col};
 
 impl PipelineConfig {
     /// Reads, parses and validates a pipeline file.
@@ -347,15 +316,7 @@ impl PipelineConfig {
 
     /// Parses and validates pipeline TOML; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
-            ConfigError::Parse {
-                path: origin.to_string(),
-                line,
-                column,
-                message: e.message().trim().to_string(),
-            }
-        })?;
+        let cfg: Self = rcmot_config::parse_unvalidated(text, origin)?;
         cfg.validate(origin)?;
         Ok(cfg)
     }
@@ -566,18 +527,6 @@ fn check_ms(v: u64) -> Result<(), String> {
     } else {
         Ok(())
     }
-}
-
-/// 1-based (line, column) of byte offset `pos` in `text`.
-pub fn line_col(text: &str, pos: usize) -> (usize, usize) {
-    let pos = pos.min(text.len());
-    let before = text.get(..pos).unwrap_or(text);
-    let line = before.matches('\n').count() + 1;
-    let column = before
-        .rfind('\n')
-        .map_or(before.len(), |n| before.len() - n - 1)
-        + 1;
-    (line, column)
 }
 
 /// Checks that every `{name}` in `s` is a known placeholder (`{timestamp}` only if `allow_ts`).
