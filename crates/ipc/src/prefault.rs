@@ -80,7 +80,12 @@ pub fn populate_mapping_of(range: &mut [u8]) -> Result<Prefault, PrefaultError> 
         return Ok(Prefault::Mapping { bytes: hi - lo });
     }
     let err = std::io::Error::last_os_error();
-    if err.raw_os_error() != Some(libc::EINVAL) {
+    // EINVAL: a kernel without MADV_POPULATE_WRITE. ENOMEM: part of [lo, hi) is no longer
+    // mapped as one region, because the mapping changed between reading /proc/self/maps and
+    // the call (anonymous mappings are merged and split by the kernel as neighbours come and
+    // go; an iceoryx2 segment does not move, but a caller's heap buffer can share a region
+    // with other threads' allocations). Both fall back to touching the caller's own range.
+    if !matches!(err.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOMEM)) {
         return Err(PrefaultError(format!(
             "madvise(MADV_POPULATE_WRITE) on {:#x}..{:#x}: {err}",
             lo, hi
@@ -124,13 +129,65 @@ mod tests {
         assert_eq!(mapping_containing("garbage\n\n-", 0x10), None);
     }
 
+    /// A shared mapping of a memory file, like an iceoryx2 data segment (a tmpfs file mapped
+    /// `MAP_SHARED`). Unlike a heap buffer it is one region of its own that no other thread's
+    /// allocations can merge with or split while the test runs (a heap buffer once made
+    /// `madvise` fail with ENOMEM on CI, with the test harness's other threads allocating).
+    struct SharedMapping {
+        ptr: *mut u8,
+        len: usize,
+    }
+
+    impl SharedMapping {
+        fn new(len: usize) -> Self {
+            // SAFETY: plain syscalls on a file descriptor this function owns; every result is
+            // checked before use and the descriptor is closed once mapped.
+            unsafe {
+                let fd = libc::memfd_create(c"rcmot-prefault-test".as_ptr(), libc::MFD_CLOEXEC);
+                assert!(fd >= 0, "memfd_create: {}", std::io::Error::last_os_error());
+                assert_eq!(libc::ftruncate(fd, len as libc::off_t), 0);
+                let ptr = libc::mmap(
+                    std::ptr::null_mut(),
+                    len,
+                    libc::PROT_READ | libc::PROT_WRITE,
+                    libc::MAP_SHARED,
+                    fd,
+                    0,
+                );
+                libc::close(fd);
+                assert_ne!(ptr, libc::MAP_FAILED, "mmap: {}", std::io::Error::last_os_error());
+                Self { ptr: ptr.cast(), len }
+            }
+        }
+
+        fn bytes(&mut self) -> &mut [u8] {
+            // SAFETY: [ptr, ptr + len) is mapped read-write for the life of `self`.
+            unsafe { std::slice::from_raw_parts_mut(self.ptr, self.len) }
+        }
+    }
+
+    impl Drop for SharedMapping {
+        fn drop(&mut self) {
+            // SAFETY: the mapping made in `new`, unmapped once.
+            unsafe { libc::munmap(self.ptr.cast(), self.len) };
+        }
+    }
+
     #[test]
-    fn populates_an_anonymous_mapping_without_changing_it() {
-        let mut buf = vec![7u8; 3 << 20];
+    fn populates_a_shared_mapping_without_changing_it() {
+        let len = 3 << 20;
+        let mut map = SharedMapping::new(len);
+        let buf = map.bytes();
+        buf.fill(7);
         let done = populate_mapping_of(&mut buf[4096..8192]).expect("prefault");
         assert!(done.bytes() >= 4096);
-        // MADV_POPULATE_WRITE keeps contents; the fallback only writes inside the range.
+        // MADV_POPULATE_WRITE keeps contents and covers the whole region; the fallback only
+        // writes inside the range.
+        if let Prefault::Mapping { bytes } = done {
+            assert_eq!(bytes, len);
+            assert_eq!(buf[4096], 7);
+        }
         assert_eq!(buf[0], 7);
-        assert_eq!(buf[buf.len() - 1], 7);
+        assert_eq!(buf[len - 1], 7);
     }
 }
