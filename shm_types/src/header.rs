@@ -21,17 +21,20 @@ pub enum Stage {
     Calibrate = 4,
     /// `track`: tracks published.
     Track = 5,
+    /// `camera_ingest`: camera frame published.
+    CameraIngest = 6,
 }
 
 impl Stage {
     /// Every stage, in index order.
-    pub const ALL: [Stage; 6] = [
+    pub const ALL: [Stage; 7] = [
         Stage::RadarIngest,
         Stage::RadarFft,
         Stage::RadarDetect,
         Stage::CameraDetect,
         Stage::Calibrate,
         Stage::Track,
+        Stage::CameraIngest,
     ];
 
     /// Short lowercase name, as used in reports and process names.
@@ -43,6 +46,7 @@ impl Stage {
             Stage::CameraDetect => "camera_detect",
             Stage::Calibrate => "calibrate",
             Stage::Track => "track",
+            Stage::CameraIngest => "camera_ingest",
         }
     }
 }
@@ -132,7 +136,7 @@ mod tests {
         assert_eq!(h.stamp_of(Stage::Track), Some(250));
         assert_eq!(h.age_ns(250), 150);
         assert_eq!(h.age_ns(50), 0);
-        assert_eq!(Stage::ALL.len(), 6);
+        assert_eq!(Stage::ALL.len(), 7);
         assert!(Stage::ALL.iter().all(|s| (*s as usize) < MAX_STAGES));
     }
 }

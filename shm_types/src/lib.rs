@@ -6,7 +6,7 @@
 //! service open with an incompatible-type error instead of reading garbage. Change a layout → bump
 //! its version suffix and the pinned sizes.
 //!
-//! Large tensors (`AdcFrame`, `RadCube`) travel as `publish_subscribe::<[T]>()` slices with a
+//! Large tensors (`AdcFrame`, `RadCube`, camera frames) travel as `publish_subscribe::<[T]>()` slices with a
 //! fixed user header; the payload is written in place into the loaned sample.
 //!
 //! ```
@@ -21,6 +21,7 @@
 
 pub mod adc;
 pub mod calibration;
+pub mod camera;
 pub mod classes;
 pub mod detections;
 pub mod header;
@@ -31,6 +32,7 @@ pub mod tracks;
 
 pub use adc::{AdcHeader, CI16};
 pub use calibration::{CalibMode, Calibration};
+pub use camera::{CameraFrameError, CameraFrameHeader, DEFAULT_MAX_FRAME_BYTES, PixelFormat};
 pub use classes::ObjectClass;
 pub use detections::{
     CameraDetection, CameraDetections, FEATURE_DIM, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS,

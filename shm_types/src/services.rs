@@ -39,8 +39,12 @@ pub mod service_names {
     /// published seq, `t_capture_ns` = next sensor time, `u64::MAX` at the end).
     pub const LOCKSTEP_TURN: &str = "lockstep/turn";
 
+    /// Camera frames (`[u8]` + `CameraFrameHeader`), pub/sub and event; the slice length is
+    /// the pipeline's maximum frame size.
+    pub const CAMERA_FRAMES: &str = "camera_frames";
+
     /// Every service name, for cleanup and listing.
-    pub const ALL: [&str; 10] = [
+    pub const ALL: [&str; 11] = [
         ADC,
         RAD,
         RADAR_DETECTIONS,
@@ -52,6 +56,7 @@ pub mod service_names {
         TELEMETRY,
         // Appended last so the event ids (index in this list) of the older services stay put.
         RA_POWER,
+        CAMERA_FRAMES,
     ];
 
     /// The full iceoryx2 service name `rcmot/<namespace>/<name>`.
@@ -142,6 +147,19 @@ impl ServiceSizing {
         max_loaned_samples: 2,
         max_nodes: 8,
     };
+    /// Camera frames (up to [`crate::DEFAULT_MAX_FRAME_BYTES`] each unless the pipeline says):
+    /// the detector, the recorder and the viewer; `3 × (1 + 1) + 1 = 7` samples (18 MiB at
+    /// 1280×720 RGB). A consumer that falls behind sees the newest frame (safe overflow), never
+    /// back-pressures the camera.
+    pub const CAMERA_FRAMES: Self = Self {
+        max_publishers: 1,
+        max_subscribers: 3,
+        subscriber_max_buffer_size: 1,
+        subscriber_max_borrowed_samples: 1,
+        history_size: 0,
+        max_loaned_samples: 1,
+        max_nodes: 6,
+    };
     /// Telemetry: every process publishes (~2 Hz), the supervisor subscribes and drains at
     /// 50 Hz. Each publisher preallocates `2 × (4 + 2) + 1 = 13` samples of
     /// `TELEMETRY_MAX_BYTES` (3.3 MiB); a buffer of 32 made that 17 MiB per process, ~100 MiB of
@@ -175,6 +193,7 @@ impl ServiceSizing {
             n::RADAR_DETECTIONS | n::CAMERA_DETECTIONS => Self::DETECTIONS,
             n::CALIBRATION => Self::CALIBRATION,
             n::TELEMETRY => Self::TELEMETRY,
+            n::CAMERA_FRAMES => Self::CAMERA_FRAMES,
             _ => Self::TRACKS,
         }
     }

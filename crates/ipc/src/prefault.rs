@@ -155,8 +155,16 @@ mod tests {
                     0,
                 );
                 libc::close(fd);
-                assert_ne!(ptr, libc::MAP_FAILED, "mmap: {}", std::io::Error::last_os_error());
-                Self { ptr: ptr.cast(), len }
+                assert_ne!(
+                    ptr,
+                    libc::MAP_FAILED,
+                    "mmap: {}",
+                    std::io::Error::last_os_error()
+                );
+                Self {
+                    ptr: ptr.cast(),
+                    len,
+                }
             }
         }
 

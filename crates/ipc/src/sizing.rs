@@ -67,6 +67,7 @@ pub fn nominal_sample_bytes(service: &str) -> u64 {
         }
         n::CALIBRATION => size_of::<shm_types::Calibration>(),
         n::TELEMETRY => shm_types::TELEMETRY_MAX_BYTES,
+        n::CAMERA_FRAMES => shm_types::DEFAULT_MAX_FRAME_BYTES,
         _ => size_of::<shm_types::Tracks>(),
     };
     bytes as u64
