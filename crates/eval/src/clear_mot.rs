@@ -1,4 +1,5 @@
-//! CLEAR MOT metrics (Bernardin & Stiefelhagen 2008) with Euclidean distance in metres.
+//! CLEAR MOT metrics (Bernardin & Stiefelhagen 2008) with Euclidean distance in metres;
+//! [`evaluate`] also fills the HOTA and IDF1 counts of [`crate::hota`].
 //!
 //! Per frame `t`, in this order:
 //! 1. Every object's last correspondence (o ↔ h, from the latest earlier frame in which o was
@@ -29,6 +30,7 @@
 //! assert!((m.total.motp_m() - 0.5).abs() < 1e-9);
 //! ```
 
+use crate::hota::HotaCounts;
 use crate::lsap::{Lsap, UNASSIGNED};
 use shm_types::ObjectClass;
 use std::collections::{BTreeMap, HashMap};
@@ -111,6 +113,14 @@ pub struct Counts {
     pub dist_sum_m: f64,
     /// Matches whose hypothesis class equals the object's class.
     pub class_correct: u64,
+    /// Identity true positives (IDF1, see [`crate::hota`]).
+    pub idtp: u64,
+    /// Identity false positives (track rows not in IDTP).
+    pub idfp: u64,
+    /// Identity false negatives (object rows not in IDTP).
+    pub idfn: u64,
+    /// HOTA counts per α (see [`crate::hota`]).
+    pub hota: HotaCounts,
 }
 
 impl Counts {
@@ -144,6 +154,51 @@ impl Counts {
         } else {
             self.dist_sum_m / self.matches as f64
         }
+    }
+    /// `f` of the HOTA counts, NaN without ground truth (a class seen only in tracks).
+    fn with_gt(&self, f: impl Fn(&HotaCounts) -> f64) -> f64 {
+        if self.gt == 0 {
+            f64::NAN
+        } else {
+            f(&self.hota)
+        }
+    }
+    /// HOTA averaged over α (NaN without ground truth).
+    pub fn hota(&self) -> f64 {
+        self.with_gt(HotaCounts::hota)
+    }
+    /// DetA averaged over α (NaN without ground truth).
+    pub fn det_a(&self) -> f64 {
+        self.with_gt(HotaCounts::det_a)
+    }
+    /// AssA averaged over α (NaN without ground truth).
+    pub fn ass_a(&self) -> f64 {
+        self.with_gt(HotaCounts::ass_a)
+    }
+    /// LocA averaged over α (NaN without ground truth).
+    pub fn loc_a(&self) -> f64 {
+        self.with_gt(HotaCounts::loc_a)
+    }
+    /// IDF1 = 2 IDTP / (2 IDTP + IDFP + IDFN) (NaN without ground truth).
+    pub fn idf1(&self) -> f64 {
+        if self.gt == 0 {
+            return f64::NAN;
+        }
+        self.idtp as f64 / (self.idtp as f64 + 0.5 * (self.idfp + self.idfn) as f64).max(1.0)
+    }
+    /// IDP = IDTP / (IDTP + IDFP) (NaN without ground truth).
+    pub fn idp(&self) -> f64 {
+        if self.gt == 0 {
+            return f64::NAN;
+        }
+        self.idtp as f64 / ((self.idtp + self.idfp) as f64).max(1.0)
+    }
+    /// IDR = IDTP / (IDTP + IDFN) (NaN without ground truth).
+    pub fn idr(&self) -> f64 {
+        if self.gt == 0 {
+            return f64::NAN;
+        }
+        self.idtp as f64 / ((self.idtp + self.idfn) as f64).max(1.0)
     }
     /// Fraction of matches with the right class (NaN without matches).
     pub fn class_accuracy(&self) -> f64 {
@@ -285,6 +340,8 @@ pub fn evaluate(gt: &[Object], hyp: &[Object], cfg: &EvalConfig) -> Result<Metri
             }
         }
     }
+    crate::hota::accumulate_hota(&frames, cfg.max_dist_m, &mut m);
+    crate::hota::accumulate_identity(&frames, cfg.max_dist_m, &mut m);
     Ok(m)
 }
 

@@ -1,7 +1,8 @@
-//! CLEAR MOT evaluation of tracks against ground truth, and the optimal assignment solver
+//! CLEAR MOT, HOTA and IDF1 evaluation of tracks against ground truth, and the optimal assignment solver
 //! ([`lsap`], from `rcmot-assoc`) shared with the tracker.
 //!
-//! See [`clear_mot`] for the exact definitions (they match py-motmetrics 1.4).
+//! See [`clear_mot`] for the CLEAR MOT definitions (they match py-motmetrics 1.4) and [`hota`]
+//! for HOTA (DetA, AssA, LocA) and IDF1 / IDP / IDR (they match TrackEval 1.3).
 //!
 //! ```
 //! use rcmot_eval::{evaluate, EvalConfig, Object};
@@ -12,8 +13,11 @@
 //! assert_eq!(m.total.mota(), 0.0);
 //! ```
 
+mod assign;
 pub mod clear_mot;
+pub mod hota;
 /// The solver moved to `rcmot-assoc`; re-exported so `rcmot_eval::lsap::*` keeps working.
 pub use rcmot_assoc::lsap;
 
 pub use clear_mot::{Counts, EvalConfig, EvalError, Metrics, Object, evaluate};
+pub use hota::{HotaCounts, similarity};
