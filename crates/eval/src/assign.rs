@@ -62,8 +62,7 @@ fn solve_wide(nr: usize, nc: usize, c: &impl Fn(usize, usize) -> f64) -> Vec<Opt
             let mut index = usize::MAX;
             let mut lowest = f64::INFINITY;
             sr[i] = true;
-            for it in 0..num_remaining {
-                let j = remaining[it];
+            for (it, &j) in remaining[..num_remaining].iter().enumerate() {
                 let r = min_val + c(i, j) - u[i] - v[j];
                 if r < shortest[j] {
                     path[j] = i;
