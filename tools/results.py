@@ -1,21 +1,36 @@
 #!/usr/bin/env python3
-"""Results like the paper's Tables IV/V: simulate every preset with N seeds, replay, evaluate.
+"""Results like the paper's Tables IV/V, on held-out seeds: simulate every preset, replay, evaluate.
 
-usage: tools/results.py [--seconds 20] [--seeds 5] [--presets a,b,...] [--work /tmp/rcmot-results]
-                        [--rcmot target/release/rcmot] [--out docs/results.md] [--max-dist 2.0]
+usage: tools/results.py [--seeds tune|eval|all] [--seconds 40] [--jobs 2] [--presets a,b,...]
+                        [--work /tmp/rcmot-results] [--rcmot target/release/rcmot]
+                        [--out docs/results.md] [--max-dist 2.0] [--keep-recordings]
+                        [--tag NAME] [--report-only]
+
+Evaluation discipline (docs/tracking.md): seeds 1–10 are the *tuning* set (choose parameters on
+these only), seeds 101–110 the *held-out* set (the headline numbers; never tune on them), 1000+
+train models. `--seeds` picks the set(s) to run; the report shows every set cached for this
+binary, the held-out one first.
 
 For each preset and seed: `rcmot sim --seconds S --seed K`, `rcmot replay` (cold start: the online
 calibration starts from nothing), and for the sensor-failure presets a second replay warm-started
 with the calibration the first pass estimated (`--initial-calibration`, as the calibrate process
-reloads its persisted calibration.json), then `rcmot eval --json --per-class` for the radar, camera
-and fusion trackers. Writes docs/results.md (mean ± 95 % CI over seeds, Student t) and trajectory
-plots docs/results/<preset>.png (ground truth vs each tracker, seed 1) with a small built-in PNG
-writer (no matplotlib needed). Results per run are cached in <work>/<preset>/<seed>/eval_*.json,
-so an interrupted run resumes. Only the standard library is used. Expensive: about 1 s of CPU per
-simulated second per run on this machine — pick --seconds / --seeds to fit.
+reloads its persisted calibration.json), then `rcmot eval --json --per-class` (CLEAR MOT, HOTA,
+IDF1) for the radar, camera and fusion trackers. Writes docs/results.md (mean ± 95 % CI over
+seeds, Student t) and trajectory plots docs/results/<preset>.png (ground truth vs each tracker,
+first seed of the headline set) with a small built-in PNG writer (no matplotlib needed).
+
+Caching and resuming: results go to <work>/runs/<tag>/<preset>/<seed>/eval_<pass>_<tracker>.json,
+where <tag> defaults to a hash of the rcmot binary and the run's seconds and max distance, so a
+rebuilt tracker never reuses stale numbers and an interrupted run resumes where it stopped.
+Recordings (<work>/rec/<preset>-<seed>-<S>s/) are about 24 MB per simulated second (adc.bin):
+by default the ADC capture is deleted after the replays; `--keep-recordings` keeps it and reuses
+it for later runs (another tracker build, `--tag`) — 9 presets × 20 seeds × 40 s is ~170 GB, so
+keep them only for a subset. Only the standard library is used.
 """
 import argparse
+import concurrent.futures
 import csv
+import hashlib
 import json
 import math
 import os
@@ -23,6 +38,8 @@ import shutil
 import struct
 import subprocess
 import sys
+import threading
+import time
 import zlib
 
 PRESETS = [
@@ -31,9 +48,27 @@ PRESETS = [
 ]
 FAILURE = {"camera-failure", "radar-failure", "radar-then-camera-failure"}
 TRACKERS = ["radar", "camera", "fusion"]
-METRICS = ["fpr", "fnr", "idswr", "mota", "motp_m"]
+SEED_SETS = {"eval": list(range(101, 111)), "tune": list(range(1, 11))}
+SET_TITLE = {"eval": "held-out seeds 101–110", "tune": "tuning seeds 1–10"}
+# (json key, header, percent?)
+COLUMNS = [
+    ("mota", "MOTA %", True), ("hota", "HOTA %", True), ("idf1", "IDF1 %", True),
+    ("deta", "DetA %", True), ("assa", "AssA %", True), ("fpr", "FPR %", True),
+    ("fnr", "FNR %", True), ("idswr", "IDSWR %", True), ("motp_m", "MOTP m", False),
+    ("class_accuracy", "class acc %", True),
+]
+CLASS_COLUMNS = [c for c in COLUMNS if c[0] != "class_accuracy"]
 # Two-sided 95 % Student t quantiles by degrees of freedom.
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
+       10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120, 17: 2.110,
+       18: 2.101, 19: 2.093, 20: 2.086, 25: 2.060, 30: 2.042}
+
+
+def t95(df):
+    if df in T95:
+        return T95[df]
+    below = [k for k in T95 if k <= df]
+    return T95[max(below)] if df <= 30 else 1.96
 
 
 def run(cmd):
@@ -51,65 +86,90 @@ def mean_ci(xs):
     if len(xs) < 2:
         return m, None
     sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
-    return m, T95.get(len(xs) - 1, 1.96) * sd / math.sqrt(len(xs))
+    return m, t95(len(xs) - 1) * sd / math.sqrt(len(xs))
 
 
 def fmt(m, ci, pct):
     if m is None:
         return "–"
     k = 100.0 if pct else 1.0
-    unit = "" if pct else ""
     s = f"{m * k:.2f}" if pct else f"{m:.3f}"
     if ci is not None:
         s += f" ± {ci * k:.2f}" if pct else f" ± {ci:.3f}"
-    return s + unit
+    return s
+
+
+def default_tag(args):
+    h = hashlib.sha256()
+    with open(args.rcmot, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return f"{h.hexdigest()[:12]}-{args.seconds:g}s-d{args.max_dist:g}"
+
+
+def run_dir(args, preset, seed):
+    return os.path.join(args.work, "runs", args.tag, preset, str(seed))
+
+
+def passes(preset):
+    return ["cold", "warm"] if preset in FAILURE else ["cold"]
+
+
+def cached(args, preset, seed):
+    """{pass: {tracker: eval json}} of the passes fully cached for (preset, seed)."""
+    d = run_dir(args, preset, seed)
+    res = {}
+    for p in ("cold", "warm"):
+        files = [os.path.join(d, f"eval_{p}_{t}.json") for t in TRACKERS]
+        if all(os.path.exists(f) for f in files):
+            res[p] = {}
+            for t, f in zip(TRACKERS, files):
+                with open(f) as fh:
+                    res[p][t] = json.load(fh)
+    return res
 
 
 def one_run(args, preset, seed):
-    d = os.path.join(args.work, preset, str(seed))
-    rec, out = os.path.join(d, "rec"), os.path.join(d, "out")
-    passes = [("cold", [])]
-    if preset in FAILURE:
-        passes.append(("warm", ["--initial-calibration", os.path.join(out + "_cold", "calibration.json")]))
-    results = {}
-    need = [p for p, _ in passes if not all(
-        os.path.exists(os.path.join(d, f"eval_{p}_{t}.json")) for t in TRACKERS)]
-    if not need:
-        for p, _ in passes:
-            results[p] = {t: json.load(open(os.path.join(d, f"eval_{p}_{t}.json"))) for t in TRACKERS}
-        return results
+    """Simulates, replays and evaluates one (preset, seed) unless cached; returns its results."""
+    have = cached(args, preset, seed)
+    if all(p in have for p in passes(preset)) or (os.path.exists(
+            os.path.join(run_dir(args, preset, seed), "no_warm")) and "cold" in have):
+        return have, True
+    d = run_dir(args, preset, seed)
+    rec = os.path.join(args.work, "rec", f"{preset}-{seed}-{args.seconds:g}s")
     os.makedirs(d, exist_ok=True)
-    run([args.rcmot, "sim", "--scenario", preset, "--out", rec, "--seconds", str(args.seconds),
-         "--seed", str(seed), "--quiet"])
-    for p, extra in passes:
-        o = out + "_" + p
-        if extra and not os.path.exists(extra[1]):
-            print(f"  {preset} seed {seed}: no calibration from the cold pass, warm pass skipped",
-                  file=sys.stderr)
-            continue
+    if not os.path.exists(os.path.join(rec, "adc.bin")):
+        shutil.rmtree(rec, ignore_errors=True)
+        run([args.rcmot, "sim", "--scenario", preset, "--out", rec, "--seconds", f"{args.seconds:g}",
+             "--seed", str(seed), "--quiet"])
+    results = {}
+    for p in passes(preset):
+        o = os.path.join(d, f"out_{p}")
+        extra = []
+        if p == "warm":
+            calib = os.path.join(d, "out_cold", "calibration.json")
+            if not os.path.exists(calib):
+                print(f"  {preset} seed {seed}: no calibration from the cold pass, warm pass skipped",
+                      file=sys.stderr)
+                open(os.path.join(d, "no_warm"), "w").close()
+                continue
+            extra = ["--initial-calibration", calib]
         run([args.rcmot, "replay", rec, "--out", o, "--quiet"] + extra)
         results[p] = {}
         for t in TRACKERS:
             j = json.loads(run([args.rcmot, "eval", "--gt", os.path.join(rec, "gt.csv"), "--tracks",
                                 os.path.join(o, f"tracks_{t}.csv"), "--max-dist", str(args.max_dist),
                                 "--per-class", "--json"]))
-            j["replay"] = json.load(open(os.path.join(o, "replay.json")))
-            json.dump(j, open(os.path.join(d, f"eval_{p}_{t}.json"), "w"))
+            with open(os.path.join(o, "replay.json")) as fh:
+                j["replay"] = json.load(fh)
+            with open(os.path.join(d, f"eval_{p}_{t}.json"), "w") as fh:
+                json.dump(j, fh)
             results[p][t] = j
     shutil.copy(os.path.join(rec, "gt.csv"), os.path.join(d, "gt.csv"))
-    # The ADC capture is large; keep only what plots and reruns need.
-    os.remove(os.path.join(rec, "adc.bin"))
-    return results
-
-
-def cached(args, preset, seed):
-    d = os.path.join(args.work, preset, str(seed))
-    res = {}
-    for p in ("cold", "warm"):
-        files = [os.path.join(d, f"eval_{p}_{t}.json") for t in TRACKERS]
-        if all(os.path.exists(f) for f in files):
-            res[p] = {t: json.load(open(f)) for t, f in zip(TRACKERS, files)}
-    return res
+    if not args.keep_recordings:
+        # The ADC capture is large; keep only what plots and reruns need.
+        shutil.rmtree(rec, ignore_errors=True)
+    return results, False
 
 
 # ---- plotting (tiny PNG rasteriser) ----
@@ -127,7 +187,8 @@ def write_png(path, w, h, px):
 
     png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
     png += chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
-    open(path, "wb").write(png)
+    with open(path, "wb") as f:
+        f.write(png)
 
 
 def read_xy(path):
@@ -175,77 +236,121 @@ def plot(path, gt_path, track_paths):
     write_png(path, w, h, px)
 
 
+def hms(s):
+    s = int(s)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+def run_all(args, presets, sets):
+    """Runs (or loads) every (preset, seed) of `sets`, `args.jobs` at a time, with progress."""
+    todo = [(s, p, k) for s in sets for p in presets for k in SEED_SETS[s]]
+    table = {}  # (set, preset, pass) -> tracker -> list of eval json
+    lock = threading.Lock()
+    done, fresh, fresh_s, start = 0, 0, 0.0, time.monotonic()
+
+    def job(item):
+        s, p, k = item
+        t0 = time.monotonic()
+        if args.report_only:
+            return item, cached(args, p, k), True, 0.0
+        try:
+            res, was_cached = one_run(args, p, k)
+        except RuntimeError as e:
+            print(f"  {p} seed {k} failed: {e}", file=sys.stderr, flush=True)
+            res, was_cached = {}, False
+        return item, res, was_cached, time.monotonic() - t0
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+        futures = [ex.submit(job, item) for item in todo]
+        for fut in concurrent.futures.as_completed(futures):
+            (s, p, k), res, was_cached, dt = fut.result()
+            with lock:
+                done += 1
+                if not was_cached:
+                    fresh += 1
+                    fresh_s += dt
+                left = len(todo) - done
+                eta = (time.monotonic() - start) / max(1, fresh) * left if fresh else 0.0
+                state = "cached" if was_cached else f"{dt:.0f} s"
+                print(f"[{done}/{len(todo)}] {p} seed {k}: {state}; elapsed "
+                      f"{hms(time.monotonic() - start)}" + (f", ETA {hms(eta)}" if fresh and left else ""),
+                      file=sys.stderr, flush=True)
+            for ps, per in res.items():
+                for t, j in per.items():
+                    table.setdefault((s, p, ps), {}).setdefault(t, []).append(j)
+    if fresh:
+        print(f"{fresh} runs took {hms(fresh_s)} of run time ({fresh_s / fresh:.0f} s each, "
+              f"{args.jobs} at a time), {hms(time.monotonic() - start)} wall", file=sys.stderr)
+    return table
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", choices=["tune", "eval", "all"], default="all",
+                    help="tune: 1–10, eval: 101–110 (held out), all: both (default)")
+    ap.add_argument("--seconds", type=float, default=40.0)
+    ap.add_argument("--jobs", type=int, default=1, help="runs at a time (each uses about one core)")
     ap.add_argument("--presets", default=",".join(PRESETS))
     ap.add_argument("--work", default="/tmp/rcmot-results")
     ap.add_argument("--rcmot", default="target/release/rcmot")
     ap.add_argument("--out", default="docs/results.md")
     ap.add_argument("--max-dist", type=float, default=2.0)
+    ap.add_argument("--keep-recordings", action="store_true",
+                    help="keep each recording's adc.bin (~24 MB per simulated second) and reuse it")
+    ap.add_argument("--tag", help="cache name of this tracker build (default: hash of --rcmot)")
     ap.add_argument("--report-only", action="store_true",
                     help="only write the report from the runs already cached under --work")
     args = ap.parse_args()
     presets = [p for p in args.presets.split(",") if p]
+    unknown = [p for p in presets if p not in PRESETS]
+    if unknown:
+        ap.error(f"unknown presets {unknown}; known: {PRESETS}")
+    if not os.path.exists(args.rcmot):
+        ap.error(f"{args.rcmot} missing: cargo build --release -p rcmot")
+    args.tag = args.tag or default_tag(args)
+    print(f"cache: {os.path.join(args.work, 'runs', args.tag)}", file=sys.stderr)
+    run_sets = ["eval", "tune"] if args.seeds == "all" else [args.seeds]
+    table = run_all(args, presets, run_sets)
+    # The report also shows any other set already cached for this build.
+    other = [s for s in ("eval", "tune") if s not in run_sets]
+    if other:
+        saved, args.report_only = args.report_only, True
+        for k, v in run_all(args, presets, other).items():
+            table[k] = v
+        args.report_only = saved
+    sets = [s for s in ("eval", "tune") if any(k[0] == s for k in table)]
     plots_dir = os.path.join(os.path.dirname(args.out) or ".", "results")
     os.makedirs(plots_dir, exist_ok=True)
-
-    table = {}  # (preset, pass) -> tracker -> list of eval json
-    for preset in presets:
-        for seed in range(1, args.seeds + 1):
-            print(f"{preset} seed {seed}", file=sys.stderr, flush=True)
-            try:
-                res = cached(args, preset, seed) if args.report_only else one_run(args, preset, seed)
-            except RuntimeError as e:
-                print(f"  failed: {e}", file=sys.stderr)
-                continue
-            for p, per in res.items():
-                for t, j in per.items():
-                    table.setdefault((preset, p), {}).setdefault(t, []).append(j)
-        d1 = os.path.join(args.work, preset, "1")
-        outp = os.path.join(d1, "out_warm" if preset in FAILURE else "out_cold")
-        if os.path.exists(os.path.join(d1, "gt.csv")):
-            plot(os.path.join(plots_dir, f"{preset}.png"), os.path.join(d1, "gt.csv"),
-                 [os.path.join(outp, f"tracks_{t}.csv") for t in TRACKERS])
-    presets = [p for p in presets if (p, "cold") in table or (p, "warm") in table]
-    write_md(args, presets, table, plots_dir)
+    if sets:
+        first = SEED_SETS[sets[0]][0]
+        for preset in presets:
+            d1 = run_dir(args, preset, first)
+            outp = os.path.join(d1, "out_warm" if os.path.exists(os.path.join(d1, "out_warm")) else "out_cold")
+            if os.path.exists(os.path.join(d1, "gt.csv")):
+                plot(os.path.join(plots_dir, f"{preset}.png"), os.path.join(d1, "gt.csv"),
+                     [os.path.join(outp, f"tracks_{t}.csv") for t in TRACKERS])
+    write_md(args, presets, sets, table, plots_dir)
 
 
-def write_md(args, presets, table, plots_dir):
-    L = []
-    L.append("# Results: CLEAR MOT on the simulated presets\n")
-    L.append(f"Generated by `tools/results.py --seconds {args.seconds:g} --seeds {args.seeds}` "
-             f"(each preset simulated for {args.seconds:g} s per seed with `rcmot sim`, replayed with "
-             f"`rcmot replay`, evaluated with `rcmot eval --max-dist {args.max_dist:g}`). "
-             "Values are mean ± 95 % confidence interval over seeds (Student t); rates in %, MOTP in m. "
-             "Definitions: `crates/eval/src/clear_mot.rs` (agrees with py-motmetrics 1.4). "
-             "*cold*: the online calibration starts from nothing, so the camera and the fused camera "
-             "positions are unavailable until its first estimate; *warm*: the tracker starts with the "
-             "calibration a previous session persisted.\n")
-    L.append("## Per preset and tracker (paper Table IV layout)\n")
-    L.append("| preset | start | tracker | FPR % | FNR % | IDSWR % | MOTA % | MOTP m | class acc % | seeds |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+def main_table(L, presets, table, s):
+    L.append("| preset | start | tracker | " + " | ".join(h for _, h, _ in COLUMNS) + " | seeds |")
+    L.append("|---|---|---|" + "---|" * len(COLUMNS) + "---|")
     for preset in presets:
         for p in ("cold", "warm"):
-            per = table.get((preset, p))
+            per = table.get((s, preset, p))
             if not per:
                 continue
             for t in TRACKERS:
                 js = per.get(t, [])
-                cells = []
-                for m in METRICS:
-                    mu, ci = mean_ci([j["total"][m] for j in js])
-                    cells.append(fmt(mu, ci, m != "motp_m"))
-                mu, ci = mean_ci([j["total"]["class_accuracy"] for j in js])
-                cells.append(fmt(mu, ci, True))
+                cells = [fmt(*mean_ci([j["total"].get(k) for j in js]), pct) for k, _, pct in COLUMNS]
                 L.append(f"| {preset} | {p} | {t} | " + " | ".join(cells) + f" | {len(js)} |")
-    L.append("\n## Person vs car (paper Table V layout; cold start)\n")
-    L.append("GT-side counts (FN, IDSW, matches) by the object's class, FP by the track's class.\n")
-    L.append("| preset | tracker | class | FPR % | FNR % | IDSWR % | MOTA % | MOTP m |")
-    L.append("|---|---|---|---|---|---|---|---|")
+
+
+def class_table(L, presets, table, s):
+    L.append("| preset | tracker | class | " + " | ".join(h for _, h, _ in CLASS_COLUMNS) + " |")
+    L.append("|---|---|---|" + "---|" * len(CLASS_COLUMNS))
     for preset in presets:
-        per = table.get((preset, "cold"))
+        per = table.get((s, preset, "cold"))
         if not per:
             continue
         for t in TRACKERS:
@@ -253,12 +358,42 @@ def write_md(args, presets, table, plots_dir):
                 js = [j for j in per.get(t, []) if cls in j.get("per_class", {})]
                 if not js:
                     continue
-                cells = []
-                for m in METRICS:
-                    mu, ci = mean_ci([j["per_class"][cls][m] for j in js])
-                    cells.append(fmt(mu, ci, m != "motp_m"))
+                cells = [fmt(*mean_ci([j["per_class"][cls].get(k) for j in js]), pct)
+                         for k, _, pct in CLASS_COLUMNS]
                 L.append(f"| {preset} | {t} | {cls} | " + " | ".join(cells) + " |")
-    L.append("\n## Trajectories (seed 1; ground truth grey, tracks coloured by id; radar, camera, fusion)\n")
+
+
+def write_md(args, presets, sets, table, plots_dir):
+    L = []
+    cmd = f"tools/results.py --seeds {args.seeds} --seconds {args.seconds:g} --jobs {args.jobs}"
+    if args.max_dist != 2.0:
+        cmd += f" --max-dist {args.max_dist:g}"
+    L.append("# Results: CLEAR MOT, HOTA and IDF1 on the simulated presets\n")
+    L.append(f"Generated by `{cmd}` (each preset simulated for {args.seconds:g} s per seed with "
+             f"`rcmot sim`, replayed with `rcmot replay`, evaluated with `rcmot eval --max-dist "
+             f"{args.max_dist:g}`; cache tag `{args.tag}`). Seed sets: "
+             + ", ".join(f"**{SET_TITLE[s]}**" for s in sets) + ". Parameters are chosen on the "
+             "tuning seeds only; the held-out seeds are the headline (docs/tracking.md, "
+             "\"Evaluation discipline\"). Values are mean ± 95 % confidence interval over seeds "
+             "(Student t); rates and scores in %, MOTP in m. Definitions: CLEAR MOT "
+             "`crates/eval/src/clear_mot.rs` (agrees with py-motmetrics 1.4), HOTA / DetA / AssA "
+             "(mean over α 0.05..0.95, similarity max(0, 1 − d / max_dist)) and IDF1 "
+             "`crates/eval/src/hota.rs` (agrees with TrackEval 1.3). "
+             "*cold*: the online calibration starts from nothing, so the camera and the fused camera "
+             "positions are unavailable until its first estimate; *warm*: the tracker starts with the "
+             "calibration a previous session persisted.\n")
+    for s in sets:
+        L.append(f"## Per preset and tracker, {SET_TITLE[s]} (paper Table IV layout)\n")
+        main_table(L, presets, table, s)
+        L.append("")
+    for s in sets:
+        L.append(f"## Person vs car, {SET_TITLE[s]} (paper Table V layout; cold start)\n")
+        L.append("GT-side counts (FN, IDSW, matches, TPs) by the object's class, FP by the track's class.\n")
+        class_table(L, presets, table, s)
+        L.append("")
+    if sets:
+        L.append(f"## Trajectories (seed {SEED_SETS[sets[0]][0]}; ground truth grey, tracks coloured "
+                 "by id; radar, camera, fusion)\n")
     for preset in presets:
         png = os.path.join(plots_dir, f"{preset}.png")
         if os.path.exists(png):

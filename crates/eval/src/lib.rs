@@ -16,6 +16,7 @@
 mod assign;
 pub mod clear_mot;
 pub mod hota;
+pub mod motchallenge;
 /// The solver moved to `rcmot-assoc`; re-exported so `rcmot_eval::lsap::*` keeps working.
 pub use rcmot_assoc::lsap;
 

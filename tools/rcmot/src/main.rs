@@ -39,7 +39,7 @@ enum Command {
     Calibrate(cmd::calibrate::Args),
     /// Run the whole pipeline offline on a recording, deterministically.
     Replay(cmd::replay::Args),
-    /// CLEAR MOT evaluation of a tracks CSV against ground truth.
+    /// CLEAR MOT, HOTA and IDF1 of a tracks CSV against ground truth (and a MOTChallenge export).
     Eval(cmd::eval::Args),
 }
 

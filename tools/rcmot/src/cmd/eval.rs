@@ -1,14 +1,17 @@
-//! `rcmot eval`: CLEAR MOT metrics of a tracks CSV against a ground-truth CSV.
+//! `rcmot eval`: CLEAR MOT, HOTA and IDF1 of a tracks CSV against a ground-truth CSV.
 //!
 //! Definitions in `rcmot_eval::clear_mot` (they match py-motmetrics 1.4): per frame the previous
 //! correspondences are kept while within `--max-dist`, the rest optimally assigned; IDSW when a
 //! ground-truth object's matched track id changes; MOTA = 1 − FNR − FPR − IDSWR; MOTP = mean
-//! match distance in metres. Rows are matched by the `frame` column.
+//! match distance in metres. HOTA (DetA, AssA, LocA, mean over α 0.05..0.95) and IDF1 / IDP /
+//! IDR in `rcmot_eval::hota` (they match TrackEval 1.3), with the similarity
+//! `max(0, 1 − d / max_dist)`. Rows are matched by the `frame` column. `--export-mot DIR` also
+//! writes both files in the MOTChallenge layout TrackEval reads (`rcmot_eval::motchallenge`).
 
 use anyhow::{Context, Result};
-use rcmot_eval::{Counts, EvalConfig, Metrics, Object, evaluate};
+use rcmot_eval::{Counts, EvalConfig, Metrics, Object, evaluate, motchallenge};
 use rcmot_recording::{GtRow, read_gt_csv, read_tracks_csv};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `rcmot eval`.
 #[derive(Debug, clap::Args)]
@@ -28,6 +31,17 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also write the ground truth and the tracks in the MOTChallenge layout TrackEval's
+    /// `run_mot_challenge.py` reads (1 m boxes centred on the positions; see docs/tracking.md):
+    /// `DIR/gt/<seq>/gt/gt.txt`, `DIR/trackers/<tracker>/data/<seq>.txt`.
+    #[arg(long, value_name = "DIR")]
+    pub export_mot: Option<PathBuf>,
+    /// Sequence name of the export (default: the name of the ground truth's directory).
+    #[arg(long, requires = "export_mot")]
+    pub seq: Option<String>,
+    /// Tracker name of the export (default: the tracks file name without `tracks_` and `.csv`).
+    #[arg(long, requires = "export_mot")]
+    pub tracker_name: Option<String>,
 }
 
 fn objects(rows: &[GtRow]) -> Vec<Object> {
@@ -42,21 +56,53 @@ fn objects(rows: &[GtRow]) -> Vec<Object> {
         .collect()
 }
 
-/// Reads both files and evaluates them.
-pub fn evaluate_files(
-    gt: &std::path::Path,
-    tracks: &std::path::Path,
-    max_dist_m: f64,
-) -> Result<Metrics> {
+/// Reads both files as objects.
+fn read_files(gt: &Path, tracks: &Path) -> Result<(Vec<Object>, Vec<Object>)> {
     let gt_rows = read_gt_csv(gt).with_context(|| format!("reading {}", gt.display()))?;
     let tr_rows =
         read_tracks_csv(tracks).with_context(|| format!("reading {}", tracks.display()))?;
-    evaluate(
-        &objects(&gt_rows),
-        &objects(&tr_rows),
-        &EvalConfig { max_dist_m },
-    )
-    .with_context(|| format!("evaluating {} against {}", tracks.display(), gt.display()))
+    Ok((objects(&gt_rows), objects(&tr_rows)))
+}
+
+fn evaluate_objects(
+    gt: &[Object],
+    hyp: &[Object],
+    gt_path: &Path,
+    tracks_path: &Path,
+    max_dist_m: f64,
+) -> Result<Metrics> {
+    evaluate(gt, hyp, &EvalConfig { max_dist_m }).with_context(|| {
+        format!(
+            "evaluating {} against {}",
+            tracks_path.display(),
+            gt_path.display()
+        )
+    })
+}
+
+/// Reads both files and evaluates them.
+pub fn evaluate_files(gt: &Path, tracks: &Path, max_dist_m: f64) -> Result<Metrics> {
+    let (g, h) = read_files(gt, tracks)?;
+    evaluate_objects(&g, &h, gt, tracks, max_dist_m)
+}
+
+/// The default export names: the ground truth's directory and the tracks file stem.
+fn export_names(args: &Args) -> (String, String) {
+    let seq = args.seq.clone().unwrap_or_else(|| {
+        args.gt
+            .canonicalize()
+            .ok()
+            .and_then(|p| Some(p.parent()?.file_name()?.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| "seq".into())
+    });
+    let tracker = args.tracker_name.clone().unwrap_or_else(|| {
+        let stem = args
+            .tracks
+            .file_stem()
+            .map_or_else(|| "tracker".into(), |s| s.to_string_lossy().into_owned());
+        stem.strip_prefix("tracks_").unwrap_or(&stem).to_string()
+    });
+    (seq, tracker)
 }
 
 /// JSON object of one set of counts with the derived rates (NaN → null).
@@ -72,6 +118,9 @@ pub fn counts_json(c: &Counts) -> serde_json::Value {
         "gt": c.gt, "matches": c.matches, "fp": c.fp, "fn": c.fn_, "idsw": c.idsw,
         "fpr": f(c.fpr()), "fnr": f(c.fnr()), "idswr": f(c.idswr()), "mota": f(c.mota()),
         "motp_m": f(c.motp_m()), "class_accuracy": f(c.class_accuracy()),
+        "hota": f(c.hota()), "deta": f(c.det_a()), "assa": f(c.ass_a()), "loca": f(c.loc_a()),
+        "idf1": f(c.idf1()), "idp": f(c.idp()), "idr": f(c.idr()),
+        "idtp": c.idtp, "idfp": c.idfp, "idfn": c.idfn,
     })
 }
 
@@ -86,6 +135,19 @@ pub fn metrics_json(m: &Metrics, max_dist_m: f64) -> serde_json::Value {
         "frames": m.frames, "max_dist_m": max_dist_m,
         "total": counts_json(&m.total), "per_class": per,
     })
+}
+
+fn id_row(name: &str, c: &Counts) -> String {
+    format!(
+        "{name:<9} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4}",
+        c.hota(),
+        c.det_a(),
+        c.ass_a(),
+        c.loc_a(),
+        c.idf1(),
+        c.idp(),
+        c.idr()
+    )
 }
 
 fn row(name: &str, c: &Counts) -> String {
@@ -116,7 +178,17 @@ fn emit(text: &str) -> Result<()> {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    let m = evaluate_files(&args.gt, &args.tracks, args.max_dist)?;
+    let (gt, hyp) = read_files(&args.gt, &args.tracks)?;
+    let m = evaluate_objects(&gt, &hyp, &args.gt, &args.tracks, args.max_dist)?;
+    if let Some(dir) = &args.export_mot {
+        let (seq, tracker) = export_names(&args);
+        let written = motchallenge::export(dir, &seq, &gt, &tracker, &hyp)
+            .with_context(|| format!("exporting to {}", dir.display()))?;
+        tracing::info!(
+            "exported sequence {seq}, tracker {tracker} to {}",
+            written.display()
+        );
+    }
     if args.json {
         let mut v = metrics_json(&m, args.max_dist);
         if !args.per_class
@@ -149,6 +221,20 @@ pub fn run(args: Args) -> Result<()> {
     if args.per_class {
         for (k, c) in &m.per_class {
             out += &(row(k.name(), c) + "\n");
+        }
+    }
+    out += &format!(
+        "\nHOTA (mean over α 0.05..0.95) and IDF1, similarity max(0, 1 - d / {} m)\n",
+        args.max_dist
+    );
+    out += &format!(
+        "{:<9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}\n",
+        "class", "HOTA", "DetA", "AssA", "LocA", "IDF1", "IDP", "IDR"
+    );
+    out += &(id_row("all", &m.total) + "\n");
+    if args.per_class {
+        for (k, c) in &m.per_class {
+            out += &(id_row(k.name(), c) + "\n");
         }
     }
     emit(&out)
