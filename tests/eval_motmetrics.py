@@ -1,7 +1,7 @@
 """Reference CLEAR MOT counts with py-motmetrics 1.4 for `tests/eval_motmetrics.rs`.
 
 usage: eval_motmetrics.py GT.csv TRACKS.csv MAX_DIST_M
-Prints one JSON object: gt, matches, fp, fn, idsw, mota, motp_m.
+Prints one JSON object: gt, matches, fp, fn, idsw, mota, motp_m, idf1, idp, idr.
 Distances are Euclidean in metres; pairs beyond MAX_DIST_M are NaN (not matchable).
 """
 import csv
@@ -38,7 +38,7 @@ def main():
     s = mh.compute(
         acc,
         metrics=["num_objects", "num_matches", "num_false_positives", "num_misses",
-                 "num_switches", "mota", "motp"],
+                 "num_switches", "mota", "motp", "idf1", "idp", "idr"],
         name="all",
     )
     row = s.loc["all"]
@@ -50,6 +50,9 @@ def main():
         "idsw": int(row["num_switches"]),
         "mota": float(row["mota"]),
         "motp_m": float(row["motp"]),
+        "idf1": float(row["idf1"]),
+        "idp": float(row["idp"]),
+        "idr": float(row["idr"]),
     }))
 
 

@@ -1,7 +1,8 @@
 //! `rcmot_eval` agrees with py-motmetrics 1.4 (the standard implementation) on the same data:
 //! a random multi-object sequence with misses, false tracks, id switches and tracks crossing the
-//! threshold. Runs `tests/eval_motmetrics.py` with `.venv/bin/python` when the venv exists (CI
-//! creates it with `tools/setup-python.sh`); otherwise the comparison is skipped with a note.
+//! threshold (CLEAR MOT counts, MOTA, MOTP, and IDF1 / IDP / IDR). Runs
+//! `tests/eval_motmetrics.py` with `.venv/bin/python` when the venv exists (CI creates it with
+//! `tools/setup-python.sh`); otherwise the comparison is skipped with a note.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -163,5 +164,13 @@ fn clear_mot_matches_py_motmetrics() {
             "seed {seed}: {motp} vs {}",
             t.motp_m()
         );
+        // IDF1 with the same match rule (d ≤ max_dist), an independent check beside TrackEval's.
+        for (k, ours) in [("idf1", t.idf1()), ("idp", t.idp()), ("idr", t.idr())] {
+            let theirs = v[k].as_f64().unwrap();
+            assert!(
+                (theirs - ours).abs() < 1e-9,
+                "seed {seed}: {k} py-motmetrics {theirs} vs {ours}"
+            );
+        }
     }
 }

@@ -6,7 +6,8 @@
 //! runs TrackEval's `HOTA` and `Identity` on the ground-plane similarity `max(0, 1 − d/max_dist)`.
 //! Cases: hand-made edge cases (an id switch, a fragmented track, frames with only objects, only
 //! tracks or nothing, two tracks swapping objects, no tracks at all), a random sequence, and
-//! short `rcmot sim` + `rcmot replay` recordings (all three trackers). Without the venv the
+//! 10 s `rcmot sim` + `rcmot replay` recordings (all three trackers; the camera tracker starts
+//! with the first online calibration, after about 6 s). Without the venv the
 //! comparison is skipped with a note, as in `tests/eval_motmetrics.rs`.
 
 mod common;
@@ -39,20 +40,31 @@ fn jitter(k: u64) -> f32 {
 }
 
 fn id_switch() -> (Vec<GtRow>, Vec<GtRow>) {
-    let gt = (0..10).map(|t| row(t, 1, 0.0, 5.0 + 0.3 * t as f32)).collect();
+    let gt = (0..10)
+        .map(|t| row(t, 1, 0.0, 5.0 + 0.3 * t as f32))
+        .collect();
     let hyp = (0..10)
-        .map(|t| row(t, if t < 5 { 5 } else { 6 }, jitter(t), 5.0 + 0.3 * t as f32))
+        .map(|t| {
+            row(
+                t,
+                if t < 5 { 5 } else { 6 },
+                jitter(t),
+                5.0 + 0.3 * t as f32,
+            )
+        })
         .collect();
     (gt, hyp)
 }
 
 fn fragmentation() -> (Vec<GtRow>, Vec<GtRow>) {
-    let gt: Vec<_> = (0..12).map(|t| row(t, 4, 2.0, 8.0 - 0.2 * t as f32)).collect();
+    let gt: Vec<_> = (0..12)
+        .map(|t| row(t, 4, 2.0, 8.0 - 0.2 * t as f32))
+        .collect();
     let mut hyp = Vec::new();
     for t in 0..12u64 {
         let y = 8.0 - 0.2 * t as f32;
         match t {
-            4..=6 => {} // lost
+            4..=6 => {}                             // lost
             9 => hyp.push(row(t, 3, 2.0 + 2.7, y)), // too far: a miss and a false positive
             _ => hyp.push(row(t, 3, 2.0 - jitter(t), y)),
         }
@@ -128,7 +140,12 @@ fn random(seed: u64) -> (Vec<GtRow>, Vec<GtRow>) {
                 rng.random_range(0.0..1.5f32)
             };
             let a = rng.random_range(0.0..std::f32::consts::TAU);
-            hyp.push(row(frame, follow[o as usize], x + e * a.cos(), y + e * a.sin()));
+            hyp.push(row(
+                frame,
+                follow[o as usize],
+                x + e * a.cos(),
+                y + e * a.sin(),
+            ));
         }
         if rng.random_bool(0.3) {
             let (x, y) = (rng.random_range(-12.0..12.0), rng.random_range(3.0..20.0));
@@ -233,10 +250,22 @@ fn hota_and_idf1_match_trackeval_on_simulated_recordings() {
     let dir = tempfile::tempdir().unwrap();
     let export = dir.path().join("mot");
     for preset in ["controlled-1", "campus-street"] {
-        let (rec, out) = (dir.path().join(preset), dir.path().join(format!("{preset}-out")));
+        let (rec, out) = (
+            dir.path().join(preset),
+            dir.path().join(format!("{preset}-out")),
+        );
         run_ok(
             Command::new(common::bin("rcmot"))
-                .args(["sim", "--scenario", preset, "--seconds", "6", "--seed", "1", "--quiet"])
+                .args([
+                    "sim",
+                    "--scenario",
+                    preset,
+                    "--seconds",
+                    "10",
+                    "--seed",
+                    "1",
+                    "--quiet",
+                ])
                 .arg("--out")
                 .arg(&rec),
         );

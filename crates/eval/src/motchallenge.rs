@@ -27,7 +27,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     /// A sequence or tracker name that is not a plain file name.
-    #[error("{what} name {name:?} must be a non-empty file name of letters, digits, '-', '_' or '.'")]
+    #[error(
+        "{what} name {name:?} must be a non-empty file name of letters, digits, '-', '_' or '.'"
+    )]
     BadName {
         /// "sequence" or "tracker".
         what: &'static str,
@@ -104,7 +106,11 @@ pub fn export(
             format!("{},{},{l},{t},1,1,1,1,1\n", o.frame + 1, o.id)
         }),
     )?;
-    let tracks_path = dir.join("trackers").join(tracker).join("data").join(format!("{seq}.txt"));
+    let tracks_path = dir
+        .join("trackers")
+        .join(tracker)
+        .join("data")
+        .join(format!("{seq}.txt"));
     write(
         &tracks_path,
         &rows(tracks, |o, l, t| {
@@ -114,7 +120,12 @@ pub fn export(
 
     // seqLength covers every frame exported so far for this sequence.
     let ini = gt_dir.join(seq).join("seqinfo.ini");
-    let last = gt.iter().chain(tracks).map(|o| o.frame + 1).max().unwrap_or(0);
+    let last = gt
+        .iter()
+        .chain(tracks)
+        .map(|o| o.frame + 1)
+        .max()
+        .unwrap_or(0);
     let before = std::fs::read_to_string(&ini)
         .ok()
         .and_then(|s| {

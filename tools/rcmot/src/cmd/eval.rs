@@ -80,12 +80,6 @@ fn evaluate_objects(
     })
 }
 
-/// Reads both files and evaluates them.
-pub fn evaluate_files(gt: &Path, tracks: &Path, max_dist_m: f64) -> Result<Metrics> {
-    let (g, h) = read_files(gt, tracks)?;
-    evaluate_objects(&g, &h, gt, tracks, max_dist_m)
-}
-
 /// The default export names: the ground truth's directory and the tracks file stem.
 fn export_names(args: &Args) -> (String, String) {
     let seq = args.seq.clone().unwrap_or_else(|| {
