@@ -21,6 +21,9 @@ use std::process::Command;
 
 const MAX_DIST_M: f64 = 2.0;
 
+/// Ground truth and tracks of one case.
+type Case = (Vec<GtRow>, Vec<GtRow>);
+
 fn row(frame: u64, id: u64, x: f32, y: f32) -> GtRow {
     GtRow {
         frame,
@@ -39,7 +42,7 @@ fn jitter(k: u64) -> f32 {
     0.05 + 0.37 * ((k as f32 * 0.618_034).fract())
 }
 
-fn id_switch() -> (Vec<GtRow>, Vec<GtRow>) {
+fn id_switch() -> Case {
     let gt = (0..10)
         .map(|t| row(t, 1, 0.0, 5.0 + 0.3 * t as f32))
         .collect();
@@ -56,7 +59,7 @@ fn id_switch() -> (Vec<GtRow>, Vec<GtRow>) {
     (gt, hyp)
 }
 
-fn fragmentation() -> (Vec<GtRow>, Vec<GtRow>) {
+fn fragmentation() -> Case {
     let gt: Vec<_> = (0..12)
         .map(|t| row(t, 4, 2.0, 8.0 - 0.2 * t as f32))
         .collect();
@@ -72,7 +75,7 @@ fn fragmentation() -> (Vec<GtRow>, Vec<GtRow>) {
     (gt, hyp)
 }
 
-fn empty_frames() -> (Vec<GtRow>, Vec<GtRow>) {
+fn empty_frames() -> Case {
     // Frames 0–1 and 6–7 have objects; 3 only a false track; 4 nothing; 8 only a track; 9 only
     // an object.
     let mut gt = Vec::new();
@@ -91,7 +94,7 @@ fn empty_frames() -> (Vec<GtRow>, Vec<GtRow>) {
     (gt, hyp)
 }
 
-fn swap() -> (Vec<GtRow>, Vec<GtRow>) {
+fn swap() -> Case {
     // Two objects cross; the tracks follow them until frame 6 and then swap objects.
     let mut gt = Vec::new();
     let mut hyp = Vec::new();
@@ -107,13 +110,13 @@ fn swap() -> (Vec<GtRow>, Vec<GtRow>) {
     (gt, hyp)
 }
 
-fn no_tracks() -> (Vec<GtRow>, Vec<GtRow>) {
+fn no_tracks() -> Case {
     ((0..5).map(|t| row(t, 1, 0.0, 5.0)).collect(), Vec::new())
 }
 
 /// Eight objects appearing and disappearing, misses, switches, errors beyond the threshold and
 /// false tracks (the generator of `tests/eval_motmetrics.rs`, in brief).
-fn random(seed: u64) -> (Vec<GtRow>, Vec<GtRow>) {
+fn random(seed: u64) -> Case {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut gt, mut hyp) = (Vec::new(), Vec::new());
     let mut follow: Vec<u64> = (0..8).map(|i| 100 + i).collect();
@@ -225,14 +228,14 @@ fn hota_and_idf1_match_trackeval_on_edge_cases_and_random_sequences() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let export = dir.path().join("mot");
-    let cases: Vec<(String, (Vec<GtRow>, Vec<GtRow>))> = vec![
-        ("id-switch".into(), id_switch()),
-        ("fragmentation".into(), fragmentation()),
-        ("empty-frames".into(), empty_frames()),
-        ("swap".into(), swap()),
-        ("no-tracks".into(), no_tracks()),
-        ("random-1".into(), random(1)),
-        ("random-2".into(), random(2)),
+    let cases: Vec<(&str, Case)> = vec![
+        ("id-switch", id_switch()),
+        ("fragmentation", fragmentation()),
+        ("empty-frames", empty_frames()),
+        ("swap", swap()),
+        ("no-tracks", no_tracks()),
+        ("random-1", random(1)),
+        ("random-2", random(2)),
     ];
     for (name, (gt, hyp)) in &cases {
         let d = dir.path().join(name);
