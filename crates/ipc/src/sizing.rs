@@ -76,6 +76,12 @@ pub fn nominal_sample_bytes(service: &str) -> u64 {
 /// /dev/shm bytes one publisher of `service` preallocates with `sizing`
 /// (`samples_per_publisher × nominal_sample_bytes`, saturating).
 pub fn service_shm_bytes(service: &str, sizing: &ServiceSizing) -> u64 {
+    service_shm_bytes_with(sizing, nominal_sample_bytes(service))
+}
+
+/// [`service_shm_bytes`] with samples of `sample_bytes` (a pipeline's own maximum, e.g. its
+/// `[camera]` frame size for `camera_frames`).
+pub fn service_shm_bytes_with(sizing: &ServiceSizing, sample_bytes: u64) -> u64 {
     let samples = sizing
         .max_subscribers
         .saturating_mul(
@@ -85,7 +91,7 @@ pub fn service_shm_bytes(service: &str, sizing: &ServiceSizing) -> u64 {
         )
         .saturating_add(sizing.history_size)
         .saturating_add(sizing.max_loaned_samples);
-    (samples as u64).saturating_mul(nominal_sample_bytes(service))
+    (samples as u64).saturating_mul(sample_bytes)
 }
 
 /// Checks one sizing field value: the ≥ 1 fields and the upper bounds
@@ -113,13 +119,18 @@ pub fn check_field(field: &str, value: usize) -> Result<(), String> {
 
 /// Checks a whole service sizing against [`SERVICE_SHM_CEILING_BYTES`].
 pub fn check_service(service: &str, sizing: &ServiceSizing) -> Result<(), String> {
-    let bytes = service_shm_bytes(service, sizing);
+    check_service_with(sizing, nominal_sample_bytes(service))
+}
+
+/// [`check_service`] with samples of `sample_bytes`.
+pub fn check_service_with(sizing: &ServiceSizing, sample_bytes: u64) -> Result<(), String> {
+    let bytes = service_shm_bytes_with(sizing, sample_bytes);
     if bytes > SERVICE_SHM_CEILING_BYTES {
         return Err(format!(
             "this sizing preallocates {} samples of {} KiB = {} MiB of /dev/shm per publisher, \
              more than the ceiling of {} MiB",
-            bytes / nominal_sample_bytes(service).max(1),
-            nominal_sample_bytes(service) >> 10,
+            bytes / sample_bytes.max(1),
+            sample_bytes >> 10,
             bytes >> 20,
             SERVICE_SHM_CEILING_BYTES >> 20
         ));

@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Placeholders accepted in `args`, `env` values and `output_dir`, with their meaning.
-pub const PLACEHOLDERS: [(&str, &str); 8] = [
+pub const PLACEHOLDERS: [(&str, &str); 9] = [
     (
         "namespace",
         "the run's iceoryx2 namespace ([run] namespace or --namespace)",
@@ -48,6 +48,10 @@ pub const PLACEHOLDERS: [(&str, &str); 8] = [
     ),
     ("output_dir", "the run's output directory"),
     ("config_dir", "directory of the pipeline file"),
+    (
+        "camera_max_frame_bytes",
+        "[camera] max_width × max_height × 3: the camera_frames slice length every opener uses",
+    ),
 ];
 
 /// A pipeline file: `[run]`, `[[process]]`, optional `[services.<name>]`.
@@ -63,6 +67,41 @@ pub struct PipelineConfig {
     /// Service sizing overrides keyed by service name (see `shm_types::service_names`).
     #[serde(default)]
     pub services: BTreeMap<String, SizingOverride>,
+    /// Camera frames: the largest frame the `camera_frames` service carries.
+    #[serde(default)]
+    pub camera: CameraConfig,
+}
+
+/// `[camera]`: the largest camera frame of the pipeline. Its bytes (`max_width × max_height ×
+/// 3`, RGB8, the widest pixel format) are the `camera_frames` slice length, handed to every
+/// process that opens the service as `{camera_max_frame_bytes}` and counted in the /dev/shm
+/// budget; a source refuses (counts) a larger frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Widest frame (px).
+    pub max_width: u32,
+    /// Tallest frame (px).
+    pub max_height: u32,
+}
+
+/// Largest accepted `[camera]` side (px): 8K.
+pub const MAX_CAMERA_SIDE_PX: u32 = 8192;
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            max_width: 1280,
+            max_height: 720,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// Bytes of the largest frame (`max_width × max_height × 3`).
+    pub fn max_frame_bytes(&self) -> u64 {
+        u64::from(self.max_width) * u64::from(self.max_height) * 3
+    }
 }
 
 /// `[run]`.
@@ -452,6 +491,17 @@ impl PipelineConfig {
                 }
             }
         }
+        for (field, v) in [
+            ("camera.max_width", self.camera.max_width),
+            ("camera.max_height", self.camera.max_height),
+        ] {
+            if !(1..=MAX_CAMERA_SIDE_PX).contains(&v) {
+                return Err(bad(
+                    field.into(),
+                    format!("must be 1..={MAX_CAMERA_SIDE_PX} px, got {v}"),
+                ));
+            }
+        }
         for (name, o) in &self.services {
             if !service_names::ALL.contains(&name.as_str()) {
                 return Err(bad(
@@ -467,12 +517,19 @@ impl PipelineConfig {
                     .map_err(|m| bad(format!("services.{name}.{field}"), m))?;
             }
             let s = o.apply(ServiceSizing::for_service(name));
-            rcmot_ipc::sizing::check_service(name, &s)
+            rcmot_ipc::sizing::check_service_with(&s, self.sample_bytes(name))
                 .map_err(|m| bad(format!("services.{name}"), m))?;
+        }
+        if !self.services.contains_key(service_names::CAMERA_FRAMES) {
+            let n = service_names::CAMERA_FRAMES;
+            rcmot_ipc::sizing::check_service_with(&self.sizing(n), self.sample_bytes(n))
+                .map_err(|m| bad("camera".into(), m))?;
         }
         let total: u64 = service_names::ALL
             .iter()
-            .map(|n| rcmot_ipc::sizing::service_shm_bytes(n, &self.sizing(n)))
+            .map(|n| {
+                rcmot_ipc::sizing::service_shm_bytes_with(&self.sizing(n), self.sample_bytes(n))
+            })
             .fold(0u64, u64::saturating_add);
         if total > rcmot_ipc::sizing::PIPELINE_SHM_CEILING_BYTES {
             return Err(bad(
@@ -485,6 +542,16 @@ impl PipelineConfig {
             ));
         }
         Ok(())
+    }
+
+    /// Bytes of one sample of service `name` in this pipeline: `[camera]`'s largest frame for
+    /// `camera_frames`, the nominal size ([`rcmot_ipc::sizing::nominal_sample_bytes`]) otherwise.
+    pub fn sample_bytes(&self, name: &str) -> u64 {
+        if name == service_names::CAMERA_FRAMES {
+            self.camera.max_frame_bytes()
+        } else {
+            rcmot_ipc::sizing::nominal_sample_bytes(name)
+        }
     }
 
     /// The sizing of service `name` with this pipeline's overrides.

@@ -207,6 +207,10 @@ fn placeholder_values(
     v.insert("recording", resolve(&cfg.run.recording));
     v.insert("output_dir", output_dir.display().to_string());
     v.insert("config_dir", config_dir.display().to_string());
+    v.insert(
+        "camera_max_frame_bytes",
+        cfg.camera.max_frame_bytes().to_string(),
+    );
     v
 }
 

@@ -35,6 +35,9 @@ enum Command {
     Detect(cmd::detect::Args),
     /// Render RA heatmaps with detections (and ground truth) as PNG images.
     Render(cmd::render::Args),
+    /// Render the simulator's camera images (PNG) and their ground-truth boxes for a recording.
+    #[command(name = "render-camera")]
+    RenderCamera(cmd::render_camera::Args),
     /// Fit radar–camera homographies from pairs, or run the online calibration on a recording.
     Calibrate(cmd::calibrate::Args),
     /// Run the whole pipeline offline on a recording, deterministically.
@@ -56,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::Dca1000Replay(a) => cmd::dca1000_replay::run(a),
         Command::Detect(a) => cmd::detect::run(a),
         Command::Render(a) => cmd::render::run(a),
+        Command::RenderCamera(a) => cmd::render_camera::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Eval(a) => cmd::eval::run(a),

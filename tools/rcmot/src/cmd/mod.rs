@@ -7,6 +7,7 @@ pub mod eval;
 pub mod fft;
 pub mod latency;
 pub mod render;
+pub mod render_camera;
 pub mod replay;
 pub mod run;
 pub mod sim;
