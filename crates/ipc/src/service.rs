@@ -62,6 +62,8 @@ unsafe impl Pod for shm_types::FrameHeader {}
 unsafe impl Pod for shm_types::AdcHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader and u32/f32 fields.
 unsafe impl Pod for shm_types::RadCubeHeader {}
+// SAFETY: `repr(C)` integers and a `FrameHeader` only, no padding (size pinned at 128 bytes).
+unsafe impl Pod for shm_types::CameraFrameHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader, a byte array and u32/u64 fields.
 unsafe impl Pod for shm_types::TelemetryHeader {}
 
