@@ -1,0 +1,34 @@
+//! Camera image rendering speed: one 640×480 RGB8 frame of `campus-street` (7+ objects on a
+//! street with markings, clear) and of `urban-intersection` (rain: streaks and haze), noise on.
+//! Budget: ≤ 3 ms per frame on one core (a 30 fps live camera leaves the core mostly idle).
+//!
+//! `cargo bench --bench render` (optionally `taskset -c 1`).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rcmot_render::{RenderOptions, Renderer};
+use rcmot_sim::Scenario;
+use std::hint::black_box;
+use std::time::Duration;
+
+fn bench(c: &mut Criterion) {
+    for name in ["campus-street", "urban-intersection"] {
+        let s = Scenario::load(name).expect("preset");
+        let mut r = Renderer::new(&s, 1, RenderOptions::default());
+        let (w, h) = r.image_size();
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        let mut k = 0u64;
+        c.bench_function(&format!("render_{name}_640x480"), |b| {
+            b.iter(|| {
+                k = (k + 1) % 900;
+                black_box(r.render(black_box(k), &mut rgb, 3 * w as usize).expect("render"));
+            })
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().measurement_time(Duration::from_secs(5)).sample_size(30);
+    targets = bench
+}
+criterion_main!(benches);
