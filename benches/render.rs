@@ -20,7 +20,10 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("render_{name}_640x480"), |b| {
             b.iter(|| {
                 k = (k + 1) % 900;
-                black_box(r.render(black_box(k), &mut rgb, 3 * w as usize).expect("render"));
+                black_box(
+                    r.render(black_box(k), &mut rgb, 3 * w as usize)
+                        .expect("render"),
+                );
             })
         });
     }

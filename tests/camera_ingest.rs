@@ -69,8 +69,12 @@ fn sim_frames_equal_the_renderer_output() {
         let (w, h) = reference.image_size();
         let mut expected = vec![0u8; (w * h * 3) as usize];
         let mut seen = Vec::new();
+        // Telemetry is drained while the frames flow, so that its queue never holds stale
+        // samples when the final report comes.
+        let mut fin = None;
         wait_until(Duration::from_secs(120), "camera frames", || {
             let _ = inbox.wait(Duration::from_millis(100));
+            fin = final_report(&tel, "camera_ingest").or(fin.take());
             while let Some(s) = sub.receive().expect("receive") {
                 let hd = *s.header();
                 let payload = s.payload();
@@ -99,7 +103,7 @@ fn sim_frames_equal_the_renderer_output() {
         assert!(seen.windows(2).all(|p| p[0] < p[1]), "in order: {seen:?}");
         let report = wait_until(Duration::from_secs(10), "final telemetry", || {
             let _ = tel.inbox().wait(Duration::from_millis(50));
-            final_report(&tel, "camera_ingest")
+            final_report(&tel, "camera_ingest").or(fin.take())
         });
         assert_eq!(report.counters.produced, FRAMES, "{:?}", report.counters);
         assert_eq!(report.counters.errors, 0, "{:?}", report.counters);

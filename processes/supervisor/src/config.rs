@@ -666,6 +666,39 @@ mod tests {
     }
 
     #[test]
+    fn camera_frame_size_is_checked_and_counted() {
+        let c = PipelineConfig::parse(MIN, "t.toml").unwrap();
+        assert_eq!(
+            c.camera.max_frame_bytes(),
+            shm_types::DEFAULT_MAX_FRAME_BYTES as u64
+        );
+        let text = format!("[camera]\nmax_width = 1920\nmax_height = 1080\n{MIN}");
+        let c = PipelineConfig::parse(&text, "t.toml").unwrap();
+        assert_eq!(
+            c.sample_bytes(service_names::CAMERA_FRAMES),
+            1920 * 1080 * 3
+        );
+        assert_eq!(
+            c.sample_bytes(service_names::ADC),
+            rcmot_ipc::sizing::nominal_sample_bytes(service_names::ADC)
+        );
+        let msg = PipelineConfig::parse(&format!("[camera]\nmax_width = 0\n{MIN}"), "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("camera.max_width"), "{msg}");
+        // 8K RGB frames (192 MiB, 7 samples) are more /dev/shm than one service may take.
+        let big = format!("[camera]\nmax_width = 8192\nmax_height = 8192\n{MIN}");
+        let msg = PipelineConfig::parse(&big, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("ceiling"), "{msg}");
+        let msg = PipelineConfig::parse(&format!("[camera]\nmax_pixels = 3\n{MIN}"), "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("max_pixels"), "{msg}");
+    }
+
+    #[test]
     fn unknown_key_is_named_with_its_line() {
         let text = format!("[run]\nduration_s = 3\ndurations = 4\n{MIN}");
         let e = PipelineConfig::parse(&text, "bad.toml").unwrap_err();
