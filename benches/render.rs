@@ -10,12 +10,32 @@ use rcmot_sim::Scenario;
 use std::hint::black_box;
 use std::time::Duration;
 
+/// CPU time of this thread (ns): on a shared machine the wall time of criterion also counts the
+/// time other processes had the core.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 fn bench(c: &mut Criterion) {
     for name in ["campus-street", "urban-intersection"] {
         let s = Scenario::load(name).expect("preset");
         let mut r = Renderer::new(&s, 1, RenderOptions::default());
         let (w, h) = r.image_size();
         let mut rgb = vec![0u8; (w * h * 3) as usize];
+        let (t0, n) = (thread_cpu_ns(), 300u64);
+        for k in 0..n {
+            black_box(r.render(k * 3, &mut rgb, 3 * w as usize).expect("render"));
+        }
+        println!(
+            "render_{name}_640x480: {:.3} ms CPU per frame (thread CPU time, {n} frames)",
+            (thread_cpu_ns() - t0) as f64 / n as f64 * 1e-6
+        );
         let mut k = 0u64;
         c.bench_function(&format!("render_{name}_640x480"), |b| {
             b.iter(|| {

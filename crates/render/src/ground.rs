@@ -249,6 +249,20 @@ impl Layout {
     }
 }
 
+/// `floor(x)` without a libm call (baseline x86-64 has no rounding instruction; the ground is
+/// evaluated per pixel). Exact for |x| < 2²³.
+#[inline]
+pub(crate) fn fast_floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    if t > x { t - 1.0 } else { t }
+}
+
+/// `fmod(x, m)` for `m > 0` without a libm `fmod` call.
+#[inline]
+fn fmod(x: f32, m: f32) -> f32 {
+    x - m * fast_floor(x / m)
+}
+
 #[inline]
 fn asphalt(tex: f32) -> [f32; 3] {
     let g = 88.0 * (1.0 + 0.12 * tex);
@@ -266,7 +280,7 @@ fn surface_albedo(s: Surface, x: f32, y: f32, tex: f32) -> [f32; 3] {
             yellow,
         } => {
             let along = if along_x { x } else { y };
-            if dash_m > 0.0 && (along / dash_m).rem_euclid(2.0) >= 1.0 {
+            if dash_m > 0.0 && fmod(along / dash_m, 2.0) >= 1.0 {
                 asphalt(tex)
             } else if yellow {
                 [210.0, 170.0, 40.0]
@@ -276,7 +290,7 @@ fn surface_albedo(s: Surface, x: f32, y: f32, tex: f32) -> [f32; 3] {
         }
         Surface::Zebra { road_along_x } => {
             let across = if road_along_x { y } else { x };
-            if across.rem_euclid(1.0) < 0.5 {
+            if fmod(across, 1.0) < 0.5 {
                 WHITE
             } else {
                 asphalt(tex)
@@ -285,7 +299,7 @@ fn surface_albedo(s: Surface, x: f32, y: f32, tex: f32) -> [f32; 3] {
         Surface::Kerb => [160.0, 158.0, 150.0],
         Surface::Sidewalk => {
             // 0.5 m paving slabs with darker joints.
-            let joint = x.rem_euclid(0.5) < 0.03 || y.rem_euclid(0.5) < 0.03;
+            let joint = fmod(x, 0.5) < 0.03 || fmod(y, 0.5) < 0.03;
             let g = if joint {
                 105.0
             } else {
@@ -294,7 +308,7 @@ fn surface_albedo(s: Surface, x: f32, y: f32, tex: f32) -> [f32; 3] {
             [g * 1.02, g, g * 0.96]
         }
         Surface::Bays { pitch_m } => {
-            if x.rem_euclid(pitch_m) < 0.1 {
+            if fmod(x, pitch_m) < 0.1 {
                 WHITE
             } else {
                 asphalt(tex)

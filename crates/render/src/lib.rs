@@ -710,11 +710,15 @@ impl Renderer {
                     let amp = 1.0 / (1.0 + dist * 0.05);
                     let tex = amp
                         * (0.6
-                            * cell_noise((gx * 4.0).floor() as i32, (gy * 4.0).floor() as i32, 1)
+                            * cell_noise(
+                                ground::fast_floor(gx * 4.0) as i32,
+                                ground::fast_floor(gy * 4.0) as i32,
+                                1,
+                            )
                             + 0.4
                                 * cell_noise(
-                                    (gx * 0.5).floor() as i32,
-                                    (gy * 0.5).floor() as i32,
+                                    ground::fast_floor(gx * 0.5) as i32,
+                                    ground::fast_floor(gy * 0.5) as i32,
                                     2,
                                 ));
                     let alb = self.layout.albedo(gx, gy, tex);
@@ -723,7 +727,8 @@ impl Renderer {
                         let r = dist / light.falloff_m;
                         lit *= 0.08 + 1.0 / (1.0 + r * r);
                     }
-                    let fog = 1.0 - (-dist / light.fog_m).exp();
+                    // d / (d + fog): like 1 − exp(−d / fog) near and far, without a libm call per pixel.
+                    let fog = dist / (dist + light.fog_m);
                     [0, 1, 2].map(|k| alb[k] * lit * (1.0 - fog) + light.horizon[k] * fog)
                 } else {
                     let e = (d[2] / norm).clamp(0.0, 1.0);
