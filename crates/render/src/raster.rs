@@ -112,7 +112,7 @@ impl Target<'_> {
                     xr = xr.max(x);
                 }
             }
-            if !(xr > xl) {
+            if xr.partial_cmp(&xl) != Some(std::cmp::Ordering::Greater) {
                 continue;
             }
             let c0 = (xl - 0.5).ceil().clamp(0.0, w) as usize;
