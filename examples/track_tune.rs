@@ -1,0 +1,310 @@
+//! Developer tool: tune the tracker in seconds instead of minutes.
+//!
+//! The expensive part of `rcmot replay` (RAD FFT, radar detection, online calibration) does not
+//! depend on the tracker, so it runs once per recording and its event stream (radar detections,
+//! camera detections, calibration estimates, in the order the offline pipeline hands them to
+//! `TrackNode`) is cached; the tracker then replays from the cache exactly as `rcmot replay`
+//! runs it (same calls in the same order, so the same tracks) and is evaluated in-process
+//! with `rcmot_eval` (CLEAR MOT, `--max-dist 2`).
+//!
+//! ```text
+//! cargo run --release --example track_tune -- cache <recording> <cache_dir>
+//! cargo run --release --example track_tune -- run [--config t.toml] [--warm] [--tracks out_dir] <cache_dir>...
+//! ```
+//! `cache` writes `<cache_dir>/events.bin` and copies `gt.csv`; `run` prints one JSON line per
+//! cache and tracker (`rec`, `tracker`, `mota`, `fpr`, `fnr`, `idswr`, `motp_m`, counts).
+//! `--warm` starts the tracker with the calibrator's final estimate (as `rcmot replay
+//! --initial-calibration <first pass>/calibration.json`). `tools/track_tune.py` loops over
+//! presets and seeds and tabulates the means.
+
+use anyhow::{Context, Result, bail};
+use rcmot_calibrate::CalibConfig;
+use rcmot_eval::{EvalConfig, Object, evaluate};
+use rcmot_offline::pipeline::{Event, PipelineConfig, run_recording};
+use rcmot_recording::{Recording, TrackRow, read_gt_csv, write_tracks_csv};
+use rcmot_track::{TrackConfig, TrackNode};
+use shm_types::{
+    Calibration, CameraDetection, CameraDetections, ObjectClass, RadarDetection, RadarDetections,
+    TrackerKind, Tracks,
+};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 8] = b"RCTTUNE1";
+const TAG_CAMERA: u8 = 1;
+const TAG_RADAR: u8 = 2;
+const TAG_ESTIMATE: u8 = 3;
+const TAG_FINAL: u8 = 4;
+
+const RADAR_HEAD: usize = size_of::<RadarDetections>() - 64 * size_of::<RadarDetection>();
+const CAMERA_HEAD: usize = size_of::<CameraDetections>() - 64 * size_of::<CameraDetection>();
+
+/// The bytes of a plain-number `repr(C)` value.
+fn bytes_of<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: only called with the shm_types message structs, `repr(C)` of integers and floats
+    // whose compile-time size asserts in shm_types prove they hold no padding, so every byte
+    // is initialised; the slice borrows `v` for its lifetime.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// The bytes of a plain-number `repr(C)` value, writable.
+fn bytes_of_mut<T: Copy>(v: &mut T) -> &mut [u8] {
+    // SAFETY: as `bytes_of`; every bit pattern is a valid value of these structs (integers and
+    // floats only), so any bytes written through the slice leave a valid `T`.
+    unsafe { std::slice::from_raw_parts_mut((v as *mut T).cast::<u8>(), size_of::<T>()) }
+}
+
+enum Ev {
+    Camera(Box<CameraDetections>),
+    Radar(Box<RadarDetections>, u64),
+    Estimate(Calibration),
+}
+
+struct Cache {
+    t0: u64,
+    period: u64,
+    events: Vec<Ev>,
+    last: Option<Calibration>,
+}
+
+fn cache(rec: &Path, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let meta = Recording::open(rec)?.read_meta()?;
+    let mut out = Vec::<u8>::new();
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&meta.t0_wall_ns.to_le_bytes());
+    out.extend_from_slice(&meta.radar_period_ns.max(1).to_le_bytes());
+    let cfg = PipelineConfig {
+        calibrators: vec![CalibConfig::default()],
+        tracker: None,
+        ..Default::default()
+    };
+    let mut last = None;
+    run_recording(rec, &cfg, |ev| match ev {
+        Event::Camera { detections, .. } => {
+            out.push(TAG_CAMERA);
+            let n = CAMERA_HEAD + detections.count as usize * size_of::<CameraDetection>();
+            out.extend_from_slice(&bytes_of(detections)[..n]);
+        }
+        Event::Radar(f) => {
+            out.push(TAG_RADAR);
+            out.extend_from_slice(&f.t_ns.to_le_bytes());
+            let n = RADAR_HEAD + f.detections.count as usize * size_of::<RadarDetection>();
+            out.extend_from_slice(&bytes_of(f.detections)[..n]);
+        }
+        Event::Estimate { index, calibration } => {
+            if index == 0 {
+                out.push(TAG_ESTIMATE);
+                out.extend_from_slice(bytes_of(calibration));
+                last = Some(*calibration);
+            }
+        }
+        Event::Tracks(_) => {}
+    })
+    .with_context(|| format!("replaying {}", rec.display()))?;
+    if let Some(c) = last {
+        out.push(TAG_FINAL);
+        out.extend_from_slice(bytes_of(&c));
+    }
+    std::fs::File::create(dir.join("events.bin"))?.write_all(&out)?;
+    std::fs::copy(rec.join("gt.csv"), dir.join("gt.csv"))?;
+    Ok(())
+}
+
+fn load(dir: &Path) -> Result<Cache> {
+    let mut buf = Vec::new();
+    let p = dir.join("events.bin");
+    std::fs::File::open(&p)
+        .with_context(|| format!("opening {}", p.display()))?
+        .read_to_end(&mut buf)?;
+    if buf.len() < 24 || &buf[..8] != MAGIC {
+        bail!("{}: not a track_tune cache", p.display());
+    }
+    let u64_at = |b: &[u8]| u64::from_le_bytes(b[..8].try_into().unwrap_or([0; 8]));
+    let (t0, period) = (u64_at(&buf[8..]), u64_at(&buf[16..]));
+    let mut i = 24;
+    let mut events = Vec::new();
+    let mut last = None;
+    let short = || anyhow::anyhow!("{}: truncated", p.display());
+    while i < buf.len() {
+        let tag = buf[i];
+        i += 1;
+        match tag {
+            TAG_CAMERA => {
+                let mut d = Box::new(CameraDetections::EMPTY);
+                let head = buf.get(i..i + CAMERA_HEAD).ok_or_else(short)?;
+                bytes_of_mut(&mut *d)[..CAMERA_HEAD].copy_from_slice(head);
+                let n = CAMERA_HEAD + d.count as usize * size_of::<CameraDetection>();
+                let all = buf.get(i..i + n).ok_or_else(short)?;
+                bytes_of_mut(&mut *d)[..n].copy_from_slice(all);
+                i += n;
+                events.push(Ev::Camera(d));
+            }
+            TAG_RADAR => {
+                let t = u64_at(buf.get(i..i + 8).ok_or_else(short)?);
+                i += 8;
+                let mut d = Box::new(RadarDetections::EMPTY);
+                let head = buf.get(i..i + RADAR_HEAD).ok_or_else(short)?;
+                bytes_of_mut(&mut *d)[..RADAR_HEAD].copy_from_slice(head);
+                let n = RADAR_HEAD + d.count as usize * size_of::<RadarDetection>();
+                let all = buf.get(i..i + n).ok_or_else(short)?;
+                bytes_of_mut(&mut *d)[..n].copy_from_slice(all);
+                i += n;
+                events.push(Ev::Radar(d, t));
+            }
+            TAG_ESTIMATE | TAG_FINAL => {
+                let mut c = Calibration::default();
+                let n = size_of::<Calibration>();
+                bytes_of_mut(&mut c).copy_from_slice(buf.get(i..i + n).ok_or_else(short)?);
+                i += n;
+                if tag == TAG_ESTIMATE {
+                    events.push(Ev::Estimate(c));
+                } else {
+                    last = Some(c);
+                }
+            }
+            t => bail!("{}: unknown tag {t} at byte {}", p.display(), i - 1),
+        }
+    }
+    Ok(Cache {
+        t0,
+        period,
+        events,
+        last,
+    })
+}
+
+#[derive(Default)]
+struct Collector {
+    rows: Vec<TrackRow>,
+    cur_frame: Option<u64>,
+    cur_start: usize,
+}
+
+impl Collector {
+    fn push(&mut self, frame: u64, t: &Tracks) {
+        if self.cur_frame == Some(frame) {
+            self.rows.truncate(self.cur_start);
+        } else {
+            self.cur_frame = Some(frame);
+            self.cur_start = self.rows.len();
+        }
+        for tr in t.as_slice() {
+            self.rows.push(TrackRow {
+                frame,
+                t_ns: t.t_update_ns,
+                id: tr.id,
+                class: ObjectClass::from_u8(tr.class),
+                x: tr.x_m,
+                y: tr.y_m,
+                vx: tr.vx_mps,
+                vy: tr.vy_mps,
+            });
+        }
+    }
+}
+
+/// Runs the tracker over a cache as the offline pipeline does; rows per tracker.
+fn track(c: &Cache, cfg: TrackConfig, warm: bool) -> Result<[Vec<TrackRow>; 3]> {
+    let mut node = TrackNode::new(cfg)?;
+    if warm {
+        match &c.last {
+            Some(k) => node.on_calibration(k),
+            None => bail!("no final calibration in the cache for --warm"),
+        }
+    }
+    let mut out = Box::new([Tracks::EMPTY; 3]);
+    let mut cols: [Collector; 3] = Default::default();
+    let frame_of = |t: u64| (t.saturating_sub(c.t0) + c.period / 2) / c.period;
+    let mut poll = |node: &mut TrackNode, now: u64, cols: &mut [Collector; 3]| {
+        while node.poll(now, &mut out) {
+            let f = frame_of(out[TrackerKind::Fusion as usize].t_update_ns);
+            for (col, t) in cols.iter_mut().zip(out.iter()) {
+                col.push(f, t);
+            }
+        }
+    };
+    for ev in &c.events {
+        match ev {
+            Ev::Camera(d) => {
+                let t = d.frame.t_capture_ns;
+                node.on_camera(d, t);
+                poll(&mut node, t, &mut cols);
+            }
+            Ev::Radar(d, t) => {
+                node.on_radar(d, *t);
+                poll(&mut node, *t, &mut cols);
+            }
+            Ev::Estimate(k) => node.on_calibration(k),
+        }
+    }
+    poll(&mut node, u64::MAX, &mut cols);
+    Ok(cols.map(|c| c.rows))
+}
+
+fn objects(rows: &[TrackRow]) -> Vec<Object> {
+    rows.iter()
+        .map(|r| Object {
+            frame: r.frame,
+            id: r.id,
+            class: r.class,
+            x: r.x as f64,
+            y: r.y as f64,
+        })
+        .collect()
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let mut cfg = TrackConfig::default();
+    let mut warm = false;
+    let mut tracks_out: Option<PathBuf> = None;
+    let mut dirs = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--config" => {
+                let p = it.next().context("--config needs a path")?;
+                let text = std::fs::read_to_string(p).with_context(|| format!("reading {p}"))?;
+                cfg = TrackConfig::parse(&text).with_context(|| p.clone())?;
+            }
+            "--warm" => warm = true,
+            "--tracks" => tracks_out = Some(PathBuf::from(it.next().context("--tracks dir")?)),
+            d => dirs.push(PathBuf::from(d)),
+        }
+    }
+    let names = ["radar", "camera", "fusion"];
+    for d in dirs {
+        let c = load(&d)?;
+        let rows = track(&c, cfg, warm)?;
+        let gt = objects(&read_gt_csv(&d.join("gt.csv"))?);
+        for (k, name) in names.iter().enumerate() {
+            if let Some(o) = &tracks_out {
+                std::fs::create_dir_all(o)?;
+                write_tracks_csv(&o.join(format!("tracks_{name}.csv")), &rows[k])?;
+            }
+            let m = evaluate(&gt, &objects(&rows[k]), &EvalConfig { max_dist_m: 2.0 })?;
+            let t = &m.total;
+            println!(
+                "{}",
+                serde_json::json!({
+                    "rec": d.display().to_string(), "tracker": name, "warm": warm,
+                    "mota": t.mota(), "fpr": t.fpr(), "fnr": t.fnr(), "idswr": t.idswr(),
+                    "motp_m": if t.motp_m().is_finite() { t.motp_m() } else { 0.0 },
+                    "gt": t.gt, "fp": t.fp, "fn": t.fn_, "idsw": t.idsw,
+                })
+            );
+        }
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("cache") if args.len() == 3 => cache(Path::new(&args[1]), Path::new(&args[2])),
+        Some("run") => run(&args[1..]),
+        _ => bail!(
+            "usage: track_tune cache <recording> <cache_dir> | run [--config t.toml] [--warm] [--tracks dir] <cache_dir>..."
+        ),
+    }
+}
