@@ -246,6 +246,11 @@ pub struct LifecycleConfig {
     pub output_max_misses: u32,
     /// Capacity of each tracker (internal, tentative included; output holds up to 64).
     pub max_tracks: u32,
+    /// A confirmed track the camera has never matched (every radar-tracker track, a radar-only
+    /// fusion track) is output only once it has this many hits: radar ghosts (multipath,
+    /// sidelobes) whose Doppler matches a real object pass an M-of-N confirmation but rarely
+    /// last this long. Tracks stay internal (and keep their id) until then. 0 = off.
+    pub radar_only_min_hits: u32,
 }
 
 impl Default for LifecycleConfig {
@@ -260,6 +265,7 @@ impl Default for LifecycleConfig {
             early_delete_hit_ratio: 0.5,
             output_max_misses: 5,
             max_tracks: 128,
+            radar_only_min_hits: 12,
         }
     }
 }
@@ -497,6 +503,12 @@ pub struct FusionConfig {
     /// camera confirms it. Tracks outside the camera's view, or while it is down or
     /// uncalibrated, are not affected. 0 = off.
     pub first_camera_within: u32,
+    /// Fusion: a track the radar has never matched is not output once a working radar could
+    /// have seen it (inside its field of view, `cluster.max_azimuth_deg`) this many times — a
+    /// camera placement of an object the radar already tracks elsewhere, or a camera false
+    /// positive. While the radar is down nothing changes, so fusion rides on the camera through a
+    /// radar outage. 0 = off.
+    pub first_radar_within: u32,
 }
 
 impl Default for FusionConfig {
@@ -507,6 +519,7 @@ impl Default for FusionConfig {
             hide_radar_only_after: 30,
             min_camera_ratio: 0.1,
             first_camera_within: 3,
+            first_radar_within: 5,
         }
     }
 }

@@ -26,7 +26,8 @@
 //! let mut node = TrackNode::new(TrackConfig::default()).unwrap();
 //! let mut out = Box::new([Tracks::EMPTY; 3]);
 //! let mut dets = Box::new(RadarDetections::EMPTY);
-//! for i in 0..5u64 {
+//! // Radar only: output once it has `lifecycle.radar_only_min_hits` (12) hits.
+//! for i in 0..12u64 {
 //!     let t = i * 33_333_333;
 //!     dets.clear();
 //!     dets.frame.seq = i;
@@ -384,6 +385,7 @@ impl TrackNode {
             _ => None,
         };
         self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
+        self.trackers[TrackerKind::Fusion as usize].set_radar_up(true);
         let cam_dets = camera.map_or(&[][..], |(c, _)| c.as_slice());
         let view = FrameView {
             t_radar_ns: t_r,
@@ -453,6 +455,7 @@ impl TrackNode {
             None => None,
         };
         self.trackers[TrackerKind::Fusion as usize].set_camera_view(view);
+        self.trackers[TrackerKind::Fusion as usize].set_radar_up(false);
         self.trackers[TrackerKind::Fusion as usize].update(t_c, &self.meas, &cfg);
         let mut flags = Tracks::FLAG_RADAR_MISSING;
         if calib.is_none() {
@@ -504,7 +507,8 @@ mod tests {
         let mut out = Box::new([Tracks::EMPTY; 3]);
         let mut dets = Box::new(RadarDetections::EMPTY);
         let mut ids = Vec::new();
-        for i in 0..10u64 {
+        // Radar only: output from `lifecycle.radar_only_min_hits` hits on.
+        for i in 0..20u64 {
             let t = 1 + i * 33_333_333;
             dets.clear();
             dets.frame.seq = i;

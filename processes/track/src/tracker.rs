@@ -20,7 +20,8 @@
 //! use shm_types::{ObjectClass, TrackerKind, Tracks};
 //! let cfg = TrackConfig::default();
 //! let mut t = Tracker::new(TrackerKind::Radar, &cfg);
-//! for i in 0..5u64 {
+//! // A radar-only track is output from `lifecycle.radar_only_min_hits` (12) hits on.
+//! for i in 0..12u64 {
 //!     let m = Measurement::isotropic(0.0, 10.0 + 0.03 * i as f64, 0.2, ObjectClass::Unknown, 1);
 //!     t.update(i * 33_000_000, &[m], &cfg);
 //! }
@@ -107,6 +108,9 @@ pub(crate) struct Slot {
     /// Evidence that this is a moving object, not a static reflector (see
     /// `TrackConfig::hide_static_tracks`); latched.
     pub(crate) moving: bool,
+    /// Born while the clutter map was still learning the static scene: until it shows it
+    /// moves (or the camera confirms it) it stays unpublished after learning ends too.
+    pub(crate) born_learning: bool,
     /// Where the track was born, m.
     pub(crate) birth: Vector2<f64>,
     /// Radar hits with a radial velocity above `static_tracks.moving_min_radial_mps`.
@@ -120,6 +124,10 @@ pub(crate) struct Slot {
     pub(crate) cam_hist: u32,
     /// Camera-visible updates recorded in `cam_hist` (≤ 32).
     pub(crate) cam_n: u32,
+    /// Updates with a radar-sourced measurement.
+    pub(crate) radar_hits: u32,
+    /// Updates in which a working radar saw nothing of this track inside its field of view.
+    pub(crate) radar_chances: u32,
     /// Consecutive updates spent next to an older confirmed track moving the same way.
     pub(crate) shadow: u32,
     /// `Track::SRC_*` bits and covariance of the last measurement it was updated with.
@@ -175,10 +183,20 @@ impl Slot {
     fn survives(
         &mut self,
         view: Option<&CameraView>,
+        radar_up: bool,
         next_id: &mut u64,
         cfg: &TrackConfig,
     ) -> bool {
         let s = self;
+        if s.sources & Track::SRC_RADAR != 0 {
+            s.radar_hits = s.radar_hits.saturating_add(1);
+        } else if radar_up {
+            let p = s.kf.position();
+            let max_az = (cfg.cluster.max_azimuth_deg as f64).to_radians();
+            if p.y > 0.0 && p.x.atan2(p.y).abs() <= max_az {
+                s.radar_chances = s.radar_chances.saturating_add(1);
+            }
+        }
         if s.sources & Track::SRC_CAMERA != 0 {
             s.camera_hits = s.camera_hits.saturating_add(1);
             s.cam_hist = (s.cam_hist << 1) | 1;
@@ -298,12 +316,15 @@ impl Slot {
             camera_hits: camera,
             camera_chances: 0,
             moving: false,
+            born_learning: false,
             birth: m.z(),
             moving_hits: u32::from(m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64),
             doppler_hits: u32::from(m.vr_mps.is_finite()),
             extent_m: m.extent_m,
             cam_hist: camera,
             cam_n: camera,
+            radar_hits: u32::from(m.sources & Track::SRC_RADAR != 0),
+            radar_chances: 0,
             shadow: 0,
             last_sources: m.sources,
             last_r: m.r,
@@ -357,6 +378,7 @@ pub struct Tracker {
     meas_taken: Vec<bool>,
     births_dropped: u64,
     camera_view: Option<CameraView>,
+    radar_up: bool,
     hide_radar_only_after: u32,
 }
 
@@ -376,6 +398,7 @@ impl Tracker {
             meas_taken: vec![false; MAX_MEASUREMENTS],
             births_dropped: 0,
             camera_view: None,
+            radar_up: false,
             hide_radar_only_after: 0,
         }
     }
@@ -413,6 +436,13 @@ impl Tracker {
     /// [`Tracker::set_hide_radar_only_after`]).
     pub fn set_camera_view(&mut self, view: Option<CameraView>) {
         self.camera_view = view;
+    }
+
+    /// Whether a working radar measured the next update (false: a camera-only step while the
+    /// radar is down). A track inside the radar's field of view without a radar hit then had a
+    /// *chance* (see `fusion.first_radar_within`).
+    pub fn set_radar_up(&mut self, up: bool) {
+        self.radar_up = up;
     }
 
     /// Hide tracks mostly unseen by the camera once a usable camera missed them `n` times
@@ -506,9 +536,9 @@ impl Tracker {
     /// the removal of duplicates ([`Tracker::merge_duplicates`]).
     fn lifecycle(&mut self, cfg: &TrackConfig) {
         let next_id = &mut self.next_id;
-        let view = self.camera_view;
+        let (view, radar_up) = (self.camera_view, self.radar_up);
         self.slots
-            .retain_mut(|s| s.survives(view.as_ref(), next_id, cfg));
+            .retain_mut(|s| s.survives(view.as_ref(), radar_up, next_id, cfg));
         self.merge_duplicates(cfg);
     }
 
@@ -549,6 +579,7 @@ impl Tracker {
     /// Phase 5: a tentative track for every unassigned measurement that no held track explains
     /// ([`Slot::explains`]), while there is room (else counted in `births_dropped`).
     fn birth(&mut self, meas: &[Measurement], cfg: &TrackConfig) {
+        let learning = self.learning(cfg);
         for (j, m) in meas.iter().enumerate() {
             if self.meas_taken[j] || !(m.x.is_finite() && m.y.is_finite()) {
                 continue;
@@ -561,6 +592,7 @@ impl Tracker {
                 continue;
             }
             let mut s = Slot::born(m, cfg);
+            s.born_learning = learning;
             if cfg.lifecycle.confirm_hits <= 1 {
                 s.confirmed = true;
                 s.id = self.next_id;
@@ -568,6 +600,19 @@ impl Tracker {
             }
             self.slots.push(s);
         }
+    }
+
+    /// Whether the clutter map is still learning the static scene (its first
+    /// `clutter.min_presence_s` + 1 s, or always without a clutter map): a radar track must
+    /// show it moves before it is published.
+    fn learning(&self, cfg: &TrackConfig) -> bool {
+        let warm_ns = ((cfg.clutter.min_presence_s as f64 + 1.0) * 1e9) as u64;
+        cfg.clutter.min_presence_s <= 0.0
+            || self
+                .t_ns
+                .unwrap_or(0)
+                .saturating_sub(self.t_first_ns.unwrap_or(0))
+                < warm_ns
     }
 
     /// Writes the confirmed tracks (missed at most `lifecycle.output_max_misses` times in a row), sorted by
@@ -578,23 +623,30 @@ impl Tracker {
         out.tracker = self.kind as u32;
         out.t_update_ns = self.t_ns.unwrap_or(0);
         // Until the clutter map has learned the static scene (or always, without one), a
-        // track must show it moves.
-        let warm_ns = ((cfg.clutter.min_presence_s as f64 + 1.0) * 1e9) as u64;
-        let learning = cfg.clutter.min_presence_s <= 0.0
-            || self
-                .t_ns
-                .unwrap_or(0)
-                .saturating_sub(self.t_first_ns.unwrap_or(0))
-                < warm_ns;
+        // track must show it moves; so must one born while it was learning, after too (a
+        // static reflector tracked before the map knew it).
+        let learning = self.learning(cfg);
         for s in &self.slots {
             if !s.confirmed || s.misses > cfg.lifecycle.output_max_misses {
                 continue;
             }
+            if s.camera_hits == 0 && s.hits < cfg.lifecycle.radar_only_min_hits {
+                continue;
+            }
             if cfg.static_tracks.hide
-                && learning
+                && (learning || s.born_learning)
                 && !s.moving
                 && s.camera_hits == 0
                 && s.doppler_hits > 0
+            {
+                continue;
+            }
+            // Never measured by a radar that could have seen it: a camera placement of an
+            // object the radar tracks elsewhere (a duplicate), or a camera false positive.
+            if self.hide_radar_only_after > 0
+                && cfg.fusion.first_radar_within > 0
+                && s.radar_hits == 0
+                && s.radar_chances >= cfg.fusion.first_radar_within
             {
                 continue;
             }
@@ -674,7 +726,9 @@ mod tests {
 
     #[test]
     fn confirms_after_m_of_n_and_deletes_after_k_misses() {
-        let cfg = TrackConfig::default();
+        let mut cfg = TrackConfig::default();
+        // M-of-N alone (the radar-only output threshold has its own test).
+        cfg.lifecycle.radar_only_min_hits = 0;
         let mut t = Tracker::new(TrackerKind::Radar, &cfg);
         let mut out = Tracks::EMPTY;
         for i in 0..2u64 {
@@ -733,7 +787,9 @@ mod tests {
 
     #[test]
     fn clutter_never_confirms_and_ids_are_not_reused() {
-        let cfg = TrackConfig::default();
+        let mut cfg = TrackConfig::default();
+        // M-of-N alone (the radar-only output threshold has its own test).
+        cfg.lifecycle.radar_only_min_hits = 0;
         let mut t = Tracker::new(TrackerKind::Radar, &cfg);
         let mut out = Tracks::EMPTY;
         // A blip every third frame at a new place never gets 3 hits in 5.
@@ -850,7 +906,9 @@ mod tests {
 
     #[test]
     fn radar_only_tracks_are_hidden_once_the_camera_could_have_seen_them() {
-        let cfg = TrackConfig::default();
+        let mut cfg = TrackConfig::default();
+        // M-of-N alone (the radar-only output threshold has its own test).
+        cfg.lifecycle.radar_only_min_hits = 0;
         let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
         t.set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
         let mut out = Tracks::EMPTY;
@@ -912,12 +970,109 @@ mod tests {
             vr_mps: vr,
             ..radar(x, y)
         };
-        for i in 0..10u64 {
+        for i in 0..20u64 {
             t.update(i * DT, &[det(0.0, 10.0, 0.0), det(5.0, 10.0, 1.0)], &cfg);
         }
         t.write(&mut out, &cfg);
         let xs: Vec<f32> = out.as_slice().iter().map(|tr| tr.x_m.round()).collect();
         assert_eq!(xs, vec![5.0], "only the Doppler-moving one: {xs:?}");
+    }
+
+    /// A static reflector tracked from the start, before the clutter map has learned it
+    /// (`clutter.min_presence_s` + 1 s), stays hidden after learning ends (the start-up leak:
+    /// it was published from then on); a walker born in the same seconds is output.
+    #[test]
+    fn a_static_track_born_while_learning_stays_hidden_after_it() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        let det = |x: f64, y: f64, vr: f64| Measurement {
+            vr_mps: vr,
+            ..radar(x, y)
+        };
+        let learn_frames = ((cfg.clutter.min_presence_s as f64 + 1.0) * 30.0) as u64;
+        for i in 0..learn_frames + 90 {
+            let walker = det(5.0, 10.0 + 0.033 * i as f64, 1.0);
+            t.update(i * DT, &[det(0.0, 30.0, 0.0), walker], &cfg);
+            t.write(&mut out, &cfg);
+            assert!(
+                out.as_slice().iter().all(|tr| tr.y_m < 25.0),
+                "frame {i}: the reflector at 30 m was published: {:?}",
+                out.as_slice()
+            );
+        }
+        assert_eq!(out.as_slice().len(), 1, "the walker");
+    }
+
+    /// A radar-only track is output from `lifecycle.radar_only_min_hits` hits on (a ghost
+    /// lasting 8 frames never is); a camera-confirmed one at confirmation.
+    #[test]
+    fn radar_only_tracks_need_more_hits_than_camera_confirmed_ones() {
+        let cfg = TrackConfig::default();
+        assert!(cfg.lifecycle.radar_only_min_hits > cfg.lifecycle.confirm_hits);
+        let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+        let mut out = Tracks::EMPTY;
+        let cam = Measurement::isotropic(-5.0, 10.0, 0.3, ObjectClass::Person, Track::SRC_CAMERA);
+        let (mut radar_first, mut camera_first) = (None, None);
+        for i in 0..20u64 {
+            // The ghost at x = 5 lives 8 frames; the radar object at x = 0 stays.
+            let mut m = vec![radar(0.0, 10.0), cam];
+            if (2..10).contains(&i) {
+                m.push(radar(5.0, 10.0));
+            }
+            t.update(i * DT, &m, &cfg);
+            t.write(&mut out, &cfg);
+            let seen = |x: f32| out.as_slice().iter().any(|tr| (tr.x_m - x).abs() < 0.5);
+            assert!(!seen(5.0), "frame {i}: the short ghost was output");
+            if seen(0.0) && radar_first.is_none() {
+                radar_first = Some(i + 1);
+            }
+            if seen(-5.0) && camera_first.is_none() {
+                camera_first = Some(i + 1);
+            }
+        }
+        assert_eq!(camera_first, Some(cfg.lifecycle.confirm_hits as u64));
+        assert_eq!(radar_first, Some(cfg.lifecycle.radar_only_min_hits as u64));
+    }
+
+    /// Fusion: a camera-placed track that a working radar never measures (a duplicate of an
+    /// object the radar tracks elsewhere, a camera false positive) is hidden after
+    /// `fusion.first_radar_within` radar chances; while the radar is down it is output.
+    #[test]
+    fn camera_only_fusion_tracks_need_the_radar_while_it_works() {
+        let mut cfg = TrackConfig::default();
+        cfg.lifecycle.radar_only_min_hits = 0;
+        let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+        t.set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
+        t.set_camera_view(Some(identity_view()));
+        let mut out = Tracks::EMPTY;
+        let cam =
+            |x: f64| Measurement::isotropic(x, 12.0, 0.3, ObjectClass::Person, Track::SRC_CAMERA);
+        let fused = |x: f64| Measurement {
+            sources: Track::SRC_RADAR | Track::SRC_CAMERA,
+            ..cam(x)
+        };
+        let seen = |out: &Tracks, x: f32| out.as_slice().iter().any(|tr| (tr.x_m - x).abs() < 0.5);
+        // Radar down: camera-only tracks are output.
+        t.set_radar_up(false);
+        for i in 0..10u64 {
+            t.update(i * DT, &[cam(2.0)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        assert!(seen(&out, 2.0));
+        // Radar up: the camera-only one goes once the radar had its chances; the fused one stays.
+        t.set_radar_up(true);
+        for i in 10..30u64 {
+            t.update(i * DT, &[cam(2.0), fused(6.0)], &cfg);
+            t.write(&mut out, &cfg);
+            let chances = (i - 10 + 1) as u32;
+            assert_eq!(
+                seen(&out, 2.0),
+                chances < cfg.fusion.first_radar_within,
+                "frame {i}"
+            );
+        }
+        assert!(seen(&out, 6.0));
     }
 
     fn radar_doppler(x: f64, y: f64, vx: f64, vy: f64) -> Measurement {
