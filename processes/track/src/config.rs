@@ -509,6 +509,9 @@ pub struct FusionConfig {
     /// positive. While the radar is down nothing changes, so fusion rides on the camera through a
     /// radar outage. 0 = off.
     pub first_radar_within: u32,
+    /// Fusion: a matched radar–camera pair is placed at the covariance-weighted mean of both
+    /// positions (radar range, camera bearing) instead of the radar's position (the paper's).
+    pub combine_positions: bool,
 }
 
 impl Default for FusionConfig {
@@ -520,6 +523,7 @@ impl Default for FusionConfig {
             min_camera_ratio: 0.1,
             first_camera_within: 3,
             first_radar_within: 5,
+            combine_positions: true,
         }
     }
 }

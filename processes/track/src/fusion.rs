@@ -11,7 +11,9 @@
 //!   scores from `rcmot_assoc`'s [`CommonFeatureDiscriminator::score_frame`], by default its
 //!   calibration-free `BuiltinCfd`);
 //!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion.gate_m`, classes
-//!   compatible). A matched pair gives the radar position with the camera class; an unmatched
+//!   compatible). A matched pair gives the covariance-weighted mean of both positions (radar
+//!   range, camera bearing; `fusion.combine_positions = false`: the radar position, the
+//!   paper's) with the camera class; an unmatched
 //!   radar detection gives the radar position with an unknown class; an unmatched camera
 //!   detection gives its calibrated position with the camera class.
 //!
@@ -30,7 +32,9 @@
 //! let frame = FrameView { t_radar_ns: 0, t_camera_ns: 0, radar: &[r], camera: &[c], image_width: 640, image_height: 480 };
 //! fuser.fuse(&frame, Some(&calib), &mut NoCfd, &cfg, &mut out);
 //! assert_eq!(out.len(), 1);
-//! assert_eq!((out[0].x, out[0].class), (1.0, ObjectClass::Person));
+//! assert_eq!(out[0].class, ObjectClass::Person);
+//! // Between the radar's x = 1 and the camera's (box bottom centre) x = 1, y = 10.5 pushed back.
+//! assert!((out[0].x - 1.0).abs() < 0.1 && out[0].y > 10.0);
 //! ```
 
 use crate::TrackConfig;
@@ -478,6 +482,9 @@ impl Fuser {
                     m.class = cm.class;
                 }
                 m.sources |= Track::SRC_CAMERA;
+                if cfg.fusion.combine_positions {
+                    combine(&mut m, cm);
+                }
             }
             if out.len() < MAX_MEASUREMENTS {
                 out.push(m);
@@ -496,6 +503,25 @@ impl Fuser {
     }
 }
 
+/// The radar measurement `m` becomes the covariance-weighted mean of itself and its camera
+/// partner `c` (information form, `R = (R_r⁻¹ + R_c⁻¹)⁻¹`): the radar's range with the
+/// camera's bearing, which at 20 m is several times sharper than the radar's azimuth. Left
+/// alone when either covariance is singular.
+fn combine(m: &mut Measurement, c: &Measurement) {
+    let (Some(ri), Some(ci)) = (m.r.try_inverse(), c.r.try_inverse()) else {
+        return;
+    };
+    let Some(r) = (ri + ci).try_inverse() else {
+        return;
+    };
+    let z = r * (ri * m.z() + ci * c.z());
+    if z.x.is_finite() && z.y.is_finite() {
+        m.x = z.x;
+        m.y = z.y;
+        m.r = r;
+    }
+}
+
 fn dist(a: &Measurement, b: &Measurement) -> f64 {
     ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt()
 }
@@ -503,6 +529,23 @@ fn dist(a: &Measurement, b: &Measurement) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A matched pair takes the radar's range and the camera's bearing: at 20 m straight
+    /// ahead the radar is sharp along y (range) and the camera along x (across).
+    #[test]
+    fn a_matched_pair_combines_radar_range_and_camera_bearing() {
+        let polar = |x: f64, y: f64, along: f64, across: f64| Measurement {
+            r: polar_noise(x, y, along, across),
+            ..Measurement::isotropic(x, y, 1.0, ObjectClass::Unknown, Track::SRC_RADAR)
+        };
+        // Truth (0, 20): the radar is 1 m off across (its azimuth), the camera 2 m off in range.
+        let mut m = polar(1.0, 20.0, 0.15, 0.9);
+        let c = polar(0.0, 22.0, 1.2, 0.3);
+        combine(&mut m, &c);
+        assert!(m.x.abs() < 0.15, "bearing from the camera: {}", m.x);
+        assert!((m.y - 20.0).abs() < 0.1, "range from the radar: {}", m.y);
+        assert!(m.r[(0, 0)] < 0.3f64.powi(2) && m.r[(1, 1)] < 0.16f64.powi(2));
+    }
 
     fn identity_calib() -> Calibration {
         Calibration {
@@ -557,6 +600,8 @@ mod tests {
         // Two detections 1.5 m apart: not one object for this test.
         let mut cfg = TrackConfig::default();
         cfg.cluster.distance_m = 0.0;
+        // Pairs at the radar's position (the paper's), so the pairing shows in x.
+        cfg.fusion.combine_positions = false;
         let mut f = Fuser::new(&cfg);
         let mut out = Vec::with_capacity(MAX_MEASUREMENTS);
         // Radar A at (0, 10) tag 1, radar B at (1.5, 10) tag 2.
