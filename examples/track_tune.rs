@@ -57,7 +57,7 @@ fn bytes_of_mut<T: Copy>(v: &mut T) -> &mut [u8] {
 enum Ev {
     Camera(Box<CameraDetections>),
     Radar(Box<RadarDetections>, u64),
-    Estimate(Calibration),
+    Estimate(Box<Calibration>),
 }
 
 struct Cache {
@@ -158,7 +158,7 @@ fn load(dir: &Path) -> Result<Cache> {
                 bytes_of_mut(&mut c).copy_from_slice(buf.get(i..i + n).ok_or_else(short)?);
                 i += n;
                 if tag == TAG_ESTIMATE {
-                    events.push(Ev::Estimate(c));
+                    events.push(Ev::Estimate(Box::new(c)));
                 } else {
                     last = Some(c);
                 }
