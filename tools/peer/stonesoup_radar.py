@@ -322,7 +322,9 @@ def peer_eval(args, d, p, keep_tracks=False):
     sidecar = os.path.join(d, "out", "tracks_peer.settings")
     have = open(sidecar).read() if os.path.exists(sidecar) else None
     if key not in cache or (keep_tracks and have != key):
-        track_file(os.path.join(d, "out", "detections_radar.csv"), tracks, p)
+        tmp = f"{tracks}.{os.getpid()}.tmp"  # written whole, then renamed: no torn file
+        track_file(os.path.join(d, "out", "detections_radar.csv"), tmp, p)
+        os.replace(tmp, tracks)
         with open(sidecar, "w") as f:
             f.write(key)
         cache[key] = evaluate(args, os.path.join(d, "rec", "gt.csv"), tracks)
@@ -425,6 +427,9 @@ def cmd_compare(args):
     rows = {}
     for pr in presets:
         for s in seeds:
+            d = os.path.join(args.work, pr, str(s))
+            if args.cached_only and not os.path.exists(os.path.join(d, "out", "tracks_fusion.csv")):
+                continue
             print(f"{pr} seed {s}", file=sys.stderr, flush=True)
             d = recording(args, pr, s)
             rows.setdefault((pr, "Stone Soup peer"), []).append(peer_eval(args, d, p, True)["total"])
@@ -433,6 +438,8 @@ def cmd_compare(args):
     lines = ["| preset | tracker | MOTA % | FPR % | FNR % | MOTP m | HOTA % | IDF1 % | MOTA > peer | seeds |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for pr in presets:
+        if (pr, "Stone Soup peer") not in rows:
+            continue
         peer = rows[(pr, "Stone Soup peer")]
         for name in ("Stone Soup peer", "rcmot radar", "rcmot fusion"):
             js = rows[(pr, name)]
@@ -525,6 +532,8 @@ def main():
     c = sub.add_parser("compare", help="peer vs rcmot radar vs rcmot fusion table")
     c.add_argument("--seeds", default="101-110")
     c.add_argument("--md", help="also write the table to this file")
+    c.add_argument("--cached-only", action="store_true",
+                   help="only the recordings already under --work (no rcmot sim/replay)")
     common(c)
     args = ap.parse_args()
     if args.selftest:
