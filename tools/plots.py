@@ -176,6 +176,7 @@ def trajectories(plt, args, preset, seed, evals):
         ax.set_aspect("equal")
         ax.set_xlabel("x (m, right)", fontsize=8)
         ax.tick_params(labelsize=7)
+        ax.xaxis.set_major_locator(plt.MaxNLocator(5, integer=True))
         ax.grid(True, lw=0.3, alpha=0.5)
     axes[0][0].set_ylabel("y (m, forward)", fontsize=8)
     handles, labels = axes[0][0].get_legend_handles_labels()
