@@ -42,9 +42,11 @@ import subprocess
 import sys
 import tempfile
 
+# Issue 16's starting point, with min_doppler_mps and output_coast as chosen by `tune --seeds 1-2`
+# (docs/results.md; the issue's start was 0.08 and the grid's 3).
 DEFAULTS = {
     "max_azimuth_deg": 60.0,
-    "min_doppler_mps": 0.08,
+    "min_doppler_mps": 0.03,
     "cluster_m": 3.5,
     "q": 0.5,
     "sigma_m": 0.5,
@@ -52,7 +54,7 @@ DEFAULTS = {
     "min_points": 8,
     "init_delete_steps": 3,
     "delete_steps": 15,
-    "output_coast": 3,
+    "output_coast": 8,
     "prior_speed_mps": 3.0,
     "associator": "gnn",
 }
