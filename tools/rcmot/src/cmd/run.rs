@@ -1,7 +1,7 @@
 //! `rcmot run [pipeline.toml]`: the supervised pipeline (default `configs/demo.toml`).
 
 use anyhow::Context as _;
-use rcmot_supervisor::config::PipelineConfig;
+use rcmot_supervisor::config::{PipelineConfig, ProcessConfig, RestartPolicy};
 use rcmot_supervisor::runtime::{self, RunOptions, StatusMode};
 use std::path::{Path, PathBuf};
 
@@ -38,6 +38,43 @@ pub struct Args {
     /// Stop after this many fused track lists (0 = no limit).
     #[arg(long, default_value_t = 0)]
     pub stop_after_tracks: u64,
+    /// Also start the live viewer (`rcmot-viewer`: its web page and the Foxglove WebSocket
+    /// protocol on one port) as a supervised process, and print its URL.
+    #[arg(long)]
+    pub view: bool,
+    /// Listen address of the viewer started by `--view` (loopback by default: anyone who can
+    /// reach the port sees the live data).
+    #[arg(long, default_value = "127.0.0.1:8765")]
+    pub view_listen: String,
+}
+
+/// Name of the viewer process `--view` adds to the pipeline.
+pub const VIEWER_PROCESS: &str = "viewer";
+
+/// The `[[process]]` entry `--view` adds: the viewer on the run's namespace, restarted on
+/// failure, checked by its heartbeat only (it consumes whatever is published).
+pub fn viewer_process(listen: &str) -> ProcessConfig {
+    ProcessConfig {
+        name: VIEWER_PROCESS.to_owned(),
+        binary: "rcmot-viewer".to_owned(),
+        args: vec![
+            "--namespace".into(),
+            "{namespace}".into(),
+            "--listen".into(),
+            listen.to_owned(),
+        ],
+        env: Default::default(),
+        core: None,
+        realtime_priority: None,
+        restart: RestartPolicy::OnFailure,
+        max_restarts: 5,
+        restart_delay_ms: 200,
+        restart_window_s: 60.0,
+        enabled: true,
+        stall_timeout_ms: None,
+        on_stall: None,
+        upstream: Vec::new(),
+    }
 }
 
 /// The default pipeline: `configs/demo.toml` in the current directory, else in the source tree
@@ -70,6 +107,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.realtime {
         cfg.run.realtime = true;
     }
+    if args.view {
+        if cfg.process.iter().any(|p| p.name == VIEWER_PROCESS) {
+            anyhow::bail!(
+                "--view: {} already has a process named {VIEWER_PROCESS:?}",
+                path.display()
+            );
+        }
+        cfg.process.push(viewer_process(&args.view_listen));
+    }
     cfg.validate("command line overrides")?;
     let status = match args.status.as_str() {
         "plain" => StatusMode::Plain,
@@ -80,6 +126,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     opts.bin_dirs = args.bin_dir;
     opts.output_dir = args.output_dir;
     opts.stop_after_tracks = args.stop_after_tracks;
+    if args.view {
+        println!(
+            "live view: http://{0}/  (Foxglove app: open connection → Foxglove WebSocket → ws://{0})",
+            args.view_listen
+        );
+    }
     let outcome =
         runtime::run(&cfg, &opts).with_context(|| format!("running {}", path.display()))?;
     let failures = outcome.summary.failures();
@@ -92,4 +144,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_viewer_entry_is_a_valid_process_of_the_demo_pipeline() {
+        let mut cfg = PipelineConfig::load(&default_pipeline()).unwrap();
+        cfg.process.push(viewer_process("127.0.0.1:0"));
+        cfg.validate("test").unwrap();
+        let v = cfg.process.last().unwrap();
+        assert_eq!(v.binary, "rcmot-viewer");
+        assert!(v.args.windows(2).any(|w| w == ["--listen", "127.0.0.1:0"]));
+        assert!(v.upstream.is_empty(), "heartbeat stall rule only");
+    }
 }
