@@ -288,7 +288,7 @@ fn the_page_draws_tracks_camera_and_heatmap_in_a_real_browser() {
             publisher.publish_frame();
             k += 1;
             let arrived = (left.x_m, left.y_m) == fin[0] && (right.x_m, right.y_m) == fin[1];
-            if k % 5 == 0 || arrived {
+            if k.is_multiple_of(5) || arrived {
                 let v = state(&mut dt);
                 let msgs = v["trackMessages"].as_u64().unwrap_or(0);
                 if arrived && still_since.is_none() && v["connected"] == true {

@@ -221,7 +221,8 @@ mod tests {
     fn channel_ids_round_trip_and_schemas_are_json() {
         for c in Channel::ALL {
             assert_eq!(Channel::from_id(u64::from(c.id())), Some(c));
-            let s: serde_json::Value = serde_json::from_str(c.schema()).expect(c.topic());
+            let s: serde_json::Value =
+                serde_json::from_str(c.schema()).unwrap_or_else(|e| panic!("{}: {e}", c.topic()));
             assert_eq!(s["type"], "object", "{}", c.topic());
         }
         assert_eq!(Channel::from_id(0), None);

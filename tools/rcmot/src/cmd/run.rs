@@ -114,6 +114,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 path.display()
             );
         }
+        let addr: std::net::SocketAddr = args.view_listen.parse().with_context(|| {
+            format!(
+                "--view-listen {:?}: not an address host:port",
+                args.view_listen
+            )
+        })?;
+        if addr.port() == 0 {
+            anyhow::bail!(
+                "--view-listen needs a fixed port: its URL is printed before the viewer starts"
+            );
+        }
         cfg.process.push(viewer_process(&args.view_listen));
     }
     cfg.validate("command line overrides")?;
