@@ -130,10 +130,7 @@ fn missing_model_and_unavailable_provider_are_errors() {
         "{providers:?}"
     );
     for ep in [ExecutionProvider::Cuda, ExecutionProvider::Tensorrt] {
-        let o = ModelOptions {
-            provider: ep,
-            intra_threads: 1,
-        };
+        let o = ModelOptions::with_provider(ep, false);
         match Model::load(&rt, &fixture("yolov5_const.onnx"), &o) {
             Ok(m) => assert!(
                 rt.provider_available(ep),
@@ -226,7 +223,8 @@ fn radar_yolo_backend_turns_box_centres_into_detections() {
             model: fixture("yolov5_const.onnx"),
             class_names: Some(fixture("yolo_fixture.names")),
             onnxruntime: None,
-            provider: ExecutionProvider::Cpu,
+            execution_provider: ExecutionProvider::Cpu,
+            execution_provider_fallback: false,
             layout: YoloLayout::Auto,
             conf_threshold: 0.25,
             iou_threshold: 0.45,
@@ -274,7 +272,8 @@ fn camera_image_source_runs_yolo_on_png_frames() {
         class_names: Some(fixture("yolo_fixture.names")),
         feature_model: Some(fixture("image_feature.onnx")),
         onnxruntime: None,
-        provider: ExecutionProvider::Cpu,
+        execution_provider: ExecutionProvider::Cpu,
+        execution_provider_fallback: false,
         layout: YoloLayout::Auto,
         conf_threshold: 0.25,
         iou_threshold: 0.45,

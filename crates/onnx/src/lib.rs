@@ -13,7 +13,7 @@
 //! use rcmot_onnx::{find_onnxruntime, init_runtime, ExecutionProvider, ModelOptions, YoloModel, YoloOptions};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let rt = init_runtime(&find_onnxruntime(None)?)?;
-//! let opts = YoloOptions { model: ModelOptions { provider: ExecutionProvider::Cpu, ..Default::default() }, ..Default::default() };
+//! let opts = YoloOptions { model: ModelOptions::with_provider(ExecutionProvider::Cpu, false), ..Default::default() };
 //! let mut yolo = YoloModel::load(&rt, "fixtures/models/yolov8_const.onnx".as_ref(), opts)?;
 //! let img = vec![0u8; 64 * 48 * 3];
 //! yolo.set_input_rgb8(&img, 64, 48)?;
@@ -26,11 +26,14 @@
 #![warn(missing_docs)]
 
 pub mod model;
+pub mod pixels;
 pub mod yolo;
 
 pub use model::{FeatureModel, Model, ModelError, ModelOptions, TensorInfo};
+pub use pixels::{FrameView, FrameViewError, Letterboxer, Resize};
 pub use yolo::{
-    Detection, Letterbox, YoloDecodeError, YoloLayout, YoloModel, YoloOptions, decode, nms,
+    Detection, Letterbox, NamesError, YoloDecodeError, YoloLayout, YoloMetadata, YoloModel,
+    YoloOptions, decode, nms, parse_names,
 };
 
 use std::path::{Path, PathBuf};

@@ -10,9 +10,15 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelOptions {
-    /// Execution provider: `cpu`, `cuda` or `tensorrt`. A GPU provider that the loaded library
-    /// lacks is an error (never a silent CPU fallback).
-    pub provider: ExecutionProvider,
+    /// Execution provider: `cpu`, `cuda` or `tensorrt` (config key `execution_provider`;
+    /// `provider` is read as an older spelling). A GPU provider that the loaded library lacks,
+    /// or whose registration fails, is an error naming the provider and the library, unless
+    /// `execution_provider_fallback` is set.
+    #[serde(alias = "provider")]
+    pub execution_provider: ExecutionProvider,
+    /// Run on the CPU (with a warning) when `execution_provider` is not available, instead of
+    /// refusing to start. Default false: never a silent fallback.
+    pub execution_provider_fallback: bool,
     /// Intra-op threads (0 = ONNX Runtime's default).
     pub intra_threads: usize,
 }
@@ -20,8 +26,20 @@ pub struct ModelOptions {
 impl Default for ModelOptions {
     fn default() -> Self {
         Self {
-            provider: ExecutionProvider::Cpu,
+            execution_provider: ExecutionProvider::Cpu,
+            execution_provider_fallback: false,
             intra_threads: 1,
+        }
+    }
+}
+
+impl ModelOptions {
+    /// Options for `provider` (no fallback, one intra-op thread).
+    pub fn with_provider(provider: ExecutionProvider, fallback: bool) -> Self {
+        Self {
+            execution_provider: provider,
+            execution_provider_fallback: fallback,
+            ..Self::default()
         }
     }
 }
@@ -34,8 +52,9 @@ pub enum ModelError {
     MissingFile(PathBuf),
     /// The execution provider is not in the loaded ONNX Runtime.
     #[error(
-        "execution provider `{provider}` is not available in the loaded ONNX Runtime ({library}); \
-         available: {available}"
+        "execution provider `{provider}` is not available in the loaded ONNX Runtime {library} \
+         (available: {available}); use a build with it, or set execution_provider_fallback = true \
+         to run on the CPU"
     )]
     ProviderUnavailable {
         /// Requested provider (ONNX Runtime name).
@@ -45,7 +64,23 @@ pub enum ModelError {
         /// Available providers, comma-separated.
         available: String,
     },
-    /// ONNX Runtime failed (session creation, provider registration or a run).
+    /// The execution provider is in the library but could not be registered (no device, its
+    /// CUDA/TensorRT libraries missing).
+    #[error(
+        "execution provider `{provider}` of ONNX Runtime {library} failed for model {model}: {reason} \
+         (set execution_provider_fallback = true to run on the CPU instead)"
+    )]
+    ProviderFailed {
+        /// Requested provider (ONNX Runtime name).
+        provider: &'static str,
+        /// The library.
+        library: PathBuf,
+        /// The model.
+        model: PathBuf,
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+    /// ONNX Runtime failed (session creation or a run).
     #[error("ONNX Runtime, model {model}: {what}: {reason}")]
     Ort {
         /// The model.
@@ -74,6 +109,8 @@ pub struct TensorInfo {
     pub shape: Vec<i64>,
     /// True for f32 tensors.
     pub is_f32: bool,
+    /// True for f16 tensors.
+    pub is_f16: bool,
 }
 
 fn info(name: &str, t: &ValueType) -> TensorInfo {
@@ -81,6 +118,7 @@ fn info(name: &str, t: &ValueType) -> TensorInfo {
         name: name.to_string(),
         shape: t.tensor_shape().map(|s| s.to_vec()).unwrap_or_default(),
         is_f32: t.tensor_type() == Some(ort::value::TensorElementType::Float32),
+        is_f16: t.tensor_type() == Some(ort::value::TensorElementType::Float16),
     }
 }
 
@@ -108,20 +146,37 @@ impl Model {
                 reason: e.to_string(),
             }
         };
-        if opts.provider != ExecutionProvider::Cpu && !rt.provider_available(opts.provider) {
-            return Err(ModelError::ProviderUnavailable {
-                provider: opts.provider.ort_name(),
-                library: rt.library_path().to_path_buf(),
-                available: rt.available_providers().join(", "),
-            });
+        let mut provider = opts.execution_provider;
+        if provider != ExecutionProvider::Cpu && !rt.provider_available(provider) {
+            let available = rt.available_providers().join(", ");
+            if !opts.execution_provider_fallback {
+                return Err(ModelError::ProviderUnavailable {
+                    provider: provider.ort_name(),
+                    library: rt.library_path().to_path_buf(),
+                    available,
+                });
+            }
+            tracing::warn!(
+                model = %path.display(),
+                provider = provider.ort_name(),
+                library = %rt.library_path().display(),
+                %available,
+                "execution provider not available in the loaded ONNX Runtime: running on the CPU \
+                 (execution_provider_fallback = true)"
+            );
+            provider = ExecutionProvider::Cpu;
         }
-        let mut b = Session::builder(rt.environment()).map_err(ort_err("session builder"))?;
-        if opts.intra_threads > 0 {
-            b = b
-                .with_intra_threads(opts.intra_threads)
-                .map_err(|e| ort_err("intra threads")(e.into()))?;
-        }
-        let eps = match opts.provider {
+        let builder = || -> Result<_, ModelError> {
+            let mut b = Session::builder(rt.environment()).map_err(ort_err("session builder"))?;
+            if opts.intra_threads > 0 {
+                b = b
+                    .with_intra_threads(opts.intra_threads)
+                    .map_err(|e| ort_err("intra threads")(e.into()))?;
+            }
+            Ok(b)
+        };
+        let mut b = builder()?;
+        let eps = match provider {
             ExecutionProvider::Cpu => Vec::new(),
             ExecutionProvider::Cuda => vec![ort::ep::CUDA::default().build().error_on_failure()],
             ExecutionProvider::Tensorrt => {
@@ -129,9 +184,29 @@ impl Model {
             }
         };
         if !eps.is_empty() {
-            b = b
-                .with_execution_providers(eps)
-                .map_err(|e| ort_err("registering the execution provider")(e.into()))?;
+            match b.with_execution_providers(eps) {
+                Ok(with) => b = with,
+                // Compiled in but unusable here (no GPU, missing CUDA/TensorRT libraries).
+                Err(e) if opts.execution_provider_fallback => {
+                    tracing::warn!(
+                        model = %path.display(),
+                        provider = provider.ort_name(),
+                        error = %e,
+                        "registering the execution provider failed: running on the CPU \
+                         (execution_provider_fallback = true)"
+                    );
+                    provider = ExecutionProvider::Cpu;
+                    b = builder()?;
+                }
+                Err(e) => {
+                    return Err(ModelError::ProviderFailed {
+                        provider: provider.ort_name(),
+                        library: rt.library_path().to_path_buf(),
+                        model: path.to_path_buf(),
+                        reason: e.to_string(),
+                    });
+                }
+            }
         }
         let session = b
             .commit_from_file(path)
@@ -146,13 +221,13 @@ impl Model {
             .iter()
             .map(|o| info(o.name(), o.dtype()))
             .collect();
-        tracing::info!(model = %path.display(), provider = opts.provider.ort_name(), ?inputs, ?outputs, "ONNX model loaded");
+        tracing::info!(model = %path.display(), provider = provider.ort_name(), ?inputs, ?outputs, "ONNX model loaded");
         Ok(Self {
             session,
             path: path.to_path_buf(),
             inputs,
             outputs,
-            provider: opts.provider,
+            provider,
         })
     }
 
@@ -171,7 +246,7 @@ impl Model {
         &self.outputs
     }
 
-    /// The provider the session was created with.
+    /// The provider the session runs on (the CPU after a fallback).
     pub fn provider(&self) -> ExecutionProvider {
         self.provider
     }

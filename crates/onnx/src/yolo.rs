@@ -3,13 +3,19 @@
 //! Layouts (one image per batch):
 //! - YOLOv5 style `[1, N, 5 + C]`: per candidate `cx, cy, w, h, objectness, p_0 … p_{C−1}`,
 //!   score = objectness · max p;
-//! - YOLOv8 style `[1, 4 + C, N]`: per candidate (column) `cx, cy, w, h, p_0 … p_{C−1}`,
-//!   score = max p.
+//! - YOLOv8/v11 style `[1, 4 + C, N]`: per candidate (column) `cx, cy, w, h, p_0 … p_{C−1}`,
+//!   score = max p;
+//! - end-to-end `[1, N, 6]` (YOLOv10, or any ultralytics export with `nms=True`): per row
+//!   `x0, y0, x1, y1, score, class`, already suppressed (no NMS here).
+//!
+//! Outputs may be f32 or f16, inputs f32 or f16. The ultralytics `names` metadata
+//! (`{0: 'person', 1: 'bicycle', …}`) is read at load ([`parse_names`]).
 //!
 //! Boxes are in model-input pixels; [`Letterbox::to_source`] maps them back to the source image.
 
 use crate::Runtime;
 use crate::model::{Model, ModelError, ModelOptions};
+use crate::pixels::{Element, FrameView, Letterboxer, Resize};
 use ort::value::Tensor;
 use std::path::Path;
 
@@ -22,8 +28,12 @@ pub enum YoloLayout {
     Auto,
     /// `[1, N, 5 + C]`.
     V5,
-    /// `[1, 4 + C, N]`.
+    /// `[1, 4 + C, N]` (also YOLOv11).
     V8,
+    /// `[1, N, 6]`: `x0, y0, x1, y1, score, class` after the model's own NMS (YOLOv10,
+    /// `nms=True` exports). Config name `end2end`.
+    #[serde(rename = "end2end", alias = "e2e")]
+    EndToEnd,
 }
 
 /// One decoded box.
@@ -42,7 +52,7 @@ pub struct Detection {
 pub enum YoloDecodeError {
     /// The output shape fits neither layout.
     #[error(
-        "unexpected YOLO output shape {shape:?}: expected [1, N, 5+C] (YOLOv5) or [1, 4+C, N] (YOLOv8){classes}"
+        "unexpected YOLO output shape {shape:?}: expected [1, N, 5+C] (YOLOv5), [1, 4+C, N] (YOLOv8/v11) or [1, N, 6] (end-to-end){classes}"
     )]
     Shape {
         /// The shape.
@@ -87,14 +97,23 @@ pub fn resolve_layout(
         (w > 4 && num_classes.is_none_or(|c| c.checked_add(4) == Some(w)))
             .then(|| (YoloLayout::V8, n, w - 4))
     };
+    let e2e = |n: usize, w: usize| {
+        (w == 6).then_some((YoloLayout::EndToEnd, n, num_classes.unwrap_or(0)))
+    };
     let r = match layout {
         YoloLayout::V5 => v5(a, b),
         YoloLayout::V8 => v8(a, b),
+        YoloLayout::EndToEnd => e2e(a, b),
         YoloLayout::Auto => match num_classes {
-            Some(_) => v5(a, b).or_else(|| v8(a, b)),
-            // Without a class count: candidates outnumber attributes in real models.
+            // With a class count: v5 and v8 need their exact widths; `[1, N, 6]` otherwise is
+            // end-to-end (a 1-class v5 model is also `[1, N, 6]`: it stays v5, set `layout`).
+            Some(_) => v5(a, b).or_else(|| v8(a, b)).or_else(|| e2e(a, b)),
+            // Without a class count: candidates outnumber attributes in real models; six
+            // attributes per row is the end-to-end layout.
             None => {
-                if b > a {
+                if b == 6 {
+                    e2e(a, b)
+                } else if b > a {
                     v8(a, b)
                 } else {
                     v5(a, b)
@@ -128,6 +147,10 @@ pub fn decode(
             need,
         });
     }
+    if lay == YoloLayout::EndToEnd {
+        decode_end_to_end(data, n, num_classes, conf_threshold, out);
+        return Ok(lay);
+    }
     for i in 0..n {
         let at = |k: usize| match lay {
             YoloLayout::V8 => data[k * n + i],
@@ -159,6 +182,135 @@ pub fn decode(
     Ok(lay)
 }
 
+/// Largest class index an end-to-end output may give when the class count is unknown.
+const MAX_CLASS_INDEX: f32 = 65_535.0;
+
+/// `[N, 6]` rows `x0, y0, x1, y1, score, class`: rows below the threshold (the zero padding of
+/// a fixed-size output), with a non-finite value or a class index that is not one are skipped.
+fn decode_end_to_end(
+    data: &[f32],
+    n: usize,
+    num_classes: Option<usize>,
+    conf_threshold: f32,
+    out: &mut Vec<Detection>,
+) {
+    for row in data.chunks_exact(6).take(n) {
+        let score = row[4];
+        if !score.is_finite() || score < conf_threshold {
+            continue;
+        }
+        let cls = row[5];
+        let max = num_classes.map_or(MAX_CLASS_INDEX, |c| c as f32 - 1.0);
+        if !(cls.is_finite() && cls >= 0.0 && cls <= max && cls.fract() == 0.0) {
+            continue;
+        }
+        if !row[..4].iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        out.push(Detection {
+            bbox: [row[0], row[1], row[2], row[3]],
+            score,
+            class_index: cls as usize,
+        });
+    }
+}
+
+/// Why a model's `names` metadata could not be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`names` metadata at byte {at}: {reason}")]
+pub struct NamesError {
+    /// Byte offset in the string.
+    pub at: usize,
+    /// What was expected.
+    pub reason: &'static str,
+}
+
+/// Parses ultralytics' `names` metadata, a Python dict literal `{0: 'person', 1: 'car'}`
+/// (single or double quotes, backslash escapes), into names by class index (indices missing
+/// from the dict get an empty name).
+pub fn parse_names(text: &str) -> Result<Vec<String>, NamesError> {
+    let b = text.as_bytes();
+    let mut i = 0usize;
+    let err = |at: usize, reason: &'static str| NamesError { at, reason };
+    let skip_ws = |i: &mut usize| {
+        while *i < b.len() && b[*i].is_ascii_whitespace() {
+            *i += 1;
+        }
+    };
+    skip_ws(&mut i);
+    if b.get(i) != Some(&b'{') {
+        return Err(err(i, "expected `{`"));
+    }
+    i += 1;
+    let mut pairs: Vec<(usize, String)> = Vec::new();
+    loop {
+        skip_ws(&mut i);
+        if b.get(i) == Some(&b'}') {
+            i += 1;
+            break;
+        }
+        let start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            i += 1;
+        }
+        let key: usize = text[start..i]
+            .parse()
+            .map_err(|_| err(start, "expected a class index"))?;
+        if key > MAX_CLASS_INDEX as usize {
+            return Err(err(start, "class index above 65535"));
+        }
+        skip_ws(&mut i);
+        if b.get(i) != Some(&b':') {
+            return Err(err(i, "expected `:`"));
+        }
+        i += 1;
+        skip_ws(&mut i);
+        let Some(&q) = b.get(i).filter(|&&c| c == b'\'' || c == b'"') else {
+            return Err(err(i, "expected a quoted name"));
+        };
+        i += 1;
+        let mut name = String::new();
+        loop {
+            let Some(c) = text[i..].chars().next() else {
+                return Err(err(i, "unterminated name"));
+            };
+            i += c.len_utf8();
+            if c as u32 == u32::from(q) {
+                break;
+            }
+            if c == '\\' {
+                let Some(e) = text[i..].chars().next() else {
+                    return Err(err(i, "unterminated escape"));
+                };
+                i += e.len_utf8();
+                name.push(e);
+            } else {
+                name.push(c);
+            }
+        }
+        pairs.push((key, name));
+        skip_ws(&mut i);
+        match b.get(i) {
+            Some(b',') => i += 1,
+            Some(b'}') => {
+                i += 1;
+                break;
+            }
+            _ => return Err(err(i, "expected `,` or `}`")),
+        }
+    }
+    skip_ws(&mut i);
+    if i != b.len() {
+        return Err(err(i, "trailing characters"));
+    }
+    let n = pairs.iter().map(|(k, _)| k + 1).max().unwrap_or(0);
+    let mut names = vec![String::new(); n];
+    for (k, v) in pairs {
+        names[k] = v;
+    }
+    Ok(names)
+}
+
 /// Largest model input edge (px) a model may declare; the input tensor is allocated from the
 /// model's declared shape, so a hostile or broken model must not size it.
 pub const MAX_INPUT_EDGE: usize = 8192;
@@ -170,8 +322,15 @@ pub fn yolo_input_dims(
     default_edge: usize,
 ) -> Result<(usize, usize, usize), String> {
     if shape.len() != 4 || !(shape[1] == 1 || shape[1] == 3) || shape[0] > 1 {
+        let nhwc = shape.len() == 4 && (shape[3] == 3 || shape[3] == 1);
         return Err(format!(
-            "has shape {shape:?}; expected f32 [1, 3 or 1, H, W]"
+            "has shape {shape:?}; expected [1, 3 or 1, H, W] (NCHW, f32 or f16){}",
+            if nhwc {
+                ": this looks like NHWC (channels last); export an NCHW model (ultralytics \
+                 `yolo export format=onnx` gives [1, 3, H, W])"
+            } else {
+                ""
+            }
         ));
     }
     let dim = |d: i64| if d > 0 { d as u64 } else { default_edge as u64 };
@@ -280,23 +439,26 @@ pub fn bilinear_rgb8(img: &[u8], w: usize, h: usize, u: f32, v: f32) -> [f32; 3]
 
 /// YOLO model options.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct YoloOptions {
     /// Session options.
     #[serde(flatten)]
     pub model: ModelOptions,
-    /// Output layout (`auto`, `v5`, `v8`).
+    /// Output layout (`auto`, `v5`, `v8`, `end2end`).
     pub layout: YoloLayout,
-    /// Number of classes, if known (class-name file length); disambiguates the layout.
+    /// Number of classes, if known (class-name file length); disambiguates the layout. `None`:
+    /// the length of the model's `names` metadata when it has one.
     pub num_classes: Option<usize>,
     /// Minimum score.
     pub conf_threshold: f32,
-    /// NMS IoU threshold.
+    /// NMS IoU threshold (not used for end-to-end outputs).
     pub iou_threshold: f32,
     /// Maximum boxes after NMS.
     pub max_detections: usize,
     /// Input size used when the model's input H/W are dynamic.
     pub default_input_size: usize,
+    /// Sampling of the letterbox (`bilinear`, `nearest`).
+    pub resize: Resize,
 }
 
 impl Default for YoloOptions {
@@ -309,63 +471,146 @@ impl Default for YoloOptions {
             iou_threshold: 0.45,
             max_detections: 100,
             default_input_size: 640,
+            resize: Resize::Bilinear,
         }
     }
 }
 
-/// A YOLO model: one session, a reused `[1, C, H, W]` input tensor, decode + NMS into a reused list.
+/// The model's input tensor, in its element type.
+#[derive(Debug)]
+enum Input {
+    F32(Tensor<f32>),
+    F16(Tensor<half::f16>),
+}
+
+/// What the ultralytics metadata of a model says (absent keys: `None` / false).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct YoloMetadata {
+    /// Class names by index (`names`).
+    pub names: Option<Vec<String>>,
+    /// The output is end-to-end (`end2end: True`, or `nms: True` in `args`).
+    pub end2end: bool,
+}
+
+impl YoloMetadata {
+    /// Reads `names`, `end2end` and `args` of a model's custom metadata; a `names` entry that
+    /// does not parse is logged and ignored (the model still runs, classes by index).
+    fn read(model: &Model) -> Self {
+        let Ok(meta) = model.session.metadata() else {
+            return Self::default();
+        };
+        let names = meta.custom("names").and_then(|t| match parse_names(&t) {
+            Ok(n) => Some(n),
+            Err(e) => {
+                tracing::warn!(model = %model.path().display(), error = %e, "ignoring the model's names metadata");
+                None
+            }
+        });
+        let truthy =
+            |v: Option<String>| v.is_some_and(|v| v.trim() == "True" || v.trim() == "true");
+        let nms_arg = meta.custom("args").is_some_and(|a| {
+            let a = a.replace(' ', "");
+            a.contains("'nms':True") || a.contains("\"nms\":true")
+        });
+        Self {
+            names,
+            end2end: truthy(meta.custom("end2end")) || nms_arg,
+        }
+    }
+}
+
+/// A YOLO model: one session, a reused `[1, C, H, W]` input tensor (f32 or f16), decode + NMS
+/// into a reused list.
 #[derive(Debug)]
 pub struct YoloModel {
     model: Model,
     opts: YoloOptions,
-    input: Tensor<f32>,
+    input: Input,
     input_name: String,
     output_name: String,
+    output_f16: bool,
     channels: usize,
     w: usize,
     h: usize,
     letterbox: Letterbox,
+    letterboxer: Letterboxer,
+    metadata: YoloMetadata,
     dets: Vec<Detection>,
     shape: Vec<usize>,
+    converted: Vec<f32>,
     layout: Option<YoloLayout>,
 }
 
 impl YoloModel {
-    /// Loads the model and checks its signature (f32 input `[1, 1|3, H, W]`, one rank-3 output
-    /// fitting a layout when its shape is static).
-    pub fn load(rt: &Runtime, path: &Path, opts: YoloOptions) -> Result<Self, ModelError> {
+    /// Loads the model and checks its signature (f32 or f16 input `[1, 1|3, H, W]`, one rank-3
+    /// f32 or f16 output fitting a layout when its shape is static). The class count is
+    /// `opts.num_classes`, else the length of the model's `names` metadata.
+    pub fn load(rt: &Runtime, path: &Path, mut opts: YoloOptions) -> Result<Self, ModelError> {
         let model = Model::load(rt, path, &opts.model)?;
         let (Some(inp), Some(outp)) = (model.inputs().first(), model.outputs().first()) else {
             return Err(model.sig("needs an input and an output".into()));
         };
-        let dims = if inp.is_f32 {
+        let dims = if inp.is_f32 || inp.is_f16 {
             yolo_input_dims(&inp.shape, opts.default_input_size)
         } else {
-            Err(format!("is not f32 (shape {:?})", inp.shape))
+            Err(format!(
+                "has shape {:?} and is neither f32 nor f16",
+                inp.shape
+            ))
         };
         let (channels, h, w) = dims.map_err(|e| model.sig(format!("input `{}` {e}", inp.name)))?;
+        if !(outp.is_f32 || outp.is_f16) {
+            return Err(model.sig(format!(
+                "output `{}` (shape {:?}) is neither f32 nor f16",
+                outp.name, outp.shape
+            )));
+        }
+        let metadata = YoloMetadata::read(&model);
+        if opts.num_classes.is_none() {
+            opts.num_classes = metadata.names.as_ref().map(Vec::len);
+        }
+        if opts.layout == YoloLayout::Auto && metadata.end2end {
+            opts.layout = YoloLayout::EndToEnd;
+        }
         let mut layout = None;
+        let mut candidates = 1024;
         if outp.shape.iter().all(|&d| d > 0) {
             let shape: Vec<usize> = outp.shape.iter().map(|&d| d as usize).collect();
-            let (l, _, _) = resolve_layout(&shape, opts.layout, opts.num_classes)
+            let (l, n, _) = resolve_layout(&shape, opts.layout, opts.num_classes)
                 .map_err(|e| model.sig(format!("output `{}`: {e}", outp.name)))?;
             layout = Some(l);
+            candidates = candidates.max(n.min(1 << 20));
         }
-        let input = Tensor::from_array((
-            [1usize, channels, h, w],
-            vec![0f32; channels * h * w].into_boxed_slice(),
-        ))
-        .map_err(|e| model.err("allocating the input", e))?;
+        let n = channels * h * w;
+        let input = if inp.is_f16 {
+            Input::F16(
+                Tensor::from_array((
+                    [1usize, channels, h, w],
+                    vec![half::f16::ZERO; n].into_boxed_slice(),
+                ))
+                .map_err(|e| model.err("allocating the input", e))?,
+            )
+        } else {
+            Input::F32(
+                Tensor::from_array(([1usize, channels, h, w], vec![0f32; n].into_boxed_slice()))
+                    .map_err(|e| model.err("allocating the input", e))?,
+            )
+        };
+        let out_len = crate::model::feature_output_values(&outp.shape).unwrap_or(0);
         Ok(Self {
             input_name: inp.name.clone(),
             output_name: outp.name.clone(),
+            output_f16: outp.is_f16,
+            converted: Vec::with_capacity(if outp.is_f16 { out_len.min(1 << 24) } else { 0 }),
             model,
             input,
             channels,
             w,
             h,
             letterbox: Letterbox::default(),
-            dets: Vec::with_capacity(1024),
+            letterboxer: Letterboxer::new(w, h, opts.resize),
+            metadata,
+            dets: Vec::with_capacity(candidates),
             shape: Vec::with_capacity(4),
             layout,
             opts,
@@ -380,6 +625,16 @@ impl YoloModel {
     /// Input channels (1 or 3).
     pub fn channels(&self) -> usize {
         self.channels
+    }
+
+    /// True when the model takes an f16 input.
+    pub fn input_is_f16(&self) -> bool {
+        matches!(self.input, Input::F16(_))
+    }
+
+    /// True when the model gives an f16 output.
+    pub fn output_is_f16(&self) -> bool {
+        self.output_f16
     }
 
     /// The letterbox of the last input.
@@ -397,37 +652,39 @@ impl YoloModel {
         &self.model
     }
 
-    /// Letterboxes an RGB8 image (`w × h × 3`, row-major) into the input (bilinear, pad 114/255,
-    /// RGB scaled to [0, 1]; a 1-channel model gets the mean of R, G, B).
+    /// The model's ultralytics metadata (`names`, end-to-end).
+    pub fn metadata(&self) -> &YoloMetadata {
+        &self.metadata
+    }
+
+    /// The output layout: resolved at load for a static output shape, else after the first run
+    /// (`Auto` until then).
+    pub fn layout(&self) -> YoloLayout {
+        self.layout.unwrap_or(self.opts.layout)
+    }
+
+    /// The options, with the class count and layout completed from the metadata.
+    pub fn options(&self) -> &YoloOptions {
+        &self.opts
+    }
+
+    /// Letterboxes a camera frame into the input, reading its pixels in place (RGB8, BGR8,
+    /// GRAY8, NV12, YUYV; bilinear or nearest as configured; pad 114; RGB in [0, 1]; a
+    /// 1-channel model gets the mean of R, G, B). Allocates nothing.
+    pub fn set_input_frame(&mut self, frame: &FrameView<'_>) {
+        let ch = self.channels;
+        self.letterbox = match &mut self.input {
+            Input::F32(t) => self.letterboxer.run(frame, ch, t.extract_tensor_mut().1),
+            Input::F16(t) => self.letterboxer.run(frame, ch, t.extract_tensor_mut().1),
+        };
+    }
+
+    /// Letterboxes an RGB8 image (`w × h × 3`, row-major) into the input (see
+    /// [`YoloModel::set_input_frame`]).
     pub fn set_input_rgb8(&mut self, img: &[u8], w: usize, h: usize) -> Result<(), ModelError> {
-        if w == 0 || h == 0 || img.len() < w * h * 3 {
-            return Err(self.model.sig(format!(
-                "image buffer of {} bytes is too small for {w}×{h} RGB",
-                img.len()
-            )));
-        }
-        let lb = Letterbox::new(w, h, self.w, self.h);
-        self.letterbox = lb;
-        let (tw, th, ch) = (self.w, self.h, self.channels);
-        let (_, data) = self.input.extract_tensor_mut();
-        for y in 0..th {
-            for x in 0..tw {
-                let su = (x as f32 + 0.5 - lb.pad_x) / lb.scale;
-                let sv = (y as f32 + 0.5 - lb.pad_y) / lb.scale;
-                let px = if su < 0.0 || sv < 0.0 || su >= w as f32 || sv >= h as f32 {
-                    [114.0 / 255.0; 3]
-                } else {
-                    bilinear_rgb8(img, w, h, su, sv)
-                };
-                if ch == 3 {
-                    for (c, v) in px.iter().enumerate() {
-                        data[(c * th + y) * tw + x] = *v;
-                    }
-                } else {
-                    data[y * tw + x] = (px[0] + px[1] + px[2]) / 3.0;
-                }
-            }
-        }
+        let frame = FrameView::new(img, w, h, w.saturating_mul(3), shm_types::PixelFormat::Rgb8)
+            .map_err(|e| self.model.sig(format!("RGB8 image {w}×{h}: {e}")))?;
+        self.set_input_frame(&frame);
         Ok(())
     }
 
@@ -441,7 +698,7 @@ impl YoloModel {
         lo: f32,
         hi: f32,
     ) -> Result<(), ModelError> {
-        if w == 0 || h == 0 || img.len() < w * h {
+        if w == 0 || h == 0 || img.len() < w.saturating_mul(h) {
             return Err(self.model.sig(format!(
                 "image of {} values is too small for {w}×{h}",
                 img.len()
@@ -451,55 +708,107 @@ impl YoloModel {
         self.letterbox = lb;
         let span = if hi > lo { hi - lo } else { 1.0 };
         let (tw, th, ch) = (self.w, self.h, self.channels);
-        let (_, data) = self.input.extract_tensor_mut();
-        for y in 0..th {
+        let value = |x: usize, y: usize| {
             let sv = (y as f32 + 0.5 - lb.pad_y) / lb.scale;
-            for x in 0..tw {
-                let su = (x as f32 + 0.5 - lb.pad_x) / lb.scale;
-                let v = if su < 0.0 || sv < 0.0 || su >= w as f32 || sv >= h as f32 {
-                    0.0
-                } else {
-                    ((img[sv as usize * w + su as usize] - lo) / span).clamp(0.0, 1.0)
-                };
-                for c in 0..ch {
-                    data[(c * th + y) * tw + x] = v;
+            let su = (x as f32 + 0.5 - lb.pad_x) / lb.scale;
+            if su < 0.0 || sv < 0.0 || su >= w as f32 || sv >= h as f32 {
+                0.0
+            } else {
+                ((img[sv as usize * w + su as usize] - lo) / span).clamp(0.0, 1.0)
+            }
+        };
+        fn fill<T: Element>(
+            data: &mut [T],
+            tw: usize,
+            th: usize,
+            ch: usize,
+            value: impl Fn(usize, usize) -> f32,
+        ) {
+            for y in 0..th {
+                for x in 0..tw {
+                    let v = T::from_f32(value(x, y));
+                    for c in 0..ch {
+                        data[(c * th + y) * tw + x] = v;
+                    }
                 }
             }
+        }
+        match &mut self.input {
+            Input::F32(t) => fill(t.extract_tensor_mut().1, tw, th, ch, value),
+            Input::F16(t) => fill(t.extract_tensor_mut().1, tw, th, ch, value),
         }
         Ok(())
     }
 
-    /// Runs the model on the current input; returns the boxes after decode and NMS, in source
-    /// image pixels (letterbox undone), sorted by descending score.
+    /// Runs the session on the current input and drops the outputs: ONNX Runtime's own cost
+    /// (time and allocations) without rcmot's decode, for benchmarks and the allocation test.
+    pub fn run_only(&mut self) -> Result<(), ModelError> {
+        let path = self.model.path().to_path_buf();
+        let r = match &self.input {
+            Input::F32(t) => self
+                .model
+                .session
+                .run(ort::inputs![self.input_name.as_str() => t]),
+            Input::F16(t) => self
+                .model
+                .session
+                .run(ort::inputs![self.input_name.as_str() => t]),
+        };
+        r.map(drop).map_err(|e| ModelError::Ort {
+            model: path,
+            what: "run",
+            reason: e.to_string(),
+        })
+    }
+
+    /// Runs the model on the current input; returns the boxes after decode and NMS (none for
+    /// end-to-end outputs), in source image pixels (letterbox undone), sorted by descending
+    /// score. rcmot's part (f16 conversion into a reused buffer, decode, NMS) allocates nothing
+    /// after the first frame.
     pub fn infer(&mut self) -> Result<&[Detection], ModelError> {
         let path = self.model.path().to_path_buf();
-        let res = self
-            .model
-            .session
-            .run(ort::inputs![self.input_name.as_str() => &self.input])
-            .map_err(|e| ModelError::Ort {
-                model: path.clone(),
-                what: "run",
-                reason: e.to_string(),
-            })?;
+        let res = match &self.input {
+            Input::F32(t) => self
+                .model
+                .session
+                .run(ort::inputs![self.input_name.as_str() => t]),
+            Input::F16(t) => self
+                .model
+                .session
+                .run(ort::inputs![self.input_name.as_str() => t]),
+        }
+        .map_err(|e| ModelError::Ort {
+            model: path.clone(),
+            what: "run",
+            reason: e.to_string(),
+        })?;
         let Some(v) = res.get(&self.output_name) else {
             return Err(ModelError::Signature {
                 model: path,
                 reason: format!("run returned no output `{}`", self.output_name),
             });
         };
-        let (shape, data) = v.try_extract_tensor::<f32>().map_err(|e| ModelError::Ort {
+        let read_err = |e: ort::Error| ModelError::Ort {
             model: path.clone(),
             what: "reading the output",
             reason: e.to_string(),
-        })?;
+        };
         self.shape.clear();
-        self.shape.extend(shape.iter().map(|&d| d.max(0) as usize));
-        let layout = self.layout.unwrap_or(self.opts.layout);
+        let data: &[f32] = if self.output_f16 {
+            let (shape, data) = v.try_extract_tensor::<half::f16>().map_err(read_err)?;
+            self.shape.extend(shape.iter().map(|&d| d.max(0) as usize));
+            self.converted.clear();
+            self.converted.extend(data.iter().map(|x| x.to_f32()));
+            &self.converted
+        } else {
+            let (shape, data) = v.try_extract_tensor::<f32>().map_err(read_err)?;
+            self.shape.extend(shape.iter().map(|&d| d.max(0) as usize));
+            data
+        };
         let lay = decode(
             &self.shape,
             data,
-            layout,
+            self.layout.unwrap_or(self.opts.layout),
             self.opts.num_classes,
             self.opts.conf_threshold,
             &mut self.dets,
@@ -510,11 +819,16 @@ impl YoloModel {
         })?;
         drop(res);
         self.layout = Some(lay);
-        nms(
-            &mut self.dets,
-            self.opts.iou_threshold,
-            self.opts.max_detections,
-        );
+        if lay == YoloLayout::EndToEnd {
+            // Already suppressed by the model: order and cap only.
+            nms(&mut self.dets, f32::INFINITY, self.opts.max_detections);
+        } else {
+            nms(
+                &mut self.dets,
+                self.opts.iou_threshold,
+                self.opts.max_detections,
+            );
+        }
         for d in &mut self.dets {
             d.bbox = self.letterbox.to_source(d.bbox);
         }
@@ -690,6 +1004,75 @@ mod tests {
         assert!(matches!(e, YoloDecodeError::Shape { .. }));
         let e = decode(&[1, 4, 7], &[0.0; 10], YoloLayout::V5, None, 0.1, &mut out).unwrap_err();
         assert!(matches!(e, YoloDecodeError::Length { .. }));
+    }
+
+    #[test]
+    fn decodes_end_to_end_rows_without_nms() {
+        // [1, 4, 6]: two overlapping boxes of one class (both kept: the model already
+        // suppressed), one padding row (score 0), one with a non-integer class (skipped).
+        let data = [
+            10.0, 20.0, 30.0, 60.0, 0.9, 2.0, //
+            12.0, 20.0, 32.0, 60.0, 0.8, 2.0, //
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, //
+            1.0, 1.0, 2.0, 2.0, 0.9, 1.5,
+        ];
+        let mut out = Vec::new();
+        let lay = decode(&[1, 4, 6], &data, YoloLayout::Auto, None, 0.25, &mut out).unwrap();
+        assert_eq!(lay, YoloLayout::EndToEnd);
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[0].bbox, [10.0, 20.0, 30.0, 60.0]);
+        assert_eq!((out[0].class_index, out[0].score), (2, 0.9));
+        assert_eq!(out[1].bbox, [12.0, 20.0, 32.0, 60.0]);
+        // With 80 classes `[1, N, 6]` can only be end-to-end; with 1 class it is v5 unless
+        // the layout says end2end; class 2 of a 2-class model is out of range.
+        assert_eq!(
+            resolve_layout(&[1, 300, 6], YoloLayout::Auto, Some(80)).unwrap(),
+            (YoloLayout::EndToEnd, 300, 80)
+        );
+        assert_eq!(
+            resolve_layout(&[1, 300, 6], YoloLayout::Auto, Some(1))
+                .unwrap()
+                .0,
+            YoloLayout::V5
+        );
+        assert_eq!(
+            resolve_layout(&[1, 300, 6], YoloLayout::EndToEnd, Some(1))
+                .unwrap()
+                .0,
+            YoloLayout::EndToEnd
+        );
+        decode(
+            &[1, 4, 6],
+            &data,
+            YoloLayout::EndToEnd,
+            Some(2),
+            0.25,
+            &mut out,
+        )
+        .unwrap();
+        assert!(out.is_empty(), "{out:?}");
+        assert!(resolve_layout(&[1, 300, 7], YoloLayout::EndToEnd, None).is_err());
+    }
+
+    #[test]
+    fn parses_ultralytics_names() {
+        let n =
+            parse_names("{0: 'person', 1: 'bicycle', 2: \"traffic light\", 4: 'it\\'s'}").unwrap();
+        assert_eq!(n, ["person", "bicycle", "traffic light", "", "it's"]);
+        assert_eq!(parse_names("{}").unwrap(), Vec::<String>::new());
+        assert_eq!(parse_names(" {0:'a',} ").unwrap(), ["a"]);
+        for bad in [
+            "[0, 1]",
+            "{0: person}",
+            "{a: 'x'}",
+            "{0: 'x'",
+            "{0: 'x'} y",
+            "{99999999: 'x'}",
+        ] {
+            assert!(parse_names(bad).is_err(), "{bad}");
+        }
+        let e = parse_names("{0: 'a' 1: 'b'}").unwrap_err();
+        assert_eq!(e.at, 8, "{e}");
     }
 
     #[test]

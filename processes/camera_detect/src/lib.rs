@@ -18,7 +18,9 @@
 
 #![warn(missing_docs)]
 
+pub mod frames_node;
 pub mod node;
+pub mod pixels;
 
 use rcmot_onnx::{
     ExecutionProvider, FeatureModel, ModelOptions, YoloLayout, YoloModel, YoloOptions,
@@ -93,6 +95,14 @@ pub enum CameraError {
     /// A model failed to load or run.
     #[error(transparent)]
     Model(#[from] rcmot_onnx::ModelError),
+    /// A configuration cannot be used where it was given.
+    #[error("{what}: {reason}")]
+    Config {
+        /// What was configured.
+        what: &'static str,
+        /// Why it does not fit.
+        reason: String,
+    },
 }
 
 /// A source of camera detection frames.
@@ -576,9 +586,13 @@ pub struct ImageSourceConfig {
     /// ONNX Runtime library.
     #[serde(default)]
     pub onnxruntime: Option<PathBuf>,
-    /// Execution provider.
+    /// Execution provider: `cpu`, `cuda` or `tensorrt` (`provider` is read as an older
+    /// spelling). One the loaded ONNX Runtime lacks is an error naming it and the library.
+    #[serde(default, alias = "provider")]
+    pub execution_provider: ExecutionProvider,
+    /// Run on the CPU (with a warning) when `execution_provider` is not available.
     #[serde(default)]
-    pub provider: ExecutionProvider,
+    pub execution_provider_fallback: bool,
     /// YOLO output layout.
     #[serde(default)]
     pub layout: YoloLayout,
@@ -689,10 +703,8 @@ impl ImageSource {
             None => None,
         };
         let rt = rcmot_onnx::init_default(cfg.onnxruntime.as_deref())?;
-        let mopts = ModelOptions {
-            provider: cfg.provider,
-            intra_threads: 1,
-        };
+        let mopts =
+            ModelOptions::with_provider(cfg.execution_provider, cfg.execution_provider_fallback);
         let yolo = YoloModel::load(
             &rt,
             &cfg.model,
@@ -704,6 +716,7 @@ impl ImageSource {
                 iou_threshold: cfg.iou_threshold,
                 max_detections: 100,
                 default_input_size: 640,
+                ..YoloOptions::default()
             },
         )?;
         let feature = match &cfg.feature_model {
@@ -811,7 +824,8 @@ impl CameraSource for ImageSource {
 // ---------------------------------------------------------------------------------------------
 // Config
 
-/// `[source]` of the camera process config: `kind = "csv" | "sim" | "images"`.
+/// `[source]` of the camera process config: `kind = "csv" | "sim-boxes" | "images" | "frames"`
+/// (`sim` is read as an older name of `sim-boxes`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum SourceConfig {
@@ -823,7 +837,9 @@ pub enum SourceConfig {
         #[serde(default)]
         pacing: Pacing,
     },
-    /// The live simulator (an error when built without feature `sim`).
+    /// Boxes from the live simulator's truth, no pixels (an error when built without feature
+    /// `sim`).
+    #[serde(rename = "sim-boxes", alias = "sim")]
     Sim {
         /// Preset name or scenario TOML.
         scenario: String,
@@ -833,6 +849,9 @@ pub enum SourceConfig {
     },
     /// Image frames through YOLO.
     Images(ImageSourceConfig),
+    /// Camera frames from shared memory through YOLO (`camera_detect --source frames`; a stage,
+    /// not a [`CameraSource`]).
+    Frames(pixels::PixelDetectorConfig),
 }
 
 impl ImageSourceConfig {
@@ -884,6 +903,7 @@ impl rcmot_config::Validate for SourceConfig {
                 }
             }
             Self::Images(c) => c.validate(),
+            Self::Frames(c) => c.validate(),
         }
     }
 }
@@ -908,6 +928,16 @@ pub fn open_source(
             });
         }
         SourceConfig::Images(c) => Box::new(ImageSource::open(c)?),
+        SourceConfig::Frames(c) => {
+            return Err(CameraError::Config {
+                what: "source kind \"frames\"",
+                reason: format!(
+                    "model {} runs on live camera frames (rcmot-camera-detect --source frames), \
+                     not as a detection source",
+                    c.model.display()
+                ),
+            });
+        }
     })
 }
 

@@ -1,7 +1,8 @@
 //! [`CameraNode`]: the process `camera_detect` as a [`rcmot_ipc::runtime::Source`], and its
 //! command-line options ([`CameraArgs`]).
 //!
-//! - `--source sim`: camera frame `j` is captured at `sim_epoch + offset + j·period` of the
+//! - `--source sim-boxes` (`sim` is an older spelling, deprecated): boxes from the simulator's
+//!   truth, no pixels; camera frame `j` is captured at `sim_epoch + offset + j·period` of the
 //!   scenario (the same epoch as the radar's `sim` source, so both see one world); a camera
 //!   outage publishes nothing.
 //! - `--source csv`: replays a recording's `camera.csv` (`frame,t_ns,class,conf,u0,v0,u1,v1`),
@@ -11,6 +12,9 @@
 //!   (e.g. `t_ns = 1e18`) is refused and counted as `rejected` instead of being waited for.
 //! - `--source images`: a directory of image files through a YOLO ONNX model
 //!   ([`crate::ImageSource`]; `--model`, `--onnxruntime`, `--timestamps`).
+//! - `--source frames`: camera frames from `camera_ingest` over shared memory through a YOLO
+//!   ONNX model: not a source but a stage ([`crate::frames_node::FramesStage`], started by
+//!   `main` through [`CameraArgs::frames_config`]); `--model` or `--source-config`.
 //!
 //! Every detection gets the built-in 128-d camera feature ([`crate::builtin_feature`]) unless
 //! the source computed one. `seq` is gap-free per run (outage frames are not published).
@@ -32,8 +36,11 @@ use crate::{CameraError, CameraSource, CsvSource, ImageSource, Pacing};
 /// Where detections come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SourceKind {
-    /// Built-in simulator (live, truth-free).
+    /// Boxes from the built-in simulator (live, no pixels); `sim` is accepted as an older name.
+    #[value(name = "sim-boxes", alias = "sim")]
     Sim,
+    /// Camera frames (`camera_frames` service) through a YOLO ONNX model.
+    Frames,
     /// A recording's camera.csv.
     Csv,
     /// Image files through a YOLO ONNX model.
@@ -85,9 +92,70 @@ pub struct CameraArgs {
     /// images: `file,t_ns` timestamp list (default: files by name at 30 fps).
     #[arg(long)]
     pub timestamps: Option<PathBuf>,
-    /// images: ONNX Runtime library (default: the usual search, see rcmot_onnx).
+    /// images / frames: ONNX Runtime library (default: the usual search, see rcmot_onnx).
     #[arg(long)]
     pub onnxruntime: Option<PathBuf>,
+    /// frames: a camera source TOML with `kind = "frames"` (model, classes, provider,
+    /// thresholds; see `crate::pixels::PixelDetectorConfig`) instead of the options below.
+    #[arg(long)]
+    pub source_config: Option<PathBuf>,
+    /// images / frames: class names, one per line in model order (default for frames: the
+    /// model's `names` metadata, else COCO-80).
+    #[arg(long)]
+    pub class_names: Option<PathBuf>,
+    /// images / frames: ONNX Runtime execution provider (`cpu`, `cuda`, `tensorrt`).
+    #[arg(long, default_value = "cpu")]
+    pub execution_provider: rcmot_onnx::ExecutionProvider,
+    /// images / frames: run on the CPU (warning) when the provider is not available.
+    #[arg(long)]
+    pub execution_provider_fallback: bool,
+    /// frames: minimum score.
+    #[arg(long, default_value_t = 0.25)]
+    pub conf_threshold: f32,
+    /// frames: letterbox sampling (`bilinear`, `nearest`).
+    #[arg(long, default_value = "bilinear")]
+    pub resize: String,
+}
+
+impl CameraArgs {
+    /// The detector of `--source frames`: `--source-config` (`kind = "frames"`), else built
+    /// from `--model` and the other options.
+    pub fn frames_config(&self) -> Result<crate::pixels::PixelDetectorConfig, CameraSetupError> {
+        if let Some(p) = &self.source_config {
+            return match crate::SourceConfig::load(p) {
+                Ok(crate::SourceConfig::Frames(c)) => Ok(c),
+                Ok(_) => Err(CameraSetupError::Config(format!(
+                    "{}: --source frames needs kind = \"frames\"",
+                    p.display()
+                ))),
+                Err(e) => Err(CameraSetupError::Config(e.to_string())),
+            };
+        }
+        let model = self.model.clone().ok_or(CameraSetupError::Missing(
+            "--source frames needs --model <yolo.onnx> or --source-config <toml>",
+        ))?;
+        let resize = match self.resize.as_str() {
+            "bilinear" => rcmot_onnx::Resize::Bilinear,
+            "nearest" => rcmot_onnx::Resize::Nearest,
+            other => {
+                return Err(CameraSetupError::Config(format!(
+                    "--resize {other}: expected bilinear or nearest"
+                )));
+            }
+        };
+        let cfg = crate::pixels::PixelDetectorConfig {
+            class_names: self.class_names.clone(),
+            onnxruntime: self.onnxruntime.clone(),
+            execution_provider: self.execution_provider,
+            execution_provider_fallback: self.execution_provider_fallback,
+            conf_threshold: self.conf_threshold,
+            resize,
+            ..crate::pixels::PixelDetectorConfig::for_model(model)
+        };
+        rcmot_config::Validate::validate(&cfg)
+            .map_err(|e| CameraSetupError::Config(format!("command line: {e}")))?;
+        Ok(cfg)
+    }
 }
 
 /// Errors of building the camera source.
@@ -96,6 +164,9 @@ pub enum CameraSetupError {
     /// A required option is missing.
     #[error("{0}")]
     Missing(&'static str),
+    /// A config file or option value is invalid.
+    #[error("{0}")]
+    Config(String),
     /// A source or its metadata failed to open.
     #[error("{what}: {source}")]
     Open {
@@ -118,6 +189,11 @@ fn make_source(args: &CameraArgs) -> Result<Box<dyn CameraSource>, CameraSetupEr
         SourceKind::Sim => {
             return Err(CameraSetupError::Missing(
                 "--source sim needs the `sim` feature (this binary was built without the simulator)",
+            ));
+        }
+        SourceKind::Frames => {
+            return Err(CameraSetupError::Missing(
+                "--source frames runs as a stage (FramesStage), not a source",
             ));
         }
         #[cfg(feature = "sim")]
@@ -153,10 +229,11 @@ fn make_source(args: &CameraArgs) -> Result<Box<dyn CameraSource>, CameraSetupEr
                 timestamps: args.timestamps.clone(),
                 period_ms: 1000.0 / 30.0,
                 model,
-                class_names: None,
+                class_names: args.class_names.clone(),
                 feature_model: None,
                 onnxruntime: args.onnxruntime.clone(),
-                provider: Default::default(),
+                execution_provider: args.execution_provider,
+                execution_provider_fallback: args.execution_provider_fallback,
                 layout: Default::default(),
                 conf_threshold: 0.25,
                 iou_threshold: 0.45,

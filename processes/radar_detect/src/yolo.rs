@@ -22,9 +22,13 @@ pub struct RadarYoloConfig {
     /// The ONNX Runtime library (default: `ORT_DYLIB_PATH`, then `.venv`).
     #[serde(default)]
     pub onnxruntime: Option<PathBuf>,
-    /// Execution provider.
+    /// Execution provider: `cpu`, `cuda` or `tensorrt` (`provider` is read as an older
+    /// spelling). One the loaded ONNX Runtime lacks is an error naming it and the library.
+    #[serde(default, alias = "provider")]
+    pub execution_provider: ExecutionProvider,
+    /// Run on the CPU (with a warning) when `execution_provider` is not available.
     #[serde(default)]
-    pub provider: ExecutionProvider,
+    pub execution_provider_fallback: bool,
     /// Output layout (`auto`, `v5`, `v8`).
     #[serde(default)]
     pub layout: YoloLayout,
@@ -125,16 +129,17 @@ impl RadarYolo {
             .map(|n| ObjectClass::from_name(n).unwrap_or(ObjectClass::Unknown))
             .collect::<Vec<_>>();
         let opts = YoloOptions {
-            model: ModelOptions {
-                provider: cfg.provider,
-                intra_threads: 1,
-            },
+            model: ModelOptions::with_provider(
+                cfg.execution_provider,
+                cfg.execution_provider_fallback,
+            ),
             layout: cfg.layout,
             num_classes: (!names.is_empty()).then_some(names.len()),
             conf_threshold: cfg.conf_threshold,
             iou_threshold: cfg.iou_threshold,
             max_detections: 100,
             default_input_size: 256,
+            ..YoloOptions::default()
         };
         let model = YoloModel::load(&rt, &cfg.model, opts)?;
         Ok(Self {

@@ -4,8 +4,8 @@
 //! account frames of any type.
 
 use shm_types::{
-    AdcHeader, Calibration, CameraDetections, FrameHeader, RadCubeHeader, RadarDetections, Stage,
-    Tracks, monotonic_ns,
+    AdcHeader, Calibration, CameraDetections, CameraFrameHeader, FrameHeader, RadCubeHeader,
+    RadarDetections, Stage, Tracks, monotonic_ns,
 };
 
 use crate::service::{
@@ -40,6 +40,7 @@ framed!(
     RadCubeHeader,
     RadarDetections,
     CameraDetections,
+    CameraFrameHeader,
     Calibration,
     Tracks
 );
