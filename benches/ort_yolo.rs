@@ -2,10 +2,18 @@
 //! accuracy): letterbox a 1280×720 RGB8 frame into the 64×64 input, `Session::run`, decode + NMS;
 //! and the RadarYOLO path on a 256×256 dB map. Median and tails from an own loop plus criterion.
 //!
+//! The camera pixel path (`camera_detect --source frames`): a 640×480 camera frame (RGB8, NV12,
+//! YUYV) letterboxed from its bytes into the 640×640 input of `yolov8_640_bench.onnx` (COCO
+//! YOLOv8n shapes, `[1, 84, 8400]` output, near-free graph), then run + decode of the full-size
+//! output, and the whole `PixelDetector::detect` per frame. This is rcmot's share of a
+//! detector frame; a real YOLOv8n adds its own inference time (see docs/benchmarks.md).
+//!
 //! `taskset -c 1 cargo bench --bench ort_yolo` (needs .venv's ONNX Runtime, see tools/setup-python.sh)
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rcmot_onnx::{YoloModel, YoloOptions, init_default};
+use rcmot_camera_detect::pixels::{PixelDetector, PixelDetectorConfig};
+use rcmot_onnx::{Resize, YoloModel, YoloOptions, init_default};
+use shm_types::{CameraDetections, CameraFrameHeader, FrameHeader, PixelFormat};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
@@ -64,6 +72,33 @@ fn bench(c: &mut Criterion) {
         v5.set_input_gray_f32(black_box(&db), 256, 256, 0.0, 60.0)
             .unwrap();
     });
+    let mut out = Box::new(CameraDetections::EMPTY);
+    for resize in [Resize::Bilinear, Resize::Nearest] {
+        let cfg = PixelDetectorConfig {
+            resize,
+            ..PixelDetectorConfig::for_model(dir.join("yolov8_640_bench.onnx"))
+        };
+        let mut det = PixelDetector::load_with(&rt, &cfg).unwrap();
+        for format in [PixelFormat::Rgb8, PixelFormat::Nv12, PixelFormat::Yuyv] {
+            let hdr = CameraFrameHeader::packed(FrameHeader::default(), 640, 480, format);
+            let px: Vec<u8> = (0..hdr.payload_bytes).map(|i| (i % 251) as u8).collect();
+            let tag = format!("{} 640x480 -> 640x640 {resize:?}", format.name());
+            timing(&format!("pixels letterbox {tag}"), 300, || {
+                black_box(det.set_input(&hdr, black_box(&px)).unwrap());
+            });
+            if resize == Resize::Bilinear && format == PixelFormat::Rgb8 {
+                timing("pixels run only (ort, 640 bench model)", 300, || {
+                    det.yolo_mut().run_only().unwrap();
+                });
+                timing("pixels run + decode [1,84,8400]", 300, || {
+                    black_box(det.yolo_mut().infer().unwrap().len());
+                });
+            }
+            timing(&format!("pixels detect (letterbox+run+decode) {tag}"), 300, || {
+                det.detect(&hdr, black_box(&px), &mut out).unwrap();
+            });
+        }
+    }
     let mut g = c.benchmark_group("ort_yolo");
     g.bench_function("yolov5_fixture_infer", |b| {
         b.iter(|| black_box(v5.infer().unwrap().len()))

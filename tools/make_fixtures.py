@@ -23,6 +23,10 @@ They test decoding, NMS and plumbing, not accuracy. Every output is known in clo
 - yolo_e2e_mean.onnx: input [1,3,64,64] -> [1,1,6] = one box (8, 8, 24, 40), score = mean of the
   R plane of the input, class 0 (`names` {0: 'car'}): the score shows what the letterbox wrote.
 - yolo_nhwc.onnx: input [1,64,64,3] (channels last) -> [1,6,4]: refused at load.
+- yolov8_640_bench.onnx: the shapes of a COCO YOLOv8n export, input [1,3,640,640] -> [1,84,8400],
+  every candidate the same column (box 320,320,64,64, class scores 0.01, below the default
+  threshold), built with Expand so the file stays tiny: benches/ort_yolo.rs times the pixel
+  path's letterbox and a full-size decode with it (ONNX Runtime's run is near free here).
 """
 
 import os
@@ -158,6 +162,28 @@ def nhwc(v8):
     save(helper.make_model(g, opset_imports=OPSET, producer_name="rcmot-fixtures"), "yolo_nhwc.onnx")
 
 
+def v8_640_bench():
+    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, 640, 640])
+    output = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, 84, 8400])
+    col = np.full((1, 84, 1), 0.01, dtype=np.float32)
+    col[0, :4, 0] = [320.0, 320.0, 64.0, 64.0]
+    nodes = [
+        helper.make_node("ReduceMean", ["images"], ["m"], axes=[1, 2, 3], keepdims=0),
+        helper.make_node("Mul", ["m", "zero"], ["m0"]),
+        helper.make_node("Expand", ["col", "shape"], ["grid"]),
+        helper.make_node("Add", ["grid", "m0"], ["output0"]),
+    ]
+    inits = [
+        numpy_helper.from_array(col, "col"),
+        numpy_helper.from_array(np.array([1, 84, 8400], dtype=np.int64), "shape"),
+        numpy_helper.from_array(np.array([0.0], dtype=np.float32), "zero"),
+    ]
+    g = helper.make_graph(nodes, "yolov8_640_bench", [images], [output], inits)
+    m = helper.make_model(g, opset_imports=OPSET, producer_name="rcmot-fixtures")
+    names = "{" + ", ".join(f"{i}: 'class{i}'" for i in range(80)) + "}"
+    save(with_meta(m, {"names": names}), "yolov8_640_bench.onnx")
+
+
 def image_feature():
     image = helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 32, 32])
     feature = helper.make_tensor_value_info("feature", TensorProto.FLOAT, [1, 128])
@@ -205,6 +231,7 @@ def main():
     v8_f16(v8)
     e2e_mean()
     nhwc(v8)
+    v8_640_bench()
     image_feature()
     cfd_head()
     with open(os.path.join(OUT, "yolo_fixture.names"), "w") as f:

@@ -1064,6 +1064,45 @@ mod tests {
     }
 
     #[test]
+    fn sim_boxes_is_the_source_name_and_sim_an_alias_and_frames_loads_a_detector() {
+        for kind in ["sim-boxes", "sim"] {
+            let c = SourceConfig::parse(
+                &format!("kind = \"{kind}\"\nscenario = \"controlled-1\"\n"),
+                "cam.toml",
+            )
+            .unwrap();
+            assert!(matches!(c, SourceConfig::Sim { .. }), "{kind}");
+        }
+        let c = SourceConfig::parse(
+            "kind = \"frames\"\nmodel = \"m.onnx\"\nexecution_provider = \"tensorrt\"\n\
+             execution_provider_fallback = true\nlayout = \"end2end\"\nresize = \"nearest\"\n",
+            "cam.toml",
+        )
+        .unwrap();
+        let SourceConfig::Frames(f) = c else {
+            panic!("{c:?}")
+        };
+        assert_eq!(f.execution_provider, ExecutionProvider::Tensorrt);
+        assert!(f.execution_provider_fallback);
+        assert_eq!(f.layout, YoloLayout::EndToEnd);
+        assert_eq!(f.resize, rcmot_onnx::Resize::Nearest);
+        assert_eq!(f.max_detections, shm_types::MAX_CAMERA_DETECTIONS);
+        let e = SourceConfig::parse(
+            "kind = \"frames\"\nmodel = \"m.onnx\"\nexecution_provider = \"npu\"\n",
+            "cam.toml",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("npu"), "{e}");
+        let e = SourceConfig::parse(
+            "kind = \"frames\"\nmodel = \"m.onnx\"\nconf_threshold = 2\n",
+            "cam.toml",
+        )
+        .unwrap_err();
+        assert_eq!(e.field(), Some("conf_threshold"), "{e}");
+        assert!(open_source(&SourceConfig::Frames(f), 0).is_err());
+    }
+
+    #[test]
     fn source_config_parses() {
         let c: SourceConfig =
             toml::from_str("kind = \"sim\"\nscenario = \"controlled-1\"\nseed = 3\n").unwrap();

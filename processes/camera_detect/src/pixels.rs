@@ -228,6 +228,11 @@ impl PixelDetector {
         &self.yolo
     }
 
+    /// The model, to run it step by step (benchmarks, the allocation test).
+    pub fn yolo_mut(&mut self) -> &mut YoloModel {
+        &mut self.yolo
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> PixelStats {
         self.stats

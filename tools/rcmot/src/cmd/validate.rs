@@ -13,7 +13,7 @@
 //! | `scenario` | top-level `duration_s`, or `[[objects]]` / `[camera]` / `[noise]` / `[clutter]` |
 //! | `detector` | `backend`, `[cfar]`, `[grouping]` or `[yolo]` |
 //! | `fft` | `azimuth_bins`, `range_window`, `doppler_window` or `clutter_removal` |
-//! | `camera-source` | top-level `kind` (`csv`, `sim`, `images`) |
+//! | `camera-source` | top-level `kind` (`csv`, `sim-boxes` (alias `sim`), `images`, `frames`) |
 //! | `calib-config` | `cfd_threshold`, `align_tolerance_ms`, `min_pairs`, `[sampling]`, `[ransac]`, `[builtin_cfd]` |
 //! | `track` | `gate_m`, `[association]`, `[lifecycle]`, `[kalman]`, `[motion]`, `[fusion]`, `[category]` |
 //!
@@ -49,7 +49,7 @@ pub enum Kind {
     Detector,
     /// FFT options TOML (`radar_fft --fft-config`).
     Fft,
-    /// Camera source config TOML (`kind = "csv" | "sim" | "images"`).
+    /// Camera source config TOML (`kind = "csv" | "sim-boxes" | "images" | "frames"`).
     CameraSource,
     /// Online calibration config TOML (`rcmot calibrate --config`).
     CalibConfig,
@@ -240,9 +240,14 @@ pub fn validate_file(
                 rcmot_camera_detect::SourceConfig::Sim { scenario, .. } => {
                     rcmot_sim::Scenario::load(&scenario)
                         .with_context(|| format!("{origin}: scenario"))?;
-                    format!("sim source, scenario {scenario:?}")
+                    format!("sim-boxes source, scenario {scenario:?}")
                 }
                 rcmot_camera_detect::SourceConfig::Images(_) => "images source".to_owned(),
+                rcmot_camera_detect::SourceConfig::Frames(f) => format!(
+                    "frames source, model {}, {}",
+                    f.model.display(),
+                    f.execution_provider.ort_name()
+                ),
             }
         }
         Kind::CalibConfig => {
@@ -380,6 +385,16 @@ mod tests {
             (
                 "cam.toml",
                 "kind = \"sim\"\nscenario = \"controlled-1\"\n",
+                Kind::CameraSource,
+            ),
+            (
+                "cam2.toml",
+                "kind = \"sim-boxes\"\nscenario = \"controlled-1\"\n",
+                Kind::CameraSource,
+            ),
+            (
+                "cam3.toml",
+                "kind = \"frames\"\nmodel = \"m.onnx\"\nexecution_provider = \"cuda\"\n",
                 Kind::CameraSource,
             ),
             (
