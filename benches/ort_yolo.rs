@@ -94,9 +94,13 @@ fn bench(c: &mut Criterion) {
                     black_box(det.yolo_mut().infer().unwrap().len());
                 });
             }
-            timing(&format!("pixels detect (letterbox+run+decode) {tag}"), 300, || {
-                det.detect(&hdr, black_box(&px), &mut out).unwrap();
-            });
+            timing(
+                &format!("pixels detect (letterbox+run+decode) {tag}"),
+                300,
+                || {
+                    det.detect(&hdr, black_box(&px), &mut out).unwrap();
+                },
+            );
         }
     }
     let mut g = c.benchmark_group("ort_yolo");
