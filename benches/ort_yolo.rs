@@ -42,6 +42,41 @@ fn timing(name: &str, iters: usize, mut f: impl FnMut()) {
     );
 }
 
+/// CPU time of the calling thread, µs (what the work costs, without the waits for a core that
+/// dominate wall time on the loaded 2-core machine).
+fn thread_cpu_us() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant Linux supports.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e6 + ts.tv_nsec as f64 / 1e3
+}
+
+/// Like [`timing`], with the on-CPU time per call next to the wall time.
+fn timing_cpu(name: &str, iters: usize, mut f: impl FnMut()) {
+    for _ in 0..10 {
+        f();
+    }
+    let (mut wall, mut cpu): (Vec<f64>, Vec<f64>) = (0..iters)
+        .map(|_| {
+            let (s, c) = (Instant::now(), thread_cpu_us());
+            f();
+            (s.elapsed().as_secs_f64() * 1e6, thread_cpu_us() - c)
+        })
+        .unzip();
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    println!(
+        "{name}: on-CPU p50 {:.0} us p99 {:.0} us | wall p50 {:.0} us p99 {:.0} us  ({iters} iters)",
+        p(&cpu, 0.5),
+        p(&cpu, 0.99),
+        p(&wall, 0.5),
+        p(&wall, 0.99)
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let rt = match init_default(None) {
         Ok(rt) => rt,
@@ -83,18 +118,18 @@ fn bench(c: &mut Criterion) {
             let hdr = CameraFrameHeader::packed(FrameHeader::default(), 640, 480, format);
             let px: Vec<u8> = (0..hdr.payload_bytes).map(|i| (i % 251) as u8).collect();
             let tag = format!("{} 640x480 -> 640x640 {resize:?}", format.name());
-            timing(&format!("pixels letterbox {tag}"), 300, || {
+            timing_cpu(&format!("pixels letterbox {tag}"), 300, || {
                 black_box(det.set_input(&hdr, black_box(&px)).unwrap());
             });
             if resize == Resize::Bilinear && format == PixelFormat::Rgb8 {
-                timing("pixels run only (ort, 640 bench model)", 300, || {
+                timing_cpu("pixels run only (ort, 640 bench model)", 300, || {
                     det.yolo_mut().run_only().unwrap();
                 });
-                timing("pixels run + decode [1,84,8400]", 300, || {
+                timing_cpu("pixels run + decode [1,84,8400]", 300, || {
                     black_box(det.yolo_mut().infer().unwrap().len());
                 });
             }
-            timing(
+            timing_cpu(
                 &format!("pixels detect (letterbox+run+decode) {tag}"),
                 300,
                 || {

@@ -141,12 +141,15 @@ impl<'a> FrameView<'a> {
 
     /// The RGB value (0..=255) of pixel `(x, y)`; `x < width`, `y < height`.
     pub fn rgb(&self, x: usize, y: usize) -> [f32; 3] {
+        fn px<F: Fetch>(f: F, v: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+            f.finish(f.raw(v, x, y))
+        }
         match self.format {
-            PixelFormat::Rgb8 => Rgb.fetch(self, x, y),
-            PixelFormat::Bgr8 => Bgr.fetch(self, x, y),
-            PixelFormat::Gray8 => Gray.fetch(self, x, y),
-            PixelFormat::Nv12 => Nv12.fetch(self, x, y),
-            PixelFormat::Yuyv => Yuyv.fetch(self, x, y),
+            PixelFormat::Rgb8 => px(Rgb, self, x, y),
+            PixelFormat::Bgr8 => px(Bgr, self, x, y),
+            PixelFormat::Gray8 => px(Gray, self, x, y),
+            PixelFormat::Nv12 => px(Nv12, self, x, y),
+            PixelFormat::Yuyv => px(Yuyv, self, x, y),
         }
     }
 }
@@ -171,9 +174,15 @@ impl Element for half::f16 {
     }
 }
 
-/// Reads one pixel as RGB 0..=255 (monomorphised per format: no dispatch per pixel).
+/// Reads one pixel in the format's own three components (R, G, B or Y, U, V; monomorphised
+/// per format: no dispatch per pixel), and turns (interpolated) components into RGB 0..=255.
+/// Interpolating Y, U, V before the (linear) conversion gives the same result as converting
+/// the four neighbours first, up to the clamping of out-of-gamut values, at a quarter of the cost.
 trait Fetch: Copy {
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3];
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3];
+    fn finish(self, raw: [f32; 3]) -> [f32; 3] {
+        raw
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -190,8 +199,8 @@ struct Yuyv;
 // Indexing below is in bounds: `FrameView::new` checked `image_bytes(stride, height) ≤ len`,
 // `stride ≥ min_stride(width)`, and the callers pass `x < width`, `y < height`.
 impl Fetch for Rgb {
-    #[inline]
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+    #[inline(always)]
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
         let i = y * f.stride + 3 * x;
         let p = &f.data[i..i + 3];
         [f32::from(p[0]), f32::from(p[1]), f32::from(p[2])]
@@ -199,8 +208,8 @@ impl Fetch for Rgb {
 }
 
 impl Fetch for Bgr {
-    #[inline]
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+    #[inline(always)]
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
         let i = y * f.stride + 3 * x;
         let p = &f.data[i..i + 3];
         [f32::from(p[2]), f32::from(p[1]), f32::from(p[0])]
@@ -208,8 +217,8 @@ impl Fetch for Bgr {
 }
 
 impl Fetch for Gray {
-    #[inline]
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+    #[inline(always)]
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
         let v = f32::from(f.data[y * f.stride + x]);
         [v, v, v]
     }
@@ -218,9 +227,14 @@ impl Fetch for Gray {
 /// BT.601 limited range YUV → RGB, 0..=255.
 #[inline]
 pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [f32; 3] {
-    let c = 1.164_383 * (f32::from(y) - 16.0);
-    let d = f32::from(u) - 128.0;
-    let e = f32::from(v) - 128.0;
+    yuv_f32_to_rgb([f32::from(y), f32::from(u), f32::from(v)])
+}
+
+#[inline(always)]
+fn yuv_f32_to_rgb([y, u, v]: [f32; 3]) -> [f32; 3] {
+    let c = 1.164_383 * (y - 16.0);
+    let d = u - 128.0;
+    let e = v - 128.0;
     [
         (c + 1.596_027 * e).clamp(0.0, 255.0),
         (c - 0.391_762 * d - 0.812_968 * e).clamp(0.0, 255.0),
@@ -229,20 +243,29 @@ pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [f32; 3] {
 }
 
 impl Fetch for Nv12 {
-    #[inline]
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+    #[inline(always)]
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
         let yv = f.data[y * f.stride + x];
         let uv = (f.height + y / 2) * f.stride + (x & !1);
-        yuv_to_rgb(yv, f.data[uv], f.data[uv + 1])
+        let p = &f.data[uv..uv + 2];
+        [f32::from(yv), f32::from(p[0]), f32::from(p[1])]
+    }
+    #[inline(always)]
+    fn finish(self, raw: [f32; 3]) -> [f32; 3] {
+        yuv_f32_to_rgb(raw)
     }
 }
 
 impl Fetch for Yuyv {
-    #[inline]
-    fn fetch(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
+    #[inline(always)]
+    fn raw(self, f: &FrameView<'_>, x: usize, y: usize) -> [f32; 3] {
         let i = y * f.stride + 4 * (x / 2);
         let p = &f.data[i..i + 4];
-        yuv_to_rgb(p[2 * (x & 1)], p[1], p[3])
+        [f32::from(p[2 * (x & 1)]), f32::from(p[1]), f32::from(p[3])]
+    }
+    #[inline(always)]
+    fn finish(self, raw: [f32; 3]) -> [f32; 3] {
+        yuv_f32_to_rgb(raw)
     }
 }
 
@@ -334,8 +357,8 @@ impl Letterboxer {
     }
 
     /// Letterboxes `frame` into `dst` (`channels × dst_h × dst_w`, planar; 3 channels = R, G, B,
-    /// 1 channel = the mean of R, G, B) and returns the geometry. `dst` shorter than that is
-    /// left partly unwritten (the model's tensor always has the right length).
+    /// 1 channel = the mean of R, G, B) and returns the geometry. A `dst` shorter than that is
+    /// left unwritten (the model's tensor always has the right length).
     pub fn run<T: Element>(
         &mut self,
         frame: &FrameView<'_>,
@@ -353,6 +376,25 @@ impl Letterboxer {
         self.geometry
     }
 
+    #[inline(always)]
+    fn sample<F: Fetch>(&self, fetch: F, frame: &FrameView<'_>, cx: &Tap, ry: &Tap) -> [f32; 3] {
+        if self.resize == Resize::Nearest {
+            return fetch.finish(fetch.raw(frame, cx.i0, ry.i0));
+        }
+        let a = fetch.raw(frame, cx.i0, ry.i0);
+        let b = fetch.raw(frame, cx.i1, ry.i0);
+        let c = fetch.raw(frame, cx.i0, ry.i1);
+        let d = fetch.raw(frame, cx.i1, ry.i1);
+        let (wx, wy) = (cx.w1, ry.w1);
+        let mut o = [0f32; 3];
+        for k in 0..3 {
+            let top = a[k] + (b[k] - a[k]) * wx;
+            let bot = c[k] + (d[k] - c[k]) * wx;
+            o[k] = top + (bot - top) * wy;
+        }
+        fetch.finish(o)
+    }
+
     fn fill<F: Fetch, T: Element>(
         &self,
         fetch: F,
@@ -360,46 +402,48 @@ impl Letterboxer {
         channels: usize,
         dst: &mut [T],
     ) {
-        let plane = self.dst_w * self.dst_h;
+        let (w, plane) = (self.dst_w, self.dst_w * self.dst_h);
         let pad = T::from_f32(PAD);
-        let scale = 1.0 / 255.0;
-        for (y, ry) in self.rows.iter().enumerate() {
-            for (x, cx) in self.cols.iter().enumerate() {
-                let at = y * self.dst_w + x;
-                if !(ry.inside && cx.inside) {
-                    for c in 0..channels {
-                        if let Some(d) = dst.get_mut(c * plane + at) {
-                            *d = pad;
-                        }
-                    }
+        let k = 1.0 / 255.0;
+        if channels >= 3 && dst.len() >= 3 * plane {
+            let (p0, rest) = dst.split_at_mut(plane);
+            let (p1, rest) = rest.split_at_mut(plane);
+            let p2 = &mut rest[..plane];
+            let rows = p0
+                .chunks_exact_mut(w)
+                .zip(p1.chunks_exact_mut(w).zip(p2.chunks_exact_mut(w)));
+            for (ry, (r0, (r1, r2))) in self.rows.iter().zip(rows) {
+                if !ry.inside {
+                    r0.fill(pad);
+                    r1.fill(pad);
+                    r2.fill(pad);
                     continue;
                 }
-                let px = if self.resize == Resize::Nearest {
-                    fetch.fetch(frame, cx.i0, ry.i0)
-                } else {
-                    let a = fetch.fetch(frame, cx.i0, ry.i0);
-                    let b = fetch.fetch(frame, cx.i1, ry.i0);
-                    let c = fetch.fetch(frame, cx.i0, ry.i1);
-                    let d = fetch.fetch(frame, cx.i1, ry.i1);
-                    let (wx, wy) = (cx.w1, ry.w1);
-                    let mut o = [0f32; 3];
-                    for k in 0..3 {
-                        let top = a[k] + (b[k] - a[k]) * wx;
-                        let bot = c[k] + (d[k] - c[k]) * wx;
-                        o[k] = top + (bot - top) * wy;
+                let px = r0.iter_mut().zip(r1.iter_mut().zip(r2.iter_mut()));
+                for (cx, (o0, (o1, o2))) in self.cols.iter().zip(px) {
+                    if !cx.inside {
+                        (*o0, *o1, *o2) = (pad, pad, pad);
+                        continue;
                     }
-                    o
-                };
-                if channels == 1 {
-                    if let Some(d) = dst.get_mut(at) {
-                        *d = T::from_f32((px[0] + px[1] + px[2]) * (scale / 3.0));
-                    }
-                } else {
-                    for (c, v) in px.iter().enumerate().take(channels) {
-                        if let Some(d) = dst.get_mut(c * plane + at) {
-                            *d = T::from_f32(v * scale);
-                        }
-                    }
+                    let v = self.sample(fetch, frame, cx, ry);
+                    *o0 = T::from_f32(v[0] * k);
+                    *o1 = T::from_f32(v[1] * k);
+                    *o2 = T::from_f32(v[2] * k);
+                }
+            }
+        } else if channels >= 1 && dst.len() >= plane {
+            for (ry, r0) in self.rows.iter().zip(dst[..plane].chunks_exact_mut(w)) {
+                if !ry.inside {
+                    r0.fill(pad);
+                    continue;
+                }
+                for (cx, o) in self.cols.iter().zip(r0.iter_mut()) {
+                    *o = if cx.inside {
+                        let v = self.sample(fetch, frame, cx, ry);
+                        T::from_f32((v[0] + v[1] + v[2]) * (k / 3.0))
+                    } else {
+                        pad
+                    };
                 }
             }
         }
@@ -495,8 +539,8 @@ mod tests {
         assert_eq!((g.scale, g.pad_x, g.pad_y), (0.5, 0.0, 1.0));
         for c in 0..3 {
             for x in 0..4 {
-                assert_eq!(out[c * 16 + x], PAD, "top pad");
-                assert_eq!(out[c * 16 + 12 + x], PAD, "bottom pad");
+                assert_eq!(out[c * 16 + x], 114.0 / 255.0, "top pad");
+                assert_eq!(out[c * 16 + 12 + x], 114.0 / 255.0, "bottom pad");
             }
         }
         // Output (x = 1, y = 1) covers source x 2..4, y 0..2: R mean of 40, 60 = 50, G of 0, 30.
