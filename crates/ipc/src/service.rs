@@ -62,10 +62,10 @@ unsafe impl Pod for shm_types::FrameHeader {}
 unsafe impl Pod for shm_types::AdcHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader and u32/f32 fields.
 unsafe impl Pod for shm_types::RadCubeHeader {}
+// SAFETY: `repr(C)` integers and a `FrameHeader` only, no padding (size pinned at 128 bytes).
+unsafe impl Pod for shm_types::CameraFrameHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader, a byte array and u32/u64 fields.
 unsafe impl Pod for shm_types::TelemetryHeader {}
-// SAFETY: `#[repr(C)]`; FrameHeader and u32/u64 fields (the format is a raw u32 code).
-unsafe impl Pod for shm_types::CameraFrameHeader {}
 
 /// Wake (event) service of a data service: the inputs one consumer waits on share one; a name
 /// outside [`shm_types::service_names`] gets its own `wake/<name>`.
