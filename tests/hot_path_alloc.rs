@@ -12,8 +12,6 @@
 //!
 //! Telemetry encoding (every 500 ms, off the frame path) is excluded on purpose; it may allocate.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use rcmot_ipc::{
@@ -29,57 +27,13 @@ use shm_types::{
     Tracks, monotonic_ns, service_names as names,
 };
 
+mod alloc_counter;
 mod common;
 
-struct Counting;
+use alloc_counter::ICEORYX2_LOAN_RC_BYTES;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-static BYTES: AtomicU64 = AtomicU64::new(0);
-/// Allocations of exactly [`ICEORYX2_LOAN_RC_BYTES`] (the upstream per-loan `Rc`).
-static LOAN_RCS: AtomicU64 = AtomicU64::new(0);
-
-/// Size of the `Rc<ChunkMutInnerSharedState>` iceoryx2 0.10 allocates per loan.
-const ICEORYX2_LOAN_RC_BYTES: usize = 48;
 /// Samples loaned per frame: ADC, RAD, radar detections, radar/camera/fusion tracks.
 const LOANS_PER_FRAME: u64 = 6;
-
-fn note(size: usize) {
-    if COUNTING.load(Ordering::Relaxed) {
-        if size == ICEORYX2_LOAN_RC_BYTES {
-            LOAN_RCS.fetch_add(1, Ordering::Relaxed);
-        } else {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-            BYTES.fetch_add(size as u64, Ordering::Relaxed);
-        }
-    }
-}
-
-// SAFETY: forwards every call unchanged to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// A small profile (64 samples, 16 loops, 3 TX, 4 RX) so the debug-build test is quick; the
 /// code path is the one of the default profile.
@@ -288,18 +242,15 @@ fn ipc_pipeline_frame_path_allocates_nothing() {
             while tracks_sub.receive().expect("rx").is_some() {}
         }
         const N: u64 = 100;
-        ALLOCS.store(0, Ordering::SeqCst);
-        BYTES.store(0, Ordering::SeqCst);
-        LOAN_RCS.store(0, Ordering::SeqCst);
-        COUNTING.store(true, Ordering::SeqCst);
-        for seq in 30..30 + N {
-            p.frame(seq);
-            while let Some(t) = tracks_sub.receive().expect("rx") {
-                assert_eq!(t.tracker, TrackerKind::Fusion as u32);
+        let counted = alloc_counter::count(|| {
+            for seq in 30..30 + N {
+                p.frame(seq);
+                while let Some(t) = tracks_sub.receive().expect("rx") {
+                    assert_eq!(t.tracker, TrackerKind::Fusion as u32);
+                }
             }
-        }
-        COUNTING.store(false, Ordering::SeqCst);
-        let (allocs, bytes) = (ALLOCS.load(Ordering::SeqCst), BYTES.load(Ordering::SeqCst));
+        });
+        let (allocs, bytes) = (counted.allocs, counted.bytes);
         // three inputs per frame, no gaps, a hop recorded on each
         assert_eq!(p.counters.received, 3 * (30 + N));
         assert_eq!(p.counters.dropped_overflow, 0);
@@ -313,7 +264,7 @@ fn ipc_pipeline_frame_path_allocates_nothing() {
             (0, 0),
             "{allocs} allocations ({bytes} bytes) in {N} frames on the hot path"
         );
-        let rcs = LOAN_RCS.load(Ordering::SeqCst);
+        let rcs = counted.loan_rcs;
         assert_eq!(
             rcs,
             LOANS_PER_FRAME * N,

@@ -3,7 +3,10 @@
 //! `rcmot replay` on that recording.
 //!
 //! What is compared: `tracks_fusion.csv` of the run directory against replay's
-//! `tracks_fusion.csv`, row by row (frame, t_ns, id, class, x, y, vx, vy).
+//! `tracks_fusion.csv`, byte for byte (header and every row: frame, t_ns, id, class, x, y, vx,
+//! vy), on campus-street seed 1, 10 s (300 radar / 299 camera frames). The tracker must also
+//! have been calibrated (replay's `calibration.json` exists), so the comparison covers fusion
+//! with camera positions, not radar-only tracking.
 
 use std::path::Path;
 use std::time::Duration;
@@ -47,10 +50,6 @@ fn rows(path: &Path) -> Vec<String> {
 }
 
 #[test]
-#[ignore = "not yet equal: with the offline pipeline on the live data path (merged) the lockstep run \
-            completes on campus-street 3 s, but gives 767 fused rows against replay's 772, first \
-            difference at the first rows (live frame 3, replay frame 2): open work of issue 13 \
-            (frame numbering of the tracks CSV, who drives the first steps)"]
 fn lockstep_run_gives_the_tracks_of_replay() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("rec");
@@ -60,7 +59,7 @@ fn lockstep_run_gives_the_tracks_of_replay() {
             "--scenario",
             "campus-street",
             "--seconds",
-            "4",
+            "10",
             "--seed",
             "1",
             "--out",
@@ -99,6 +98,10 @@ fn lockstep_run_gives_the_tracks_of_replay() {
     );
     assert!(r.status.success(), "replay failed: {}", r.stderr);
 
+    assert!(
+        rep.join("calibration.json").exists(),
+        "the recording must be long enough for a calibration (fusion with camera positions)"
+    );
     let live = rows(&out.join("tracks_fusion.csv"));
     let replay = rows(&rep.join("tracks_fusion.csv"));
     assert!(replay.len() > 50, "replay made only {} rows", replay.len());

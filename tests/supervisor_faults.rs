@@ -11,18 +11,17 @@ use supervisor_support as s;
 const LIMIT: Duration = Duration::from_secs(60);
 
 fn pipeline(ns: &str, out: &std::path::Path, extra_run: &str, processes: &str) -> String {
-    format!(
-        "[run]\nduration_s = 3\nnamespace = \"{ns}\"\noutput_dir = \"{}\"\nsim_start_delay_ms = 100\n\
-         status_period_ms = 500\nshutdown_grace_ms = 1000\n{extra_run}\n{processes}",
-        out.display()
-    )
+    let defaults = [
+        ("duration_s", "3"),
+        ("sim_start_delay_ms", "100"),
+        ("shutdown_grace_ms", "1000"),
+    ];
+    s::pipeline(ns, out, &defaults, extra_run, processes)
 }
 
 #[test]
 fn crash_loop_stops_after_max_restarts_and_the_report_says_so() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("crashloop");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("crashloop");
     let p = s::write(
         dir.path(),
         "p.toml",
@@ -63,9 +62,7 @@ fn crash_loop_stops_after_max_restarts_and_the_report_says_so() {
 
 #[test]
 fn a_child_ignoring_sigterm_is_killed_after_the_grace_period() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("stubborn");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("stubborn");
     let p = s::write(
         dir.path(),
         "p.toml",
@@ -101,9 +98,7 @@ fn a_child_ignoring_sigterm_is_killed_after_the_grace_period() {
 
 #[test]
 fn a_crashed_producer_is_restarted_and_its_tracks_resume() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("resume");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("resume");
     let marker = dir.path().join("crashed-once");
     let p = s::write(
         dir.path(),
@@ -152,9 +147,7 @@ fn a_crashed_producer_is_restarted_and_its_tracks_resume() {
 
 #[test]
 fn sigint_stops_the_run_cleanly_and_writes_the_report() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("sigint");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("sigint");
     let p = s::write(
         dir.path(),
         "p.toml",
@@ -237,9 +230,7 @@ fn bad_pipeline_toml_names_the_key_and_line() {
 
 #[test]
 fn a_missing_binary_is_named_and_nothing_starts() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("missing");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("missing");
     let p = s::write(
         dir.path(),
         "p.toml",

@@ -16,20 +16,12 @@ const LIMIT: Duration = Duration::from_secs(90);
 
 /// A pipeline of `processes`; `[run]` lines in `extra_run` replace the defaults here.
 fn pipeline(ns: &str, out: &Path, extra_run: &str, processes: &str) -> String {
-    let mut run = String::new();
-    for (key, default) in [
+    let defaults = [
         ("duration_s", "3"),
         ("sim_start_delay_ms", "100"),
         ("shutdown_grace_ms", "2000"),
-    ] {
-        if !extra_run.contains(key) {
-            run.push_str(&format!("{key} = {default}\n"));
-        }
-    }
-    format!(
-        "[run]\n{run}namespace = \"{ns}\"\noutput_dir = \"{}\"\nstatus_period_ms = 500\n{extra_run}\n{processes}",
-        out.display()
-    )
+    ];
+    s::pipeline(ns, out, &defaults, extra_run, processes)
 }
 
 /// True while `pid` exists and is not a zombie.
@@ -127,9 +119,7 @@ fn stall_run(
     extra_run: &str,
     processes: &str,
 ) -> (s::Finished, serde_json::Value, String) {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace(tag);
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch(tag);
     let p = s::write(
         dir.path(),
         "p.toml",
@@ -196,9 +186,7 @@ fn a_process_whose_counters_freeze_while_upstream_produces_is_a_stall() {
 /// process SIGSTOPped for 5 s.
 #[test]
 fn a_sigstopped_process_is_detected_and_the_run_fails() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("stall-stop");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("stall-stop");
     let p = s::write(
         dir.path(),
         "p.toml",
@@ -239,9 +227,7 @@ fn a_sigstopped_process_is_detected_and_the_run_fails() {
 
 #[test]
 fn every_start_gets_its_generation_so_ids_stay_unique_across_restarts() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("generation");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("generation");
     let marker = dir.path().join("crashed-once");
     let p = s::write(
         dir.path(),
@@ -275,9 +261,7 @@ fn every_start_gets_its_generation_so_ids_stay_unique_across_restarts() {
 #[test]
 fn systemd_gets_ready_watchdog_and_stopping() {
     use std::os::unix::net::UnixDatagram;
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("sdnotify");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("sdnotify");
     let sock_path = dir.path().join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
@@ -325,9 +309,7 @@ fn systemd_gets_ready_watchdog_and_stopping() {
 
 #[test]
 fn absurd_durations_and_sizes_are_refused_by_validate_and_run() {
-    let dir = tempfile::tempdir().unwrap();
-    let ns = s::namespace("bounds");
-    let out = dir.path().join("run");
+    let (dir, ns, out) = s::scratch("bounds");
     let proc_a = "[[process]]\nname = \"a\"\nbinary = \"rcmot-misbehave\"\n";
     for (extra, services, field) in [
         (

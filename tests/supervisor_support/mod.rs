@@ -109,6 +109,36 @@ pub fn wait_bounded(mut child: Child, limit: Duration) -> Finished {
     }
 }
 
+/// A scratch directory for one run: (the directory, a namespace unique to `tag`, `dir/run` for
+/// the run's output).
+pub fn scratch(tag: &str) -> (tempfile::TempDir, String, PathBuf) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    (dir, namespace(tag), out)
+}
+
+/// A pipeline of `processes` (`[[process]]` tables) with namespace `ns`, output `out` and
+/// `status_period_ms = 500`: each `[run]` key of `defaults` unless `extra_run` sets it, then
+/// `extra_run`.
+pub fn pipeline(
+    ns: &str,
+    out: &Path,
+    defaults: &[(&str, &str)],
+    extra_run: &str,
+    processes: &str,
+) -> String {
+    let mut run = String::new();
+    for (key, value) in defaults {
+        if !extra_run.contains(key) {
+            run.push_str(&format!("{key} = {value}\n"));
+        }
+    }
+    format!(
+        "[run]\n{run}namespace = \"{ns}\"\noutput_dir = \"{}\"\nstatus_period_ms = 500\n{extra_run}\n{processes}",
+        out.display()
+    )
+}
+
 /// Writes `text` as `name` into `dir` and returns the path.
 pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);

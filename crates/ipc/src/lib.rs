@@ -64,8 +64,8 @@ pub use node::{
     remove_namespace_segment, set_group_access, validate_namespace,
 };
 pub use process::{
-    CommonArgs, PinError, ProcessContext, START_GENERATION_ENV, StartError, init_tracing,
-    pin_to_core, start_generation,
+    CommonArgs, PinError, ProcessContext, START_GENERATION_ENV, StartError, error_chain,
+    init_tracing, pin_to_core, start_generation,
 };
 pub use service::{
     Inbox, OpenError, Pod, PublishError, ReceiveError, SliceLoan, SlicePublisher, SliceSample,

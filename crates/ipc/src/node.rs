@@ -1,7 +1,7 @@
 //! The iceoryx2 node of a process: namespace, per-namespace iceoryx2 config, shutdown latch.
 
 use std::cell::Cell;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeWaitFailure;
@@ -438,21 +438,6 @@ impl IpcNode {
     pub fn cleanup_dead_nodes(&self) -> (u64, u64) {
         let state = self.node.try_cleanup_dead_nodes();
         (state.cleanups, state.failed_cleanups)
-    }
-
-    /// Sleeps up to `timeout` in steps, returning early (true) on a termination request.
-    pub fn sleep_interruptible(&self, timeout: Duration) -> bool {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if self.shutdown_requested() {
-                return true;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            std::thread::sleep((deadline - now).min(Duration::from_millis(20)));
-        }
     }
 }
 

@@ -74,6 +74,39 @@ impl CommonArgs {
     }
 }
 
+/// `e` and its causes joined by `": "`, as anyhow's `{:#}` prints them, but without a cause
+/// whose message the one before already ends with: an error type that prints its source in its
+/// own message (`#[error("{path}: {source}")]`) *and* returns it from `source()` is said once.
+///
+/// ```
+/// #[derive(Debug, thiserror::Error)]
+/// #[error("camera.csv: {source}")]
+/// struct Outer { source: std::io::Error }
+/// let e = Outer { source: std::io::Error::other("rows out of order") };
+/// assert_eq!(rcmot_ipc::error_chain(&e), "camera.csv: rows out of order");
+/// // A cause its parent does not print is kept.
+/// #[derive(Debug, thiserror::Error)]
+/// #[error("reading camera.csv")]
+/// struct Reading { source: std::io::Error }
+/// let e = Reading { source: std::io::Error::other("permission denied") };
+/// assert_eq!(rcmot_ipc::error_chain(&e), "reading camera.csv: permission denied");
+/// ```
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut prev = out.clone();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let msg = c.to_string();
+        if !prev.ends_with(&msg) {
+            out.push_str(": ");
+            out.push_str(&msg);
+        }
+        prev = msg;
+        cause = c.source();
+    }
+    out
+}
+
 /// Installs a `tracing` subscriber writing to stderr with the `--log` / `RUST_LOG` filter, and
 /// sets iceoryx2's own log level (`IOX2_LOG_LEVEL`, default warn); iceoryx2 messages arrive in
 /// the same `tracing` stream (its `tracing` logger feature). Safe to call twice.

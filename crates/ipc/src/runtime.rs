@@ -79,6 +79,13 @@ use crate::service::{OpenError, Pod, SliceSubscriber, ValueSubscriber, WaitError
 use crate::stats::{InputPort, StageCounters};
 use crate::telemetry::TelemetryPublisher;
 
+/// Calls `step` until it returns false (the process should end) or fails: the loop of both
+/// runners' `run`.
+fn until_done(mut step: impl FnMut() -> Result<bool, RunError>) -> Result<(), RunError> {
+    while step()? {}
+    Ok(())
+}
+
 /// The error type of the trait methods a process implements ([`Stage`], [`Source`]): any error
 /// converts into it with `?` (an `anyhow::Error` too).
 pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
@@ -223,6 +230,19 @@ impl<'a> Io<'a> {
             .map(|l| l.await_peer(self.ctx, peer, frame))
         {
             tracing::warn!(error = %e, "lockstep: waiting for {} failed", peer.name());
+        }
+    }
+
+    /// In lockstep mode, from a consumer's [`Stage::shutdown`]: waits (bounded, shutdown-aware)
+    /// until the consumer `peer` (listed before this one in [`lockstep::CONSUMERS`]) finished
+    /// its own shutdown, so what it published last can be received; no-op otherwise.
+    pub fn await_finished_by(&mut self, peer: StageId) {
+        if let Some(Err(e)) = self
+            .lockstep
+            .as_deref_mut()
+            .map(|l| l.await_finished(self.ctx, peer))
+        {
+            tracing::warn!(error = %e, "lockstep: waiting for {} to finish failed", peer.name());
         }
     }
 

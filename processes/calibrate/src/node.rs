@@ -12,7 +12,8 @@ use std::path::PathBuf;
 use rcmot_ipc::runtime::{BoxError, Io, Setup, Stage, ValueInput, Work};
 use rcmot_ipc::{LatencyId, PublishError, ValuePublisher};
 use shm_types::{
-    Calibration, CameraDetections, RadarDetections, ServiceSizing, Stage as StageId, monotonic_ns,
+    Calibration, CameraDetections, FrameHeader, RadarDetections, ServiceSizing, Stage as StageId,
+    monotonic_ns,
     service_names as names,
 };
 
@@ -66,6 +67,27 @@ impl CalibrateStage {
                 tracing::warn!(error = %e, path = %path.display(), "could not persist calibration");
             }
         }
+        Ok(())
+    }
+}
+
+impl CalibrateStage {
+    /// After one input `frame` (received at `t_rx`) went into the calibrator: its processing
+    /// time into `hist`, the new estimate (if any) out, then the lockstep acknowledgement.
+    fn handled(
+        &self,
+        io: &mut Io<'_>,
+        frame: &FrameHeader,
+        t_rx: u64,
+        hist: LatencyId,
+        new: Option<Calibration>,
+    ) -> Result<(), BoxError> {
+        io.record(hist, monotonic_ns().saturating_sub(t_rx));
+        io.counters().processed += 1;
+        if let Some(c) = new {
+            self.publish_new(&c)?;
+        }
+        io.consumed(frame);
         Ok(())
     }
 }
@@ -128,29 +150,27 @@ impl Stage for CalibrateStage {
             let new = self.calibrator.on_radar(&d);
             let frame = d.frame;
             drop(d);
-            io.record(self.h_proc_r, monotonic_ns().saturating_sub(t_rx));
-            io.counters().processed += 1;
-            if let Some(c) = new {
-                self.publish_new(&c)?;
-            }
-            io.consumed(&frame);
+            self.handled(io, &frame, t_rx, self.h_proc_r, new)?;
         }
         if let Some((d, t_rx)) = self.camera.receive(io.telemetry())? {
             work = Work::Done;
             let new = self.calibrator.on_camera(&d);
             let frame = d.frame;
             drop(d);
-            io.record(self.h_proc_c, monotonic_ns().saturating_sub(t_rx));
-            io.counters().processed += 1;
-            if let Some(c) = new {
-                self.publish_new(&c)?;
-            }
-            io.consumed(&frame);
+            self.handled(io, &frame, t_rx, self.h_proc_c, new)?;
         }
         Ok(work)
     }
 
-    fn shutdown(&mut self, _io: &mut Io<'_>) {
+    fn shutdown(&mut self, io: &mut Io<'_>) {
+        // Lockstep: what `rcmot replay` does at the end of the recording (track applies it
+        // before its last steps).
+        if io.lockstep()
+            && let Some(c) = self.calibrator.flush()
+            && let Err(e) = self.publish_new(&c)
+        {
+            tracing::warn!(error = %e, "publishing the last calibration failed");
+        }
         tracing::info!(stats = ?self.calibrator.stats(), "calibrator statistics");
     }
 }

@@ -113,17 +113,8 @@ pub trait CameraSource: Send {
     }
 }
 
-fn sleep_until(deadline_ns: u64) {
-    loop {
-        let now = monotonic_ns();
-        if now >= deadline_ns {
-            return;
-        }
-        std::thread::sleep(std::time::Duration::from_nanos(
-            (deadline_ns - now).min(50_000_000),
-        ));
-    }
-}
+// Replayed sources pace with the runtime's one blocking sleep.
+use rcmot_ipc::runtime::sleep_until_ns as sleep_until;
 
 /// Pacing of replayed sources.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -239,7 +239,7 @@ impl Source for CameraNode {
         Ok(Produced::Frame(FrameInfo {
             seq: self.seq,
             t_capture_ns: frame.t_capture_ns,
-            t_wall_ns: if self.recorded { frame.t_sensor_ns } else { 0 },
+            t_recorded_ns: self.recorded.then_some(frame.t_sensor_ns),
             due_ns: frame.due_ns,
             late_frames: frame.skipped,
             ..FrameInfo::default()

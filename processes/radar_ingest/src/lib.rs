@@ -147,16 +147,9 @@ pub trait AdcSource {
     fn log_summary(&self) {}
 }
 
-/// Sleeps until monotonic time `t_ns` (absolute, so repeated sleeps do not drift).
-pub fn sleep_until_ns(t_ns: u64) {
-    loop {
-        let now = monotonic_ns();
-        if now >= t_ns {
-            return;
-        }
-        std::thread::sleep(Duration::from_nanos((t_ns - now).min(50_000_000)));
-    }
-}
+/// The runtime's blocking sleep (sources paced by themselves, [`Pacing::Sleep`]); the process
+/// itself paces through its runner (`rcmot_ipc::runtime::sleep_until`).
+pub use rcmot_ipc::runtime::sleep_until_ns;
 
 /// Frames of a DCA1000 `.bin` capture, paced at the frame period or as fast as possible.
 #[derive(Debug)]
@@ -169,6 +162,7 @@ pub struct FileSource {
     seq: u64,
     done: bool,
     wall_start_ns: u64,
+    outage_frames: u64,
 }
 
 impl FileSource {
@@ -194,6 +188,7 @@ impl FileSource {
             seq: 0,
             done: false,
             wall_start_ns: wall_ns(),
+            outage_frames: 0,
         })
     }
 
@@ -213,6 +208,21 @@ impl FileSource {
     pub fn complete_frames(&self) -> u64 {
         self.reader.complete_frames()
     }
+
+    /// All-zero frames passed over so far (a simulated radar outage: the sensor sent nothing).
+    pub fn outage_frames(&self) -> u64 {
+        self.outage_frames
+    }
+
+    /// Reads the next frame of the file (from the start again when looping) into `out`.
+    fn read(&mut self, out: &mut [CI16]) -> Result<FrameRead, IngestError> {
+        let mut read = self.reader.read_frame(out)?;
+        if read == FrameRead::End && self.looping && self.seq > 0 {
+            self.reader.seek_frame(0)?;
+            read = self.reader.read_frame(out)?;
+        }
+        Ok(read)
+    }
 }
 
 impl AdcSource for FileSource {
@@ -220,11 +230,23 @@ impl AdcSource for FileSource {
         if self.done {
             return Ok(None);
         }
-        let mut read = self.reader.read_frame(out)?;
-        if read == FrameRead::End && self.looping && self.seq > 0 {
-            self.reader.seek_frame(0)?;
-            read = self.reader.read_frame(out)?;
-        }
+        // An all-zero frame is a recorded outage (`rcmot sim` writes one where the sensor sent
+        // nothing): passed over, like the live simulator's outage and `rcmot replay`, and
+        // reported as skipped before the next frame. At most one file's worth in a row, so an
+        // all-zero looping capture still yields frames.
+        let mut skipped = 0;
+        let read = loop {
+            let read = self.read(out)?;
+            let outage = read != FrameRead::End
+                && skipped <= self.reader.complete_frames()
+                && out.iter().all(|s| s.re == 0 && s.im == 0);
+            if !outage {
+                break read;
+            }
+            skipped += 1;
+            self.seq += 1;
+            self.outage_frames += 1;
+        };
         let (mut flags, zero_filled) = match read {
             FrameRead::End => {
                 self.done = true;
@@ -256,6 +278,7 @@ impl AdcSource for FileSource {
             zero_filled_bytes: zero_filled,
             flags,
             due_ns: if self.pacing == Pacing::Fast { 0 } else { due },
+            skipped_frames: skipped,
             ..SourceFrame::default()
         }))
     }

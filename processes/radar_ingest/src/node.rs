@@ -257,10 +257,8 @@ impl Source for IngestSource {
         Ok(Produced::Frame(FrameInfo {
             seq: f.seq,
             t_capture_ns: f.t_capture_ns,
-            t_wall_ns: match self.recorded {
-                Some((t0, period)) => t0 + f.seq * period,
-                None => f.t_wall_ns,
-            },
+            t_wall_ns: f.t_wall_ns,
+            t_recorded_ns: self.recorded.map(|(t0, period)| t0 + f.seq * period),
             flags: f.flags,
             due_ns: f.due_ns,
             skipped_frames: f.skipped_frames,

@@ -344,6 +344,75 @@ struct TrackLog {
     rows: u64,
     ids: BTreeSet<u64>,
     last: Option<Tracks>,
+    /// Lockstep on a recording: `meta.json`'s (`t0_wall_ns`, `radar_period_ns`). The `frame`
+    /// column is then the radar frame index of the list's time and the last list of a frame
+    /// stands for it, exactly as `rcmot replay` writes it; otherwise `frame` is the `seq` of
+    /// the frame that drove the step and every list is written.
+    frame_clock: Option<(u64, u64)>,
+    /// With `frame_clock`: the latest list of the current frame, written once the next frame
+    /// begins (or at the end).
+    held: Option<(u64, Tracks)>,
+}
+
+impl TrackLog {
+    /// Writes one list's rows under `frame`.
+    fn write(&mut self, frame: u64, t: &Tracks) {
+        for tr in t.as_slice() {
+            self.ids.insert(tr.id);
+            self.rows += 1;
+            let _ = writeln!(
+                self.out,
+                "{},{},{},{},{:.4},{:.4},{:.4},{:.4}",
+                frame,
+                t.t_update_ns,
+                tr.id,
+                ObjectClass::from_u8(tr.class).name(),
+                tr.x_m,
+                tr.y_m,
+                tr.vx_mps,
+                tr.vy_mps
+            );
+        }
+    }
+
+    /// One received list.
+    fn push(&mut self, t: &Tracks) {
+        self.frames += 1;
+        self.last = Some(*t);
+        let Some((t0, period)) = self.frame_clock else {
+            self.write(t.frame.seq, t);
+            return;
+        };
+        let frame = (t.t_update_ns.saturating_sub(t0) + period / 2) / period;
+        match self.held.take() {
+            Some((f, _)) if f == frame => {}
+            Some((f, prev)) => self.write(f, &prev),
+            None => {}
+        }
+        self.held = Some((frame, *t));
+    }
+
+    /// Writes the held list (end of the run).
+    fn finish(&mut self) {
+        if let Some((f, t)) = self.held.take() {
+            self.write(f, &t);
+        }
+    }
+}
+
+/// `meta.json`'s frame clock of the recording a lockstep run replays (see [`TrackLog`]).
+fn lockstep_frame_clock(cfg: &PipelineConfig, config_dir: &Path) -> Option<(u64, u64)> {
+    if !cfg.run.lockstep || cfg.run.recording.is_empty() {
+        return None;
+    }
+    let meta = config_dir.join(&cfg.run.recording).join("meta.json");
+    match rcmot_recording::read_meta(&meta) {
+        Ok(m) => Some((m.t0_wall_ns, m.radar_period_ns.max(1))),
+        Err(e) => {
+            tracing::warn!(error = %e, "lockstep: no recording clock; the tracks CSV frame column is the step's seq");
+            None
+        }
+    }
 }
 
 /// Stall detection of one child: telemetry is its heartbeat; its counters are its progress.
@@ -595,6 +664,8 @@ impl<'a> Supervisor<'a> {
                 rows: 0,
                 ids: BTreeSet::new(),
                 last: None,
+                frame_clock: lockstep_frame_clock(cfg, &config_dir),
+                held: None,
             },
             children: Vec::new(),
             slots: Vec::new(),
@@ -1042,6 +1113,7 @@ impl<'a> Supervisor<'a> {
             }
         }
         self.drain(Instant::now());
+        self.tracks.finish();
         let end = Instant::now();
         self.ended_at = Some(end);
         flush_interval(
@@ -1270,14 +1342,6 @@ fn drain_telemetry(
 }
 
 fn drain_tracks(sub: &ValueSubscriber<Tracks>, log: &mut TrackLog) {
-    let TrackLog {
-        out,
-        frames,
-        rows,
-        ids,
-        last,
-        ..
-    } = log;
     loop {
         let sample = match sub.receive() {
             Ok(Some(s)) => s,
@@ -1287,25 +1351,7 @@ fn drain_tracks(sub: &ValueSubscriber<Tracks>, log: &mut TrackLog) {
                 return;
             }
         };
-        let t: &Tracks = &sample;
-        *frames += 1;
-        for tr in t.as_slice() {
-            ids.insert(tr.id);
-            *rows += 1;
-            let _ = writeln!(
-                out,
-                "{},{},{},{},{:.4},{:.4},{:.4},{:.4}",
-                t.frame.seq,
-                t.t_update_ns,
-                tr.id,
-                ObjectClass::from_u8(tr.class).name(),
-                tr.x_m,
-                tr.y_m,
-                tr.vx_mps,
-                tr.vy_mps
-            );
-        }
-        *last = Some(*t);
+        log.push(&sample);
     }
 }
 

@@ -109,6 +109,35 @@ impl TrackStage {
         }
     }
 
+    /// One received input (radar or camera `frame`, received at `t_rx`): `feed` hands it to the
+    /// node (and releases its sample) unless it arrived too late; in lockstep the steps it makes
+    /// due follow at once and then [`TrackStage::settle`].
+    fn input(
+        &mut self,
+        io: &mut Io<'_>,
+        frame: &FrameHeader,
+        t_rx: u64,
+        feed: impl FnOnce(&mut TrackNode, u64),
+    ) -> Result<(), BoxError> {
+        // Lockstep: the recorded time drives the tracker, as in replay.
+        let now = if self.lockstep {
+            frame.t_capture_ns
+        } else {
+            t_rx
+        };
+        if is_late(frame, t_rx, self.max_age_ns) {
+            io.counters().dropped_late += 1;
+            drop(feed);
+        } else {
+            feed(&mut self.node, now);
+            io.counters().processed += 1;
+        }
+        if self.lockstep {
+            self.poll(io, now);
+        }
+        self.settle(io, frame)
+    }
+
     /// Lockstep, after the input `frame` was handled: calibrate's estimate from it, then the
     /// acknowledgement.
     fn settle(&mut self, io: &mut Io<'_>, frame: &FrameHeader) -> Result<(), BoxError> {
@@ -182,44 +211,13 @@ impl Stage for TrackStage {
         if let Some((d, t_rx)) = self.radar.receive(io.telemetry())? {
             any = true;
             let frame = d.frame;
-            // Lockstep: the recorded time drives the tracker, as in replay.
-            let now = if self.lockstep {
-                frame.t_capture_ns
-            } else {
-                t_rx
-            };
-            if is_late(&frame, t_rx, self.max_age_ns) {
-                io.counters().dropped_late += 1;
-            } else {
-                self.node.on_radar(&d, now);
-                io.counters().processed += 1;
-            }
-            drop(d);
-            if self.lockstep {
-                self.poll(io, now);
-            }
-            self.settle(io, &frame)?;
+            self.input(io, &frame, t_rx, move |node, now| node.on_radar(&d, now))?;
         }
         if let Some((d, t_rx)) = self.camera.receive(io.telemetry())? {
             any = true;
             let frame = d.frame;
             io.record(self.h_age_c, frame.age_ns(t_rx));
-            let now = if self.lockstep {
-                frame.t_capture_ns
-            } else {
-                t_rx
-            };
-            if is_late(&frame, t_rx, self.max_age_ns) {
-                io.counters().dropped_late += 1;
-            } else {
-                self.node.on_camera(&d, now);
-                io.counters().processed += 1;
-            }
-            drop(d);
-            if self.lockstep {
-                self.poll(io, now);
-            }
-            self.settle(io, &frame)?;
+            self.input(io, &frame, t_rx, move |node, now| node.on_camera(&d, now))?;
         }
         // Steps due now (after every input, and at the tracker's deadlines).
         if !self.lockstep {
@@ -239,7 +237,12 @@ impl Stage for TrackStage {
 
     fn shutdown(&mut self, io: &mut Io<'_>) {
         if self.lockstep {
-            // What replay does at the end of the recording: every step still waiting.
+            // What replay does at the end of the recording: calibrate's last estimate (its
+            // `flush`), then every step still waiting.
+            io.await_finished_by(StageId::Calibrate);
+            if let Err(e) = self.drain_calibration(io) {
+                tracing::warn!(error = %e, "receiving the last calibration failed");
+            }
             self.poll(io, u64::MAX);
         }
         tracing::info!(stats = ?self.node.stats(), "tracker statistics");

@@ -47,7 +47,6 @@ pub struct RadarStage {
     out: Box<RadarDetections>,
     t0_ns: u64,
     period_ns: u64,
-    outage_frames: u64,
     incomplete_frames: u64,
     /// File frame index of the source's `seq` 0 (after a seek).
     index_base: u64,
@@ -124,7 +123,6 @@ impl RadarStage {
             detector,
             t0_ns: meta.t0_wall_ns,
             period_ns,
-            outage_frames: 0,
             incomplete_frames: 0,
             index_base: 0,
         })
@@ -147,9 +145,10 @@ impl RadarStage {
             })
     }
 
-    /// All-zero frames passed over so far (a simulated radar outage: the sensor sent nothing).
+    /// All-zero frames passed over so far (a simulated radar outage: the sensor sent nothing;
+    /// the live file source passes over them the same way).
     pub fn outage_frames(&self) -> u64 {
-        self.outage_frames
+        self.source.outage_frames()
     }
 
     /// Frames zero-filled at the end (a truncated capture).
@@ -164,28 +163,20 @@ impl RadarStage {
         path: &std::path::Path,
         until: u64,
     ) -> Result<Option<RadarFrame<'_>>, OfflineError> {
-        let frame = loop {
-            let Some(f) =
-                self.source
-                    .next_frame(&mut self.adc)
-                    .map_err(|source| OfflineError::Ingest {
-                        path: path.to_path_buf(),
-                        source,
-                    })?
-            else {
-                return Ok(None);
-            };
-            let index = self.index_base + f.seq;
-            if index >= until {
-                return Ok(None);
-            }
-            if self.adc.iter().all(|s| s.re == 0 && s.im == 0) {
-                self.outage_frames += 1;
-                continue;
-            }
-            break (index, f);
+        let Some(frame) =
+            self.source
+                .next_frame(&mut self.adc)
+                .map_err(|source| OfflineError::Ingest {
+                    path: path.to_path_buf(),
+                    source,
+                })?
+        else {
+            return Ok(None);
         };
-        let (index, frame) = frame;
+        let index = self.index_base + frame.seq;
+        if index >= until {
+            return Ok(None);
+        }
         if frame.flags & FrameHeader::FLAG_INCOMPLETE != 0 {
             self.incomplete_frames += 1;
             tracing::warn!(

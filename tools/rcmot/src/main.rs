@@ -63,7 +63,8 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // Each cause once, though some error types also print their source.
+            eprintln!("error: {}", rcmot_ipc::error_chain(e.as_ref()));
             std::process::ExitCode::FAILURE
         }
     }

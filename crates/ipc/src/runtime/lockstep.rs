@@ -12,6 +12,10 @@
 //!   = 1 + the seq of its last published frame (0 = none yet), `t_capture_ns` = the sensor time
 //!   of the next frame (`u64::MAX` once it has ended).
 //!
+//! Every stage ([`STAGES`]) says hello on the ack service (an ack of no frame) once its inputs
+//! are open; a source's first frame waits for all of them ([`JOIN_TIMEOUT`]), so no frame is
+//! published before its consumers subscribed, and every stage hears every turn, the last included.
+//!
 //! A source publishes its next frame only when every consumer has acknowledged every frame
 //! published so far by every source (the pipeline is empty) and its next frame is the earliest
 //! of all sources' next frames (ties: camera first, as in replay). So exactly one frame is in flight, in the
@@ -35,20 +39,31 @@ use crate::service::{
 pub const LOCKSTEP_ENV: &str = "RCMOT_LOCKSTEP";
 /// The stages that acknowledge consumed frames.
 pub const CONSUMERS: [Stage; 2] = [Stage::Calibrate, Stage::Track];
+/// Every stage of the lockstep pipeline: each says hello on the ack service once its inputs
+/// are open, and a source publishes its first frame only after all of them did (or
+/// [`JOIN_TIMEOUT`] passed), so no frame goes out before its consumers subscribed.
+pub const STAGES: [Stage; 4] = [
+    Stage::RadarFft,
+    Stage::RadarDetect,
+    Stage::Calibrate,
+    Stage::Track,
+];
 /// The sources that take turns.
 /// Order breaks ties of equal sensor time: camera first, as `rcmot replay` feeds camera frames
 /// up to and including a radar frame's time before it.
 pub const SOURCES: [Stage; 2] = [Stage::CameraDetect, Stage::RadarIngest];
 /// Longest wait for a turn before the frame is published anyway (with a warning).
 pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(5);
-/// How long a source waits, before its first frame, for the consumers and the other sources to
-/// appear (the supervisor starts the processes one after another).
-pub const JOIN_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a source waits, before its first frame, for every stage ([`STAGES`]) and the other
+/// sources to appear (the supervisor starts the processes one after another; `radar_fft`
+/// pre-faults 160 MiB before it subscribes, which takes seconds on a loaded machine).
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Sizing of the two lockstep services (tiny values; every peer may have a few queued).
+/// Publishers: the four stages (acks, hellos), the two sources (turns).
 /// Subscribers: both sources and the four stages watch acks and turns.
 pub const LOCKSTEP_SIZING: ServiceSizing = ServiceSizing {
-    max_publishers: 4,
+    max_publishers: 6,
     max_subscribers: 8,
     subscriber_max_buffer_size: 16,
     subscriber_max_borrowed_samples: 1,
@@ -81,22 +96,35 @@ pub enum LockstepError {
     Wait(#[from] WaitError),
 }
 
+/// `t_capture_ns` of a consumer's *finished* marker (an ack of no frame, sent after its
+/// `shutdown`: e.g. calibrate's last estimate from `flush` is out).
+const FINISHED: u64 = u64::MAX;
+
 fn source_index(frame: &FrameHeader) -> Option<usize> {
     SOURCES.iter().position(|s| frame.stamp_of(*s).is_some())
 }
 
-/// Counts one ack in `acked[consumer][source]` (1 + highest seq); returns the consumer's index
-/// (also for a hello, an ack of no frame).
+/// The stage ([`STAGES`] index) that published the ack or hello `a`: the only stage stamp on
+/// it (an ack of a frame also carries the stamps of the stages before it).
+fn acking_stage(a: &FrameHeader) -> Option<usize> {
+    STAGES.iter().rposition(|s| a.stamp_of(*s).is_some())
+}
+
+/// Counts one ack in `acked[consumer][source]` (1 + highest seq); returns the index in
+/// [`STAGES`] of the stage it came from (also for a hello, an ack of no frame).
 fn record_ack(
     acked: &mut [[u64; SOURCES.len()]; CONSUMERS.len()],
     a: &FrameHeader,
 ) -> Option<usize> {
-    let c = CONSUMERS.iter().position(|c| a.stamp_of(*c).is_some())?;
-    if let Some(src) = source_index(a) {
+    let stage = acking_stage(a)?;
+    if let (Some(c), Some(src)) = (
+        CONSUMERS.iter().position(|c| *c == STAGES[stage]),
+        source_index(a),
+    ) {
         let v = &mut acked[c][src];
         *v = (*v).max(a.seq + 1);
     }
-    Some(c)
+    Some(stage)
 }
 
 /// One process's side of lockstep: a consumer's ack publisher, or a source's turn taking.
@@ -120,6 +148,8 @@ struct PeerSide {
     acked: [[u64; SOURCES.len()]; CONSUMERS.len()],
     /// Every source's latest announcement: (1 + last published seq, next sensor time).
     turns: [Option<(u64, u64)>; SOURCES.len()],
+    /// Which consumers sent their finished marker.
+    finished: [bool; CONSUMERS.len()],
 }
 
 impl PeerSide {
@@ -130,12 +160,20 @@ impl PeerSide {
             inbox: Inbox::open(node, &[service_names::LOCKSTEP_ACK])?,
             acked: [[0; SOURCES.len()]; CONSUMERS.len()],
             turns: [None; SOURCES.len()],
+            finished: [false; CONSUMERS.len()],
         })
     }
 
     fn drain(&mut self) -> Result<(), LockstepError> {
         while let Some(a) = self.ack_in.receive()? {
-            record_ack(&mut self.acked, &a);
+            let stage = record_ack(&mut self.acked, &a);
+            if source_index(&a).is_none() && a.t_capture_ns == FINISHED {
+                let consumer =
+                    stage.and_then(|s| CONSUMERS.iter().position(|c| *c == STAGES[s]));
+                if let Some(c) = consumer {
+                    self.finished[c] = true;
+                }
+            }
         }
         while let Some(t) = self.turn_in.receive()? {
             if let Some(i) = source_index(&t) {
@@ -157,28 +195,25 @@ struct SourceSide {
     acked: [[u64; SOURCES.len()]; CONSUMERS.len()],
     /// Every source's latest announcement: (1 + last published seq, next sensor time).
     turns: [Option<(u64, u64)>; SOURCES.len()],
-    /// Which consumers were heard of (hello or ack).
-    consumers_seen: [bool; CONSUMERS.len()],
+    /// Which stages ([`STAGES`]) were heard of (hello or ack).
+    stages_seen: [bool; STAGES.len()],
     started: Instant,
     first_turn_done: bool,
 }
 
 impl Lockstep {
-    /// The stage side of `me`: every stage watches for the end of the run; a consumer
-    /// ([`CONSUMERS`]: calibrate, track) also acknowledges frames.
+    /// The stage side of `me` (call it once the stage's inputs are open): every stage says
+    /// hello and watches for the end of the run; a consumer ([`CONSUMERS`]: calibrate, track)
+    /// also acknowledges frames.
     pub fn stage(node: &IpcNode, me: Stage) -> Result<Self, LockstepError> {
         let peer = Some(PeerSide::open(node)?);
-        let ack_out = if CONSUMERS.contains(&me) {
-            let out = ValuePublisher::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
-            // Hello: an ack of no frame tells the sources this consumer is up (history 1
-            // delivers it, or a later ack, to a source that starts after it).
-            let mut hello = FrameHeader::default();
-            hello.stamp(me, 1);
-            out.publish_copy(&hello)?;
-            Some(out)
-        } else {
-            None
-        };
+        let out = ValuePublisher::open(node, service_names::LOCKSTEP_ACK, &LOCKSTEP_SIZING)?;
+        // Hello: an ack of no frame tells the sources this stage is up (history 1 delivers
+        // it, or a later ack, to a source that starts after it).
+        let mut hello = FrameHeader::default();
+        hello.stamp(me, 1);
+        out.publish_copy(&hello)?;
+        let ack_out = Some(out).filter(|_| CONSUMERS.contains(&me));
         Ok(Self {
             me,
             ack_out,
@@ -224,7 +259,7 @@ impl Lockstep {
                 inbox,
                 acked: [[0; SOURCES.len()]; CONSUMERS.len()],
                 turns: [None; SOURCES.len()],
-                consumers_seen: [false; CONSUMERS.len()],
+                stages_seen: [false; STAGES.len()],
                 started: Instant::now(),
                 first_turn_done: false,
             }),
@@ -272,6 +307,52 @@ impl Lockstep {
                     peer = peer.name(),
                     "lockstep: no ack from the peer within the timeout"
                 );
+                return Ok(Slept::Due);
+            }
+            p.inbox
+                .wait(ctx.wait_timeout().min(Duration::from_millis(20)))?;
+        }
+    }
+
+    /// Consumer: its `shutdown` is done (what it publishes last is out): tells the consumers
+    /// after it ([`Lockstep::await_finished`]).
+    pub fn stage_finished(&self) {
+        let Some(out) = &self.ack_out else { return };
+        let mut h = FrameHeader {
+            t_capture_ns: FINISHED,
+            ..FrameHeader::default()
+        };
+        h.stamp(self.me, 1);
+        if let Err(e) = out.publish_copy(&h) {
+            tracing::warn!(error = %e, "lockstep: announcing the finish failed");
+        }
+    }
+
+    /// Consumer: waits until the consumer `peer` finished its shutdown (bounded by
+    /// [`LOCKSTEP_TIMEOUT`], shutdown-aware, heartbeat flowing): track applies calibrate's last
+    /// estimate before its last steps, as `rcmot replay` does after `flush`.
+    pub fn await_finished(
+        &mut self,
+        ctx: &mut ProcessContext,
+        peer: Stage,
+    ) -> Result<Slept, LockstepError> {
+        let (Some(p), Some(c)) = (
+            self.peer.as_mut(),
+            CONSUMERS.iter().position(|c| *c == peer),
+        ) else {
+            return Ok(Slept::Due);
+        };
+        let start = Instant::now();
+        loop {
+            p.drain()?;
+            if p.finished[c] {
+                return Ok(Slept::Due);
+            }
+            if !ctx.running() {
+                return Ok(Slept::Shutdown);
+            }
+            if start.elapsed() >= LOCKSTEP_TIMEOUT {
+                tracing::warn!(peer = peer.name(), "lockstep: the peer did not finish within the timeout");
                 return Ok(Slept::Due);
             }
             p.inbox
@@ -355,8 +436,8 @@ impl SourceSide {
             }
         }
         while let Some(a) = self.ack_in.receive()? {
-            if let Some(c) = record_ack(&mut self.acked, &a) {
-                self.consumers_seen[c] = true;
+            if let Some(stage) = record_ack(&mut self.acked, &a) {
+                self.stages_seen[stage] = true;
             }
         }
         Ok(())
@@ -364,7 +445,7 @@ impl SourceSide {
 
     fn my_turn(&self, key: u64) -> bool {
         let joining = !self.first_turn_done && self.started.elapsed() < JOIN_TIMEOUT;
-        if joining && self.consumers_seen.iter().any(|seen| !seen) {
+        if joining && self.stages_seen.iter().any(|seen| !seen) {
             return false;
         }
         // Every published frame of every source consumed by every consumer.

@@ -17,6 +17,11 @@ pub struct FrameInfo {
     pub t_capture_ns: u64,
     /// Wall-clock (sensor/recording) time of the frame; 0 = the wall clock at publish.
     pub t_wall_ns: u64,
+    /// Lockstep on a recording: the frame's recorded time (`meta.json`'s `t0_wall_ns +
+    /// k·period` for radar, `camera.csv`'s `t_ns`), which may be 0. It orders the sources'
+    /// turns and becomes `t_capture_ns` and `t_sensor_wall_ns`, as in `rcmot replay`. `None`:
+    /// not a recording in lockstep (the turn key is `t_wall_ns`, else `due_ns`).
+    pub t_recorded_ns: Option<u64>,
     /// `FrameHeader::FLAG_*` bits to add (incomplete, simulated, replayed).
     pub flags: u32,
     /// Monotonic time the frame is due (paced *ahead*: the runner waits until then); 0 = now.
@@ -235,10 +240,10 @@ impl<S: Source> SourceRunner<S> {
             Due::At(_) | Due::Now => {}
         }
         if let Some(l) = self.lockstep.as_mut() {
-            let key = if frame.t_wall_ns > 0 {
-                frame.t_wall_ns
-            } else {
-                frame.due_ns
+            let key = match frame.t_recorded_ns {
+                Some(t) => t,
+                None if frame.t_wall_ns > 0 => frame.t_wall_ns,
+                None => frame.due_ns,
             };
             if l.wait_turn(&mut self.ctx, key)? == Slept::Shutdown {
                 return Ok(false);
@@ -247,16 +252,17 @@ impl<S: Source> SourceRunner<S> {
         let t_pub = monotonic_ns();
         let h = S::Output::frame_mut(&mut loan);
         h.seq = frame.seq;
-        h.t_capture_ns = match (&self.lockstep, frame.t_capture_ns) {
+        let recorded = frame.t_recorded_ns.filter(|_| self.lockstep.is_some());
+        h.t_capture_ns = match (recorded, frame.t_capture_ns) {
             // Lockstep: frames carry their recorded time, as in `rcmot replay`.
-            (Some(_), _) if frame.t_wall_ns > 0 => frame.t_wall_ns,
-            (_, 0) => t_pub,
-            (_, t) => t,
+            (Some(t), _) => t,
+            (None, 0) => t_pub,
+            (None, t) => t,
         };
-        h.t_sensor_wall_ns = if frame.t_wall_ns > 0 {
-            frame.t_wall_ns
-        } else {
-            wall_ns()
+        h.t_sensor_wall_ns = match recorded {
+            Some(t) => t,
+            None if frame.t_wall_ns > 0 => frame.t_wall_ns,
+            None => wall_ns(),
         };
         h.flags |= frame.flags;
         h.stamp(S::ID, t_pub);
@@ -292,13 +298,7 @@ impl<S: Source> SourceRunner<S> {
 
     /// Runs until shutdown or end of input, then [`SourceRunner::finish`].
     pub fn run(mut self) -> Result<(), RunError> {
-        let result = loop {
-            match self.step() {
-                Ok(true) => {}
-                Ok(false) => break Ok(()),
-                Err(e) => break Err(e),
-            }
-        };
+        let result = super::until_done(|| self.step());
         self.finish();
         result
     }

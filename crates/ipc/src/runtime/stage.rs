@@ -153,13 +153,7 @@ impl<S: Stage> StageRunner<S> {
 
     /// Runs until shutdown, then [`StageRunner::finish`].
     pub fn run(mut self) -> Result<(), RunError> {
-        let result = loop {
-            match self.step() {
-                Ok(true) => {}
-                Ok(false) => break Ok(()),
-                Err(e) => break Err(e),
-            }
-        };
+        let result = super::until_done(|| self.step());
         self.finish();
         result
     }
@@ -171,6 +165,9 @@ impl<S: Stage> StageRunner<S> {
             lockstep: self.lockstep.as_mut(),
         };
         self.stage.shutdown(&mut io);
+        if let Some(l) = self.lockstep.as_ref() {
+            l.stage_finished();
+        }
         drop(self.stage);
         self.ctx.finish();
     }

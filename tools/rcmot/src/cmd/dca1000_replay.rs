@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use rcmot_radar::RadarConfig;
 use rcmot_radar::dca1000::BinReader;
 use rcmot_radar::udp::{MAX_PACKET_BYTES, MAX_PAYLOAD_BYTES, Packetizer, encode_packet};
+use rcmot_ipc::runtime::sleep_until_ns;
 use shm_types::monotonic_ns;
 
 /// Arguments of `rcmot dca1000-replay`.
@@ -125,17 +126,4 @@ pub fn run(args: Args) -> Result<()> {
         args.to
     );
     Ok(())
-}
-
-/// Sleeps until monotonic `t_ns` (absolute schedule: no drift).
-fn sleep_until_ns(t_ns: u64) {
-    loop {
-        let now = monotonic_ns();
-        if now >= t_ns {
-            return;
-        }
-        std::thread::sleep(std::time::Duration::from_nanos(
-            (t_ns - now).min(50_000_000),
-        ));
-    }
 }
