@@ -124,20 +124,22 @@ fn stage_runners_frame_path_allocates_nothing() {
             },
         };
         // Consumers first, so every publish of a producer is delivered.
-        let mut track = StageRunner::<TrackStage>::start(
-            TrackStageConfig::default(),
-            &common,
-            &args,
-        )
-        .expect("track");
+        let mut track =
+            StageRunner::<TrackStage>::start(TrackStageConfig::default(), &common, &args)
+                .expect("track");
         let mut detect =
             StageRunner::<DetectStage>::start(DetectorConfig::default(), &common, &args)
                 .expect("detect");
         let mut fft = StageRunner::<FftStage>::start(fft_cfg, &common, &args).expect("fft");
         let node = rcmot_ipc::IpcNode::new("feed", &ns).expect("node");
         let feed = Feed {
-            adc: SlicePublisher::open(&node, names::ADC, &ServiceSizing::ADC, radar.adc_frame_len())
-                .expect("adc pub"),
+            adc: SlicePublisher::open(
+                &node,
+                names::ADC,
+                &ServiceSizing::ADC,
+                radar.adc_frame_len(),
+            )
+            .expect("adc pub"),
             camera: ValuePublisher::open(
                 &node,
                 names::CAMERA_DETECTIONS,

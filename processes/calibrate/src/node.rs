@@ -13,8 +13,7 @@ use rcmot_ipc::runtime::{BoxError, Io, Setup, Stage, ValueInput, Work};
 use rcmot_ipc::{LatencyId, PublishError, ValuePublisher};
 use shm_types::{
     Calibration, CameraDetections, FrameHeader, RadarDetections, ServiceSizing, Stage as StageId,
-    monotonic_ns,
-    service_names as names,
+    monotonic_ns, service_names as names,
 };
 
 use crate::{CalibConfig, OnlineCalibrator};

@@ -131,7 +131,11 @@ fn record_ack(
 #[derive(Debug)]
 pub struct Lockstep {
     me: Stage,
+    /// A stage's hello (and, for a consumer, ack) publisher; kept for the whole run so its
+    /// history (the hello) reaches a source that subscribes later.
     ack_out: Option<ValuePublisher<FrameHeader>>,
+    /// `me` is one of [`CONSUMERS`].
+    consumer: bool,
     peer: Option<PeerSide>,
     source: Option<SourceSide>,
 }
@@ -168,8 +172,7 @@ impl PeerSide {
         while let Some(a) = self.ack_in.receive()? {
             let stage = record_ack(&mut self.acked, &a);
             if source_index(&a).is_none() && a.t_capture_ns == FINISHED {
-                let consumer =
-                    stage.and_then(|s| CONSUMERS.iter().position(|c| *c == STAGES[s]));
+                let consumer = stage.and_then(|s| CONSUMERS.iter().position(|c| *c == STAGES[s]));
                 if let Some(c) = consumer {
                     self.finished[c] = true;
                 }
@@ -213,10 +216,10 @@ impl Lockstep {
         let mut hello = FrameHeader::default();
         hello.stamp(me, 1);
         out.publish_copy(&hello)?;
-        let ack_out = Some(out).filter(|_| CONSUMERS.contains(&me));
         Ok(Self {
             me,
-            ack_out,
+            ack_out: Some(out),
+            consumer: CONSUMERS.contains(&me),
             peer,
             source: None,
         })
@@ -228,6 +231,12 @@ impl Lockstep {
         let Some(p) = self.peer.as_mut() else {
             return Ok(false);
         };
+        // iceoryx2 hands a publisher's history (the hello) to a subscriber that appeared
+        // after it only when the publisher looks for new connections: a source that started
+        // late still hears every stage (a stage that publishes nothing else, e.g. the FFT).
+        if let Some(out) = &self.ack_out {
+            out.update_connections();
+        }
         p.drain()?;
         let done = p.turns.iter().enumerate().all(|(i, t)| {
             t.is_some_and(|(published, next)| {
@@ -250,6 +259,7 @@ impl Lockstep {
         Ok(Self {
             me,
             ack_out: None,
+            consumer: false,
             peer: None,
             source: Some(SourceSide {
                 index,
@@ -269,7 +279,9 @@ impl Lockstep {
     /// Consumer: acknowledges the input frame `frame` (a failure is logged: the source's
     /// bounded wait covers it).
     pub fn ack(&self, frame: &FrameHeader) {
-        let Some(out) = &self.ack_out else { return };
+        let Some(out) = self.ack_out.as_ref().filter(|_| self.consumer) else {
+            return;
+        };
         let mut h = *frame;
         h.stamp(self.me, 1);
         if let Err(e) = out.publish_copy(&h) {
@@ -317,7 +329,9 @@ impl Lockstep {
     /// Consumer: its `shutdown` is done (what it publishes last is out): tells the consumers
     /// after it ([`Lockstep::await_finished`]).
     pub fn stage_finished(&self) {
-        let Some(out) = &self.ack_out else { return };
+        let Some(out) = self.ack_out.as_ref().filter(|_| self.consumer) else {
+            return;
+        };
         let mut h = FrameHeader {
             t_capture_ns: FINISHED,
             ..FrameHeader::default()
@@ -352,7 +366,10 @@ impl Lockstep {
                 return Ok(Slept::Shutdown);
             }
             if start.elapsed() >= LOCKSTEP_TIMEOUT {
-                tracing::warn!(peer = peer.name(), "lockstep: the peer did not finish within the timeout");
+                tracing::warn!(
+                    peer = peer.name(),
+                    "lockstep: the peer did not finish within the timeout"
+                );
                 return Ok(Slept::Due);
             }
             p.inbox
@@ -383,6 +400,8 @@ impl Lockstep {
                 return Ok(Slept::Due);
             }
             if start.elapsed() >= LOCKSTEP_TIMEOUT {
+                // Published anyway: the join is over (a missing stage is not waited for again).
+                s.first_turn_done = true;
                 tracing::warn!(
                     source = self.me.name(),
                     key,

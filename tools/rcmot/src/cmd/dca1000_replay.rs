@@ -6,10 +6,10 @@ use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use rcmot_ipc::runtime::sleep_until_ns;
 use rcmot_radar::RadarConfig;
 use rcmot_radar::dca1000::BinReader;
 use rcmot_radar::udp::{MAX_PACKET_BYTES, MAX_PAYLOAD_BYTES, Packetizer, encode_packet};
-use rcmot_ipc::runtime::sleep_until_ns;
 use shm_types::monotonic_ns;
 
 /// Arguments of `rcmot dca1000-replay`.
