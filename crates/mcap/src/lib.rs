@@ -30,6 +30,7 @@
 
 pub mod channels;
 pub mod foxglove;
+pub mod play;
 pub mod read;
 pub mod write;
 

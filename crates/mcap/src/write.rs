@@ -240,6 +240,19 @@ impl RecordingWriter {
         self.writer.attach(&a).map_err(|e| self.err(e))
     }
 
+    /// Writes a metadata record `name`.
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), WriteError> {
+        let m = mcap::records::Metadata {
+            name: name.into(),
+            metadata,
+        };
+        self.writer.write_metadata(&m).map_err(|e| self.err(e))
+    }
+
     /// Writes the summary section and the footer, and flushes the file.
     pub fn finish(mut self) -> Result<u64, WriteError> {
         self.writer.finish().map_err(|e| self.err(e))?;

@@ -63,6 +63,143 @@ pub struct PipelineConfig {
     /// Service sizing overrides keyed by service name (see `shm_types::service_names`).
     #[serde(default)]
     pub services: BTreeMap<String, SizingOverride>,
+    /// `[record]`: an MCAP recording of the run (`rcmot-recorder`, see [`RecordConfig`]).
+    /// Parsing turns an enabled section into the first `[[process]]` (started first, stopped
+    /// last), so it is not serialised again.
+    #[serde(default, skip_serializing)]
+    pub record: RecordConfig,
+}
+
+/// `[record]`: what `rcmot-recorder` records (see `docs/record.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Record this run.
+    pub enabled: bool,
+    /// The MCAP file (placeholders allowed, e.g. `{output_dir}/recording.mcap`).
+    pub path: String,
+    /// Services to record (`adc`, `camera_frames`, `radar_detections`, `camera_detections`,
+    /// `calibration`, `tracks/fusion`, `tracks/radar`, `tracks/camera`, `telemetry`,
+    /// `ra_power`, `rad`); empty = all but `rad`.
+    pub channels: Vec<String>,
+    /// Samples in flight between the recorder's receive loop and its writer thread; beyond
+    /// that samples are dropped and counted (the pipeline is never slowed down).
+    pub queue_frames: usize,
+    /// Camera frames as JPEG (Foxglove `CompressedImage`) instead of raw bytes.
+    pub compress_images: bool,
+    /// JPEG quality, 1..=100.
+    pub jpeg_quality: u8,
+    /// Also write the Foxglove views (images, RA heatmap, scene updates).
+    pub foxglove: bool,
+    /// CPU core of the recorder (none = any).
+    pub core: Option<usize>,
+    /// The recorder executable.
+    pub binary: String,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            path: "{output_dir}/recording.mcap".into(),
+            channels: Vec::new(),
+            queue_frames: 16,
+            compress_images: false,
+            jpeg_quality: 80,
+            foxglove: true,
+            core: None,
+            binary: "rcmot-recorder".into(),
+        }
+    }
+}
+
+/// Name of the process an enabled `[record]` section adds.
+pub const RECORDER_PROCESS: &str = "recorder";
+
+impl RecordConfig {
+    fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |f: &str, m: String| Err((format!("record.{f}"), m));
+        if self.path.trim().is_empty() {
+            return bad("path", "must not be empty".into());
+        }
+        check_placeholders(&self.path, false).or_else(|m| bad("path", m))?;
+        for (i, c) in self.channels.iter().enumerate() {
+            if !service_names::ALL.contains(&c.as_str()) {
+                return bad(
+                    &format!("channels[{i}]"),
+                    format!(
+                        "unknown service {c:?}; known: {}",
+                        service_names::ALL.join(", ")
+                    ),
+                );
+            }
+        }
+        if !(1..=4096).contains(&self.queue_frames) {
+            return bad(
+                "queue_frames",
+                format!("must be 1..=4096, got {}", self.queue_frames),
+            );
+        }
+        if !(1..=100).contains(&self.jpeg_quality) {
+            return bad(
+                "jpeg_quality",
+                format!("must be 1..=100, got {}", self.jpeg_quality),
+            );
+        }
+        if self.binary.trim().is_empty() {
+            return bad("binary", "must not be empty".into());
+        }
+        Ok(())
+    }
+
+    /// The `[[process]]` that runs the recorder.
+    pub fn process(&self) -> ProcessConfig {
+        let mut args: Vec<String> = [
+            "--namespace",
+            "{namespace}",
+            "--output",
+            &self.path,
+            "--queue-frames",
+            &self.queue_frames.to_string(),
+            "--jpeg-quality",
+            &self.jpeg_quality.to_string(),
+            "--attach",
+            "radar.cfg={radar_cfg}",
+            "--meta",
+            "scenario={scenario}",
+            "--meta",
+            "sim_seed={sim_seed}",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        if !self.channels.is_empty() {
+            args.push("--channels".into());
+            args.push(self.channels.join(","));
+        }
+        if self.compress_images {
+            args.push("--compress-images".into());
+        }
+        if !self.foxglove {
+            args.push("--no-foxglove".into());
+        }
+        ProcessConfig {
+            name: RECORDER_PROCESS.into(),
+            binary: self.binary.clone(),
+            args,
+            env: BTreeMap::new(),
+            core: self.core,
+            realtime_priority: None,
+            restart: RestartPolicy::Never,
+            max_restarts: default_max_restarts(),
+            restart_delay_ms: default_restart_delay_ms(),
+            restart_window_s: default_restart_window_s(),
+            enabled: true,
+            stall_timeout_ms: None,
+            on_stall: Some(StallPolicy::Report),
+            upstream: Vec::new(),
+        }
+    }
 }
 
 /// `[run]`.
@@ -316,8 +453,28 @@ impl PipelineConfig {
 
     /// Parses and validates pipeline TOML; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = rcmot_config::parse_unvalidated(text, origin)?;
+        let mut cfg: Self = rcmot_config::parse_unvalidated(text, origin)?;
         cfg.validate(origin)?;
+        if cfg.record.enabled {
+            cfg.record
+                .validate()
+                .map_err(|(field, message)| ConfigError::Invalid {
+                    path: origin.to_string(),
+                    field,
+                    message,
+                })?;
+            if cfg.process.iter().any(|p| p.name == RECORDER_PROCESS) {
+                return Err(ConfigError::Invalid {
+                    path: origin.to_string(),
+                    field: "record.enabled".into(),
+                    message: format!(
+                        "a [[process]] is already named {RECORDER_PROCESS:?}: remove it or the [record] section"
+                    ),
+                });
+            }
+            // First: subscribed before any data flows, stopped after every producer.
+            cfg.process.insert(0, cfg.record.process());
+        }
         Ok(cfg)
     }
 
@@ -765,6 +922,43 @@ mod tests {
         }
         assert_eq!(c.sizing("tracks/fusion").max_subscribers, 6);
         assert_eq!(c.sizing("telemetry").max_nodes, 30);
+    }
+
+    #[test]
+    fn record_section_adds_the_recorder_first() {
+        let text = format!(
+            "{MIN}[record]\nenabled = true\nchannels = [\"tracks/fusion\", \"adc\"]\ncompress_images = true\n"
+        );
+        let c = PipelineConfig::parse(&text, "r.toml").unwrap();
+        let p = &c.process[0];
+        assert_eq!(p.name, RECORDER_PROCESS);
+        assert_eq!(p.binary, "rcmot-recorder");
+        let args = p.args.join(" ");
+        assert!(
+            args.contains("--output {output_dir}/recording.mcap"),
+            "{args}"
+        );
+        assert!(args.contains("--channels tracks/fusion,adc"), "{args}");
+        assert!(args.contains("--compress-images"), "{args}");
+        // Off (the default): nothing added.
+        let c = PipelineConfig::parse(MIN, "r.toml").unwrap();
+        assert!(c.process.iter().all(|p| p.name != RECORDER_PROCESS));
+        for (extra, field) in [
+            ("channels = [\"nope\"]", "record.channels[0]"),
+            ("queue_frames = 0", "record.queue_frames"),
+            ("jpeg_quality = 101", "record.jpeg_quality"),
+            ("path = \"{bogus}/r.mcap\"", "record.path"),
+        ] {
+            let text = format!("{MIN}[record]\nenabled = true\n{extra}\n");
+            let e = PipelineConfig::parse(&text, "r.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field), "{extra}: {e}");
+        }
+        let e = PipelineConfig::parse(&format!("{MIN}[record]\nenable = true\n"), "r.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("enable"), "{e}");
     }
 
     #[test]

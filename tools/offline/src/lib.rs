@@ -30,6 +30,8 @@
 
 pub mod calib_report;
 pub mod camera;
+#[cfg(feature = "mcap")]
+pub mod mcap;
 pub mod pipeline;
 pub mod radar;
 

@@ -41,6 +41,13 @@ enum Command {
     Replay(cmd::replay::Args),
     /// CLEAR MOT evaluation of a tracks CSV against ground truth.
     Eval(cmd::eval::Args),
+    /// Republish an MCAP recording into iceoryx2 (recorded timing, faster, or lockstep).
+    #[cfg(feature = "mcap")]
+    Play(cmd::play::Args),
+    /// Convert a recording directory into an MCAP file.
+    #[cfg(feature = "mcap")]
+    #[command(name = "export-mcap")]
+    ExportMcap(cmd::export_mcap::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -59,6 +66,10 @@ fn main() -> std::process::ExitCode {
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        #[cfg(feature = "mcap")]
+        Command::Play(a) => cmd::play::run(a),
+        #[cfg(feature = "mcap")]
+        Command::ExportMcap(a) => cmd::export_mcap::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

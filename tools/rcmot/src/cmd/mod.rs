@@ -4,8 +4,12 @@ pub mod calibrate;
 pub mod dca1000_replay;
 pub mod detect;
 pub mod eval;
+#[cfg(feature = "mcap")]
+pub mod export_mcap;
 pub mod fft;
 pub mod latency;
+#[cfg(feature = "mcap")]
+pub mod play;
 pub mod render;
 pub mod replay;
 pub mod run;

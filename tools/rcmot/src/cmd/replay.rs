@@ -26,7 +26,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `rcmot replay`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Recording directory (radar.cfg, adc.bin, camera.csv, meta.json).
+    /// Recording directory (radar.cfg, adc.bin, camera.csv, meta.json), or an MCAP recording
+    /// (`rcmot-recorder`, `rcmot export-mcap`), imported first into `<out>/recording/`.
     pub recording: PathBuf,
     /// Output directory (created).
     #[arg(long)]
@@ -54,6 +55,29 @@ fn load_toml_text(path: &Option<PathBuf>) -> Result<Option<String>> {
     path.as_ref()
         .map(|p| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display())))
         .transpose()
+}
+
+/// The recording directory to replay: `path` itself, or the MCAP file `path` imported into
+/// `<out>/recording/` (`rcmot_offline::mcap::import`).
+fn input_dir(path: &Path, out: &Path) -> Result<PathBuf> {
+    if path.is_dir() {
+        return Ok(path.to_path_buf());
+    }
+    #[cfg(feature = "mcap")]
+    {
+        Ok(rcmot_offline::mcap::recording_dir(
+            path,
+            &out.join("recording"),
+        )?)
+    }
+    #[cfg(not(feature = "mcap"))]
+    {
+        let _ = out;
+        anyhow::bail!(
+            "{}: not a recording directory (MCAP input needs the `mcap` feature)",
+            path.display()
+        )
+    }
 }
 
 /// Runs the subcommand.
@@ -104,7 +128,8 @@ pub fn run(args: Args) -> Result<()> {
         use_cfd: !args.no_cfd,
         initial,
     };
-    let r = replay(&args.recording, setup, calib_cfg, &mut |done, total| {
+    let recording = input_dir(&args.recording, &args.out)?;
+    let r = replay(&recording, setup, calib_cfg, &mut |done, total| {
         bar.set_length(total);
         bar.set_position(done);
     })

@@ -1,0 +1,313 @@
+//! MCAP recordings end to end (issue 18): the supervisor's `[record]` records a simulated run
+//! through `rcmot-recorder`; `rcmot play` republishes it byte for byte; an independent reader
+//! (Python `mcap`) agrees on channels, schemas, counts and times; `rcmot export-mcap` +
+//! `rcmot replay <file.mcap>` equals `rcmot replay <dir>`; truncated, corrupt and
+//! other-version files are refused naming file, offset and versions. Every test has its own
+//! namespace and directory; every wait is bounded.
+
+mod supervisor_support;
+
+use rcmot_ipc::{IpcNode, ValueSubscriber};
+use rcmot_mcap::channels::value_bytes;
+use rcmot_mcap::{RcmotChannel, Recording};
+use shm_types::{ServiceSizing, Tracks};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+use supervisor_support as s;
+
+/// A simulated supervised run of `seconds` with `[record]` on; returns the run directory.
+fn recorded_run(dir: &Path, ns: &str, seconds: f64, record: &str) -> PathBuf {
+    let p = s::demo_pipeline(dir, ns, seconds, |t| {
+        let rec: toml::Table = toml::from_str(record).expect("record table");
+        t.insert("record".into(), toml::Value::Table(rec));
+    });
+    let r = s::rcmot(
+        &["run", &p.display().to_string(), "--status", "plain"],
+        Duration::from_secs(seconds as u64 + 90),
+    );
+    assert!(r.status.success(), "{}\n{}", r.stdout, r.stderr);
+    dir.join("run")
+}
+
+fn python() -> Option<PathBuf> {
+    let p = std::env::var_os("RCMOT_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| s::repo().join(".venv/bin/python"));
+    p.exists().then_some(p)
+}
+
+#[test]
+fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
+    let dir = tempfile::tempdir().unwrap();
+    let ns = s::namespace("rec");
+    let run = recorded_run(
+        dir.path(),
+        &ns,
+        6.0,
+        "enabled = true\nchannels = [\"adc\", \"radar_detections\", \"camera_detections\", \
+         \"calibration\", \"tracks/fusion\", \"tracks/radar\", \"telemetry\", \"ra_power\"]\n",
+    );
+    let path = run.join("recording.mcap");
+    let rec = Recording::open(&path).unwrap_or_else(|e| panic!("{e}"));
+
+    // The recorder ran as a process of the run and reported its drops.
+    let sum = s::summary(&run);
+    let p = s::process(&sum, "recorder");
+    assert_eq!(p["state"], "stopped", "{p:#}");
+    let md = &rec.metadata()["rcmot.recorder"];
+    assert!(md["tracks/fusion"].contains("dropped=0"), "{md:?}");
+
+    // Channels, schemas, counts.
+    for ch in [
+        RcmotChannel::Adc,
+        RcmotChannel::RadarDetections,
+        RcmotChannel::CameraDetections,
+        RcmotChannel::TracksFusion,
+        RcmotChannel::Telemetry,
+        RcmotChannel::RaPower,
+    ] {
+        let n = rec.messages_of(ch).count();
+        assert!(n > 10, "{}: {n} messages", ch.service());
+    }
+    let radar = rec.messages_of(RcmotChannel::RadarDetections).count();
+    let fused = rec.messages_of(RcmotChannel::TracksFusion).count();
+    assert!(
+        fused + 5 >= radar && fused > 30,
+        "{fused} fused lists for {radar} radar frames"
+    );
+    let topics: Vec<&str> = rec.channels().values().map(|c| c.topic.as_str()).collect();
+    for t in [
+        "/foxglove/tracks/fusion",
+        "/foxglove/radar/ra_heatmap",
+        "/foxglove/radar/detections",
+    ] {
+        assert!(topics.contains(&t), "{topics:?}");
+    }
+
+    // Independent read-back.
+    if let Some(py) = python() {
+        let out = Command::new(py)
+            .arg(s::repo().join("tests/record_mcap_readback.py"))
+            .arg(&path)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        if String::from_utf8_lossy(&out.stderr).contains("No module named 'mcap'") {
+            eprintln!("skipping the Python read-back: no `mcap` package (tools/setup-python.sh)");
+        } else {
+            assert!(
+                out.status.success(),
+                "{text}\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            for c in rec.channels().values() {
+                let t = &v[&c.topic];
+                assert_eq!(t["count"].as_u64(), Some(c.messages), "{}: {t}", c.topic);
+                assert_eq!(t["schema"], c.schema.as_str(), "{}", c.topic);
+                assert_eq!(t["publish_le_log"], true, "{}: {t}", c.topic);
+            }
+            assert_eq!(v["/rcmot/tracks/fusion"]["schema"], "rcmot.Tracks.v1");
+            assert_eq!(v["/rcmot/adc"]["schema"], "rcmot.AdcHeader.v1");
+            assert_eq!(v["/rcmot/tracks/fusion"]["message_encoding"], "rcmot.raw");
+            assert_eq!(
+                v["/foxglove/tracks/fusion"]["schema"],
+                "foxglove.SceneUpdate"
+            );
+        }
+    } else {
+        eprintln!("skipping the Python read-back: no .venv (tools/setup-python.sh)");
+    }
+
+    // Playback: the fused track lists arrive byte for byte, in order.
+    let ns2 = s::namespace("play");
+    let node = IpcNode::new("play-check", &ns2).unwrap();
+    let sub: ValueSubscriber<Tracks> = ValueSubscriber::open(
+        &node,
+        shm_types::service_names::TRACKS_FUSION,
+        &ServiceSizing::TRACKS,
+    )
+    .unwrap();
+    let child = Command::new(s::bin("rcmot"))
+        .args([
+            "play",
+            &path.display().to_string(),
+            "--namespace",
+            &ns2,
+            "--speed",
+            "2",
+        ])
+        .args(["--channels", "tracks/fusion"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let expected: Vec<Vec<u8>> = rec
+        .messages_of(RcmotChannel::TracksFusion)
+        .map(|m| rec.data(m).to_vec())
+        .collect();
+    let mut got: Vec<Vec<u8>> = Vec::new();
+    let t0 = Instant::now();
+    while got.len() < expected.len() && t0.elapsed() < Duration::from_secs(60) {
+        match sub.receive().unwrap() {
+            Some(t) => got.push(value_bytes(&*t).to_vec()),
+            None => std::thread::sleep(Duration::from_micros(500)),
+        }
+    }
+    let done = s::wait_bounded(child, Duration::from_secs(60));
+    assert!(done.status.success(), "{}", done.stderr);
+    assert_eq!(got.len(), expected.len(), "{}", done.stdout);
+    assert!(
+        got == expected,
+        "played-back track lists differ from the recorded ones"
+    );
+    drop(sub);
+    drop(node);
+    assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+}
+
+#[test]
+fn exported_simulator_recording_replays_like_its_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let r = s::rcmot(
+        &[
+            "sim",
+            "--scenario",
+            "campus-street",
+            "--seconds",
+            "4",
+            "--seed",
+            "3",
+            "--quiet",
+            "--out",
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .chain([rec.display().to_string()])
+        .collect::<Vec<_>>()
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>(),
+        Duration::from_secs(300),
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    let mcap = dir.path().join("rec.mcap");
+    let r = s::rcmot(
+        &[
+            "export-mcap",
+            &rec.display().to_string(),
+            &mcap.display().to_string(),
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    let a = dir.path().join("a");
+    let b = dir.path().join("b");
+    for (input, out) in [(&rec, &a), (&mcap, &b)] {
+        let r = s::rcmot(
+            &[
+                "replay",
+                &input.display().to_string(),
+                "--out",
+                &out.display().to_string(),
+                "--quiet",
+            ],
+            Duration::from_secs(300),
+        );
+        assert!(r.status.success(), "{}", r.stderr);
+    }
+    for f in [
+        "tracks_fusion.csv",
+        "tracks_radar.csv",
+        "tracks_camera.csv",
+        "detections_radar.csv",
+    ] {
+        let x = std::fs::read(a.join(f)).unwrap();
+        let y = std::fs::read(b.join(f)).unwrap();
+        assert!(x.len() > 100, "{f}: {} bytes", x.len());
+        assert!(
+            x == y,
+            "{f} differs between the directory and its MCAP export"
+        );
+    }
+    // The import restored the files replay and eval need.
+    for f in ["adc.bin", "camera.csv", "radar.cfg", "gt.csv"] {
+        assert_eq!(
+            std::fs::read(b.join("recording").join(f)).unwrap(),
+            std::fs::read(rec.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+
+    // Bad input, through the CLI: truncated, corrupt, other schema version.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let r = s::rcmot(
+        &[
+            "play",
+            &cut.display().to_string(),
+            "--namespace",
+            &s::namespace("bad"),
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("cut.mcap") && r.stderr.contains("truncated at byte"),
+        "{}",
+        r.stderr
+    );
+
+    let mut other = bytes.clone();
+    let name = b"rcmot.AdcHeader.v1";
+    let mut i = 0;
+    while i + name.len() <= other.len() {
+        if &other[i..i + name.len()] == name {
+            other[i + name.len() - 1] = b'7';
+        }
+        i += 1;
+    }
+    let old = dir.path().join("old.mcap");
+    std::fs::write(&old, &other).unwrap();
+    let r = s::rcmot(
+        &[
+            "replay",
+            &old.display().to_string(),
+            "--out",
+            &dir.path().join("c").display().to_string(),
+            "--quiet",
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("old.mcap")
+            && r.stderr.contains("rcmot.AdcHeader.v7")
+            && r.stderr.contains("rcmot.AdcHeader.v1"),
+        "{}",
+        r.stderr
+    );
+
+    let mut bad = bytes;
+    bad[9..17].copy_from_slice(&u64::MAX.to_le_bytes());
+    let corrupt = dir.path().join("corrupt.mcap");
+    std::fs::write(&corrupt, &bad).unwrap();
+    let r = s::rcmot(
+        &[
+            "play",
+            &corrupt.display().to_string(),
+            "--namespace",
+            &s::namespace("bad2"),
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("corrupt.mcap") && r.stderr.contains("at byte 8"),
+        "{}",
+        r.stderr
+    );
+}
