@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Creates .venv with the Python packages rcmot's tests, fixtures and reference benchmarks use:
 # numpy (FFT reference), onnx (fixture models), onnxruntime (the ONNX Runtime shared library that
-# rcmot loads with ort's load-dynamic), motmetrics (CLEAR MOT cross-check). Idempotent.
+# rcmot loads with ort's load-dynamic), motmetrics (CLEAR MOT cross-check), mcap (independent
+# read-back of recordings, tests/record_mcap.rs). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -9,6 +10,6 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check \
-  "numpy>=2.0,<2.5" "onnx==1.23.2" "onnxruntime==1.31.1" "motmetrics==1.4.0"
+  "numpy>=2.0,<2.5" "onnx==1.23.2" "onnxruntime==1.31.1" "motmetrics==1.4.0" "mcap==1.2.2"
 lib=$(ls .venv/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)
 echo "ONNX Runtime library: $lib"

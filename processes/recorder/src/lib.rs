@@ -22,7 +22,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
+use crossbeam_channel::{Receiver, Sender, bounded};
 use rcmot_mcap::channels::read_value;
 use rcmot_mcap::foxglove::{self, topics};
 use rcmot_mcap::{RcmotChannel, RecordingWriter, WriteError};
@@ -175,7 +175,10 @@ struct Job {
 
 enum Msg {
     Job(Job),
-    Finish(BTreeMap<RcmotChannel, ChannelStats>),
+    Finish(
+        BTreeMap<RcmotChannel, ChannelStats>,
+        BTreeMap<String, String>,
+    ),
 }
 
 /// The receive side of the recorder: a buffer pool and the queue to the writer thread.
@@ -299,10 +302,13 @@ impl Recorder {
         self.stats.values().map(|s| s.dropped).sum()
     }
 
-    /// Waits for the writer to write everything queued, then writes the summary and closes
-    /// the file.
-    pub fn finish(mut self) -> Result<WriterSummary, RecorderError> {
-        let _ = self.jobs.send(Msg::Finish(self.stats.clone()));
+    /// Waits for the writer to write everything queued, then writes the summary (plus
+    /// `extra` entries) and closes the file.
+    pub fn finish(
+        mut self,
+        extra: BTreeMap<String, String>,
+    ) -> Result<WriterSummary, RecorderError> {
+        let _ = self.jobs.send(Msg::Finish(self.stats.clone(), extra));
         match self.writer.take().map(|h| h.join()) {
             Some(Ok(r)) => r,
             _ => Err(RecorderError::WriterPanicked),
@@ -326,10 +332,10 @@ fn write_loop(
     let mut summary = WriterSummary::default();
     let mut scratch = Vec::new();
     let mut first_error: Option<RecorderError> = None;
-    let stats = loop {
+    let (stats, extra) = loop {
         let msg = match jobs.recv() {
             Ok(m) => m,
-            Err(_) => break BTreeMap::new(),
+            Err(_) => break (BTreeMap::new(), BTreeMap::new()),
         };
         match msg {
             Msg::Job(job) => {
@@ -341,7 +347,7 @@ fn write_loop(
                 }
                 let _ = free.send(job.buf);
             }
-            Msg::Finish(stats) => break stats,
+            Msg::Finish(stats, extra) => break (stats, extra),
         }
     };
     // Anything still queued after Finish cannot exist (Finish is sent last); drain anyway.
@@ -352,7 +358,6 @@ fn write_loop(
             let _ = write_job(&mut w, &job, opts, &mut scratch, &mut summary);
         }
     }
-    if let Err(TryRecvError::Empty) = jobs.try_recv() {}
     if let Some(e) = first_error {
         return Err(e);
     }
@@ -361,7 +366,7 @@ fn write_loop(
         merged.entry(*c).or_default().written = s.written;
     }
     summary.channels = merged;
-    let md: BTreeMap<String, String> = summary
+    let mut md: BTreeMap<String, String> = summary
         .channels
         .iter()
         .map(|(c, s)| {
@@ -374,6 +379,9 @@ fn write_loop(
             )
         })
         .collect();
+    md.extend(extra);
+    md.insert("message_bytes".into(), w.bytes_written().to_string());
+    md.insert("messages".into(), w.messages().to_string());
     w.write_metadata("rcmot.recorder", md)?;
     summary.messages = w.messages();
     summary.bytes = w.bytes_written();
@@ -533,5 +541,108 @@ pub fn ensure_parent(path: &Path) -> std::io::Result<()> {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => std::fs::create_dir_all(p),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rcmot_mcap::Recording;
+    use rcmot_mcap::channels::value_bytes;
+
+    #[test]
+    fn every_offered_sample_is_written_or_counted_as_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = RecorderConfig {
+            path: dir.path().join("r.mcap"),
+            channels: vec![RcmotChannel::TracksFusion, RcmotChannel::Adc],
+            queue_frames: 2,
+            ..Default::default()
+        };
+        let mut rec = Recorder::start(&cfg, 0).unwrap();
+        let mut t = Tracks::EMPTY;
+        let adc_header = shm_types::AdcHeader::default();
+        let payload = vec![7u8; 1 << 20];
+        let mut accepted = 0;
+        for i in 0..200u64 {
+            t.frame.seq = i;
+            accepted +=
+                u64::from(rec.offer(RcmotChannel::TracksFusion, i, i, &[value_bytes(&t)], 0));
+            rec.offer(
+                RcmotChannel::Adc,
+                i,
+                i,
+                &[value_bytes(&adc_header), &payload],
+                0,
+            );
+        }
+        let s = rec.finish(BTreeMap::new()).unwrap();
+        let f = s.channels[&RcmotChannel::TracksFusion];
+        let a = s.channels[&RcmotChannel::Adc];
+        assert_eq!(f.received, 200);
+        assert_eq!(f.written, accepted);
+        assert_eq!(f.written + f.dropped, 200);
+        assert_eq!(a.written + a.dropped, 200);
+        let r = Recording::open(&cfg.path).unwrap();
+        assert_eq!(
+            r.messages_of(RcmotChannel::TracksFusion).count() as u64,
+            f.written
+        );
+        assert_eq!(r.messages_of(RcmotChannel::Adc).count() as u64, a.written);
+        // The Foxglove view of every written track list.
+        let id = r
+            .channels()
+            .values()
+            .find(|c| c.topic == topics::TRACKS_FUSION)
+            .unwrap()
+            .id;
+        assert_eq!(
+            r.messages().iter().filter(|m| m.channel == id).count() as u64,
+            f.written
+        );
+        let md = &r.metadata()["rcmot.recorder"];
+        assert!(
+            md["tracks/fusion"].contains(&format!("dropped={}", f.dropped)),
+            "{md:?}"
+        );
+    }
+
+    #[test]
+    fn camera_frames_become_jpeg_when_asked() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = RecorderConfig {
+            path: dir.path().join("c.mcap"),
+            channels: vec![RcmotChannel::CameraFrames],
+            compress_images: true,
+            ..Default::default()
+        };
+        let mut rec = Recorder::start(&cfg, 0).unwrap();
+        let h = CameraFrameHeader::packed(Default::default(), 64, 48, PixelFormat::Rgb8);
+        let pixels: Vec<u8> = (0..64 * 48 * 3).map(|i| (i % 251) as u8).collect();
+        assert!(rec.offer(
+            RcmotChannel::CameraFrames,
+            1,
+            1,
+            &[value_bytes(&h), &pixels],
+            0
+        ));
+        let s = rec.finish(BTreeMap::new()).unwrap();
+        assert_eq!(s.encode_errors, 0);
+        let r = Recording::open(&cfg.path).unwrap();
+        // No raw frame, one CompressedImage holding a JPEG.
+        assert_eq!(r.messages_of(RcmotChannel::CameraFrames).count(), 0);
+        let c = r
+            .channels()
+            .values()
+            .find(|c| c.topic == topics::CAMERA_IMAGE)
+            .unwrap();
+        assert_eq!(c.schema, "foxglove.CompressedImage");
+        let m = r.messages().iter().find(|m| m.channel == c.id).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(r.data(m)).unwrap();
+        use base64::Engine as _;
+        let jpeg = base64::engine::general_purpose::STANDARD
+            .decode(v["data"].as_str().unwrap())
+            .unwrap();
+        assert_eq!(&jpeg[..2], &[0xFF, 0xD8]);
     }
 }

@@ -78,6 +78,7 @@ fn main() -> Result<()> {
         .with_context(|| format!("creating the directory of {}", cfg.path.display()))?;
 
     let mut ctx = ProcessContext::start("recorder", &args.common)?;
+    let started = std::time::Instant::now();
     let offset = shm_types::wall_ns() as i64 - shm_types::monotonic_ns() as i64;
     let mut rec = Recorder::start(&cfg, offset)
         .with_context(|| format!("starting the recording {}", cfg.path.display()))?;
@@ -91,7 +92,12 @@ fn main() -> Result<()> {
     // What arrived between the last wait and the shutdown request.
     node.drain(&mut ctx, &mut rec);
     let dropped = rec.dropped();
-    let summary = rec.finish();
+    let wall_s = started.elapsed().as_secs_f64();
+    let cpu_s = cpu_seconds();
+    let mut extra = std::collections::BTreeMap::new();
+    extra.insert("wall_s".to_string(), format!("{wall_s:.3}"));
+    extra.insert("cpu_s".to_string(), format!("{cpu_s:.3}"));
+    let summary = rec.finish(extra);
     let result = match summary {
         Ok(s) => {
             tracing::info!(
@@ -99,6 +105,11 @@ fn main() -> Result<()> {
                 messages = s.messages,
                 bytes = s.bytes,
                 dropped,
+                missed_upstream = node.missed(),
+                wall_s,
+                cpu_s,
+                mb_per_s = s.bytes as f64 / 1e6 / wall_s.max(1e-9),
+                cpu_percent = 100.0 * cpu_s / wall_s.max(1e-9),
                 "recording written"
             );
             Ok(())
@@ -110,4 +121,16 @@ fn main() -> Result<()> {
     };
     ctx.finish();
     result
+}
+
+/// User + system CPU time of this process (all threads) so far, seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: `rusage` is plain data, zero-initialised; getrusage only writes into it.
+    let ru = unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut ru);
+        ru
+    };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
 }

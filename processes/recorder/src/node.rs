@@ -1,6 +1,8 @@
 //! The recorder's receive loop: one subscriber per recorded service, every sample copied into
-//! the [`Recorder`]'s queue, drops counted in telemetry (`dropped_overflow`: queue full;
-//! `dropped_late`: sequence numbers the subscriber missed).
+//! the [`Recorder`]'s queue, queue drops counted in telemetry (`dropped_overflow`). Sequence
+//! gaps (samples the subscriber's queue overwrote, but also frames the pipeline itself dropped
+//! upstream, which keep their ADC sequence number) are counted per channel in the file's
+//! `rcmot.recorder` metadata and the shutdown log, not as recorder drops.
 //!
 //! The recorded services belong to several wake groups ([`rcmot_ipc::wake_service`]), and one
 //! [`Inbox`] listens to one group: the loop waits on the first group's inbox for at most
@@ -212,6 +214,7 @@ pub struct RecorderNode {
     taps: Vec<Box<dyn Tap>>,
     inboxes: Vec<Inbox>,
     offset: i64,
+    missed: u64,
 }
 
 impl std::fmt::Debug for RecorderNode {
@@ -249,6 +252,7 @@ impl RecorderNode {
             taps,
             inboxes,
             offset,
+            missed: 0,
         })
     }
 
@@ -269,6 +273,11 @@ impl RecorderNode {
         self.drain(ctx, rec);
     }
 
+    /// Sequence numbers skipped so far, all channels (see the module docs).
+    pub fn missed(&self) -> u64 {
+        self.missed
+    }
+
     /// Takes every queued sample of every subscriber.
     pub fn drain(&mut self, ctx: &mut ProcessContext, rec: &mut Recorder) {
         for tap in &mut self.taps {
@@ -277,7 +286,7 @@ impl RecorderNode {
             c.received += n;
             c.processed += n - dropped;
             c.dropped_overflow += dropped;
-            c.dropped_late += missed;
+            self.missed += missed;
         }
     }
 }
