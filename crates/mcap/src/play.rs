@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use rcmot_ipc::runtime::lockstep::{
-    CONSUMERS, JOIN_TIMEOUT, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES,
+    CONSUMERS, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES,
 };
 use rcmot_ipc::{
     Inbox, IpcNode, OpenError, Pod, ProcessContext, SlicePublisher, ValuePublisher, ValueSubscriber,
@@ -252,7 +252,7 @@ pub fn play(
 
 /// Playback's side of lockstep: both source roles in one process, which already knows the
 /// global sensor-time order, so it only waits after each detection frame until every consumer
-/// that said hello acknowledged it (bounded by [`LOCKSTEP_TIMEOUT`], then a warning), and at
+/// (`calibrate` and `track`) acknowledged it (bounded by [`LOCKSTEP_TIMEOUT`], then a warning), and at
 /// the end announces both roles finished (the consumers then exit).
 struct Feed {
     turn_out: ValuePublisher<FrameHeader>,
@@ -260,6 +260,7 @@ struct Feed {
     inbox: Inbox,
     /// `acked[consumer][source]`: 1 + highest acknowledged seq.
     acked: [[u64; SOURCES.len()]; CONSUMERS.len()],
+    /// Consumers waited for (all of them; see `open`).
     seen: [bool; CONSUMERS.len()],
     /// 1 + the highest seq published per source.
     published: [u64; SOURCES.len()],
@@ -294,27 +295,13 @@ impl Feed {
             ack_in,
             inbox,
             acked: [[0; SOURCES.len()]; CONSUMERS.len()],
-            seen: [false; CONSUMERS.len()],
+            seen: [true; CONSUMERS.len()],
             published: [0; SOURCES.len()],
         };
-        // The consumers say hello when they start: wait (bounded) for all of them.
-        let start = Instant::now();
-        while f.seen.iter().any(|s| !s) && start.elapsed() < JOIN_TIMEOUT && ctx.running() {
-            f.drain()?;
-            let _ = f.inbox.wait(Duration::from_millis(20));
-        }
-        let missing: Vec<&str> = CONSUMERS
-            .iter()
-            .zip(f.seen)
-            .filter(|(_, s)| !s)
-            .map(|(c, _)| c.name())
-            .collect();
-        if !missing.is_empty() {
-            tracing::warn!(
-                ?missing,
-                "lockstep: these consumers did not appear; not waiting for them"
-            );
-        }
+        // Every consumer is waited for: a hello published before this subscriber existed is
+        // not delivered again (the consumers publish nothing else until they ack), so its
+        // absence says nothing. A consumer that never acks costs LOCKSTEP_TIMEOUT per frame.
+        f.drain()?;
         Ok(f)
     }
 

@@ -5,8 +5,6 @@
 //! other-version files are refused naming file, offset and versions. Every test has its own
 //! namespace and directory; every wait is bounded.
 
-mod supervisor_support;
-
 use rcmot_ipc::{IpcNode, ValueSubscriber};
 use rcmot_mcap::channels::value_bytes;
 use rcmot_mcap::{RcmotChannel, Recording};
@@ -14,14 +12,170 @@ use shm_types::{ServiceSizing, Tracks};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
-use supervisor_support as s;
+
+/// Small helpers (this test lives in the `rcmot` package so it builds on what `rcmot` already
+/// needs; the root package's `tests/supervisor_support` does the same for the demo tests).
+mod s {
+    use std::path::{Path, PathBuf};
+    use std::process::{Child, Command, ExitStatus, Stdio};
+    use std::time::{Duration, Instant};
+
+    /// `target/<profile>/`.
+    pub fn bin(name: &str) -> PathBuf {
+        let exe = std::env::current_exe().expect("current_exe");
+        let p = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("profile dir")
+            .join(name);
+        assert!(
+            p.exists(),
+            "{} is not built: cargo build --release --workspace --bins",
+            p.display()
+        );
+        p
+    }
+
+    /// The repository root.
+    pub fn repo() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    /// A namespace unique to this test process and `tag`.
+    pub fn namespace(tag: &str) -> String {
+        format!("t{}-{tag}", std::process::id())
+    }
+
+    #[derive(Debug)]
+    pub struct Finished {
+        pub status: ExitStatus,
+        pub stdout: String,
+        pub stderr: String,
+    }
+
+    /// Waits for `child` at most `limit` (then kills it: the test fails on its status).
+    pub fn wait_bounded(mut child: Child, limit: Duration) -> Finished {
+        let t0 = Instant::now();
+        while child.try_wait().expect("try_wait").is_none() {
+            if t0.elapsed() > limit {
+                let _ = child.kill();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let out = child.wait_with_output().expect("output");
+        Finished {
+            status: out.status,
+            stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        }
+    }
+
+    /// `rcmot <args>`, bounded.
+    pub fn rcmot(args: &[&str], limit: Duration) -> Finished {
+        let child = Command::new(bin("rcmot"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn rcmot");
+        wait_bounded(child, limit)
+    }
+
+    /// `run.json` of a run directory.
+    pub fn summary(run: &Path) -> serde_json::Value {
+        let text = std::fs::read_to_string(run.join("run.json")).expect("run.json");
+        serde_json::from_str(&text).expect("run.json parses")
+    }
+
+    /// The process `name` of a run summary.
+    pub fn process<'a>(sum: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+        sum["processes"]
+            .as_array()
+            .and_then(|a| a.iter().find(|p| p["name"] == name))
+            .unwrap_or_else(|| panic!("no process {name} in run.json"))
+    }
+
+    /// Files of `ns` in /dev/shm.
+    pub fn shm_left(ns: &str) -> Vec<String> {
+        let prefix = format!("rcmot_{ns}_");
+        std::fs::read_dir("/dev/shm")
+            .map(|rd| {
+                rd.filter_map(Result::ok)
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&prefix))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// `configs/demo.toml` for namespace `ns`, output `dir/run`, `seconds`, plus `extra` TOML.
+    pub fn demo_pipeline(dir: &Path, ns: &str, seconds: f64, extra: &str) -> PathBuf {
+        let text = std::fs::read_to_string(repo().join("configs/demo.toml")).expect("demo.toml");
+        let mut t: toml_edit_free::Table = toml_edit_free::parse(&text);
+        t.set("run", "namespace", &format!("{ns:?}"));
+        t.set(
+            "run",
+            "output_dir",
+            &format!("{:?}", dir.join("run").display().to_string()),
+        );
+        t.set(
+            "run",
+            "radar_cfg",
+            &format!(
+                "{:?}",
+                repo()
+                    .join("configs/radar/awr1843_rad256.cfg")
+                    .display()
+                    .to_string()
+            ),
+        );
+        t.set("run", "duration_s", &format!("{seconds}"));
+        let p = dir.join("pipeline.toml");
+        std::fs::write(&p, format!("{}\n{extra}\n", t.text)).expect("write pipeline");
+        p
+    }
+
+    /// Line-level edits of `key = value` in a `[section]` of a TOML text (the demo file's
+    /// `[run]` keys are unique lines).
+    pub mod toml_edit_free {
+        pub struct Table {
+            pub text: String,
+        }
+        pub fn parse(text: &str) -> Table {
+            Table {
+                text: text.to_string(),
+            }
+        }
+        impl Table {
+            pub fn set(&mut self, section: &str, key: &str, value: &str) {
+                let mut out = Vec::new();
+                let mut current = String::new();
+                let mut done = false;
+                for line in self.text.lines() {
+                    let l = line.trim_start();
+                    if l.starts_with('[') {
+                        current = l.trim_matches(|c| c == '[' || c == ']').to_string();
+                    }
+                    let is_key = l.split('=').next().map(str::trim) == Some(key);
+                    if current == section && is_key && !done {
+                        out.push(format!("{key} = {value}"));
+                        done = true;
+                    } else {
+                        out.push(line.to_string());
+                    }
+                }
+                assert!(done, "[{section}] {key} not in the demo pipeline");
+                self.text = out.join("\n");
+            }
+        }
+    }
+}
 
 /// A simulated supervised run of `seconds` with `[record]` on; returns the run directory.
 fn recorded_run(dir: &Path, ns: &str, seconds: f64, record: &str) -> PathBuf {
-    let p = s::demo_pipeline(dir, ns, seconds, |t| {
-        let rec: toml::Table = toml::from_str(record).expect("record table");
-        t.insert("record".into(), toml::Value::Table(rec));
-    });
+    let p = s::demo_pipeline(dir, ns, seconds, &format!("[record]\n{record}"));
     let r = s::rcmot(
         &["run", &p.display().to_string(), "--status", "plain"],
         Duration::from_secs(seconds as u64 + 90),
@@ -55,8 +209,38 @@ fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
     let sum = s::summary(&run);
     let p = s::process(&sum, "recorder");
     assert_eq!(p["state"], "stopped", "{p:#}");
+    // Every sample it received is in the file or counted as dropped (drops are possible on a
+    // loaded machine; they are reported, never silent).
     let md = &rec.metadata()["rcmot.recorder"];
-    assert!(md["tracks/fusion"].contains("dropped=0"), "{md:?}");
+    for ch in [RcmotChannel::TracksFusion, RcmotChannel::Adc] {
+        let line = &md[ch.service()];
+        let field = |k: &str| -> u64 {
+            line.split_whitespace()
+                .find_map(|kv| kv.strip_prefix(&format!("{k}=")))
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{k} in {line:?}"))
+        };
+        assert_eq!(
+            field("received"),
+            field("written") + field("dropped"),
+            "{line}"
+        );
+        assert_eq!(
+            field("written"),
+            rec.messages_of(ch).count() as u64,
+            "{line}"
+        );
+    }
+    assert_eq!(
+        p["accounting"]["dropped_overflow"].as_u64().unwrap_or(0),
+        md.iter()
+            .filter_map(|(_, v)| v
+                .split_whitespace()
+                .find_map(|kv| kv.strip_prefix("dropped=")))
+            .map(|v| v.parse::<u64>().unwrap())
+            .sum::<u64>(),
+        "{p:#}"
+    );
 
     // Channels, schemas, counts.
     for ch in [
