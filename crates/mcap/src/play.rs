@@ -9,9 +9,7 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use rcmot_ipc::runtime::lockstep::{
-    CONSUMERS, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES,
-};
+use rcmot_ipc::runtime::lockstep::{CONSUMERS, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES};
 use rcmot_ipc::{
     Inbox, IpcNode, OpenError, Pod, ProcessContext, SlicePublisher, ValuePublisher, ValueSubscriber,
 };

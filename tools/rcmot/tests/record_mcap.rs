@@ -410,7 +410,12 @@ fn exported_simulator_recording_replays_like_its_directory() {
     ] {
         let x = std::fs::read(a.join(f)).unwrap();
         let y = std::fs::read(b.join(f)).unwrap();
-        assert!(x.len() > 100, "{f}: {} bytes", x.len());
+        // Camera-only tracks need a calibration, which 4 s do not give: header only.
+        assert!(
+            x.len() > 100 || f == "tracks_camera.csv",
+            "{f}: {} bytes",
+            x.len()
+        );
         assert!(
             x == y,
             "{f} differs between the directory and its MCAP export"
