@@ -66,8 +66,6 @@ unsafe impl Pod for shm_types::RadCubeHeader {}
 unsafe impl Pod for shm_types::CameraFrameHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader, a byte array and u32/u64 fields.
 unsafe impl Pod for shm_types::TelemetryHeader {}
-// SAFETY: `#[repr(C)]`; FrameHeader and u32/u64 fields.
-unsafe impl Pod for shm_types::CameraFrameHeader {}
 
 /// Wake (event) service of a data service: the inputs one consumer waits on share one; a name
 /// outside [`shm_types::service_names`] gets its own `wake/<name>`.

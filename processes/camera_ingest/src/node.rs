@@ -168,6 +168,7 @@ impl Source for CameraIngest {
             skipped_frames: f.skipped_frames,
             late_frames: f.late_frames,
             missing_bytes: 0,
+            t_recorded_ns: None,
         }))
     }
 
