@@ -6,18 +6,38 @@
 mod detect_common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ARMED: AtomicBool = AtomicBool::new(false);
+
+thread_local! {
+    // Per thread: the test harness's own threads (printing another test's result while this
+    // one counts) and tests running in parallel never count into each other (a process-wide
+    // counter once saw 7 harness allocations in the FFT's window on CI).
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note() {
+    // `try_with`: the thread-locals may already be gone during thread teardown.
+    if ARMED.try_with(|a| a.get()).unwrap_or(false) {
+        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+    }
+}
+
+/// Allocations made by this thread while `f` runs.
+fn counted(f: impl FnOnce()) -> usize {
+    COUNT.with(|c| c.set(0));
+    ARMED.with(|a| a.set(true));
+    f();
+    ARMED.with(|a| a.set(false));
+    COUNT.with(|c| c.get())
+}
 
 // SAFETY: forwards every call to the system allocator unchanged; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
+        note();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -26,9 +46,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
+        note();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(p, l, n) }
     }
@@ -37,12 +55,8 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The counter is process-wide: the tests take turns.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 #[test]
 fn detect_allocates_nothing_per_frame() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use rcmot_radar_detect::{CfarKind, DetectorConfig, RadarDetector};
     let h = detect_common::header(128, 128, 32);
     let mut cube = detect_common::noise_cube(&h, 3);
@@ -57,36 +71,25 @@ fn detect_allocates_nothing_per_frame() {
         det.detect(&h, &cube, &mut out).unwrap();
         assert!(out.count >= 3, "{kind:?}: {:?}", det.last_stats());
         let power = det.power().to_vec();
-        COUNT.store(0, Ordering::Relaxed);
-        ARMED.store(true, Ordering::Relaxed);
-        for _ in 0..3 {
-            det.detect(&h, &cube, &mut out).unwrap();
-        }
-        ARMED.store(false, Ordering::Relaxed);
-        assert_eq!(
-            COUNT.load(Ordering::Relaxed),
-            0,
-            "{kind:?}: allocations in detect()"
-        );
+        let n_allocs = counted(|| {
+            for _ in 0..3 {
+                det.detect(&h, &cube, &mut out).unwrap();
+            }
+        });
+        assert_eq!(n_allocs, 0, "{kind:?}: allocations in detect()");
         let n = out.count;
-        COUNT.store(0, Ordering::Relaxed);
-        ARMED.store(true, Ordering::Relaxed);
-        for _ in 0..3 {
-            det.detect_with_power(&h, &cube, &power, &mut out).unwrap();
-        }
-        ARMED.store(false, Ordering::Relaxed);
-        assert_eq!(
-            COUNT.load(Ordering::Relaxed),
-            0,
-            "{kind:?}: allocations in detect_with_power()"
-        );
+        let n_allocs = counted(|| {
+            for _ in 0..3 {
+                det.detect_with_power(&h, &cube, &power, &mut out).unwrap();
+            }
+        });
+        assert_eq!(n_allocs, 0, "{kind:?}: allocations in detect_with_power()");
         assert_eq!(out.count, n, "{kind:?}: same detections from the same map");
     }
 }
 
 #[test]
 fn fft_with_power_allocates_nothing_per_frame() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use rcmot_radar_fft::{FftOptions, RadFft};
     let cfg = rcmot_radar::RadarConfig::parse(
         include_str!("../configs/radar/awr1843_rad256.cfg"),
@@ -108,17 +111,12 @@ fn fft_with_power_allocates_nothing_per_frame() {
     let mut power = vec![0f32; fft.power_len()];
     fft.process_with_power_into(&adc, &mut cube, &mut power)
         .unwrap();
-    COUNT.store(0, Ordering::Relaxed);
-    ARMED.store(true, Ordering::Relaxed);
-    for _ in 0..2 {
-        fft.process_with_power_into(&adc, &mut cube, &mut power)
-            .unwrap();
-    }
-    ARMED.store(false, Ordering::Relaxed);
-    assert_eq!(
-        COUNT.load(Ordering::Relaxed),
-        0,
-        "allocations in process_with_power()"
-    );
+    let n_allocs = counted(|| {
+        for _ in 0..2 {
+            fft.process_with_power_into(&adc, &mut cube, &mut power)
+                .unwrap();
+        }
+    });
+    assert_eq!(n_allocs, 0, "allocations in process_with_power()");
     assert!(power.iter().all(|p| p.is_finite() && *p >= 0.0));
 }

@@ -672,7 +672,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("adc.bin");
         let mut w = BinWriter::create(&p, cfg.adc_frame_len()).unwrap();
-        for k in 0..3i16 {
+        // Content k + 1: an all-zero frame would be a recorded outage (passed over).
+        for k in 1..4i16 {
             w.write_frame(&vec![CI16 { re: k, im: -k }; cfg.adc_frame_len()])
                 .unwrap();
         }
@@ -689,7 +690,7 @@ mod tests {
             assert_eq!(f.seq, i);
             assert_eq!(f.due_ns, start + i * period);
             assert!(f.t_capture_ns >= f.due_ns, "never early");
-            assert_eq!(buf[0].re, (i % 3) as i16, "looped content");
+            assert_eq!(buf[0].re, (i % 3) as i16 + 1, "looped content");
             assert!(f.flags & FrameHeader::FLAG_REPLAYED != 0);
         }
         let mut once = FileSource::open(&p, &cfg, Pacing::Fast, false).unwrap();
@@ -699,6 +700,38 @@ mod tests {
         }
         assert_eq!(n, 3);
         assert!(once.finished());
+    }
+
+    #[test]
+    fn all_zero_frames_are_outages_passed_over_and_counted() {
+        let cfg = RadarConfig::parse(TINY, "tiny.cfg").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("adc.bin");
+        let mut w = BinWriter::create(&p, cfg.adc_frame_len()).unwrap();
+        for k in [1i16, 0, 0, 2] {
+            w.write_frame(&vec![CI16 { re: k, im: k }; cfg.adc_frame_len()])
+                .unwrap();
+        }
+        w.finish().unwrap();
+        let mut src = FileSource::open(&p, &cfg, Pacing::Fast, false).unwrap();
+        let mut buf = vec![CI16::default(); cfg.adc_frame_len()];
+        let a = src.next_frame(&mut buf).unwrap().unwrap();
+        assert_eq!((a.seq, a.skipped_frames, buf[0].re), (0, 0, 1));
+        let b = src.next_frame(&mut buf).unwrap().unwrap();
+        // The frame after the outage keeps its own index: frame times stay the recording's.
+        assert_eq!((b.seq, b.skipped_frames, buf[0].re), (3, 2, 2));
+        assert!(src.next_frame(&mut buf).unwrap().is_none());
+        assert_eq!(src.outage_frames(), 2);
+        // A capture that is all zeros still yields frames (at most one file's worth skipped).
+        let z = dir.path().join("zero.bin");
+        let mut w = BinWriter::create(&z, cfg.adc_frame_len()).unwrap();
+        for _ in 0..2 {
+            w.write_frame(&vec![CI16::default(); cfg.adc_frame_len()])
+                .unwrap();
+        }
+        w.finish().unwrap();
+        let mut src = FileSource::open(&z, &cfg, Pacing::Fast, true).unwrap();
+        assert!(src.next_frame(&mut buf).unwrap().is_some());
     }
 
     #[cfg(feature = "sim")]

@@ -110,6 +110,18 @@ mod s {
             .unwrap_or_default()
     }
 
+    /// Removes the namespace's iceoryx2 node counter (`rcmot_<ns>_…global_mgmt`, kept by
+    /// iceoryx2 after the last node closes) when dropped. Declare it before every node and
+    /// child of the namespace, so that they are closed and reaped first.
+    pub struct Cleanup(pub String);
+
+    impl Drop for Cleanup {
+        fn drop(&mut self) {
+            // SAFETY: declared before the namespace's nodes and processes (see above).
+            let _ = unsafe { rcmot_ipc::remove_namespace_segment(&self.0) };
+        }
+    }
+
     /// `configs/demo.toml` for namespace `ns`, output `dir/run`, `seconds`, plus `extra` TOML.
     pub fn demo_pipeline(dir: &Path, ns: &str, seconds: f64, extra: &str) -> PathBuf {
         let text = std::fs::read_to_string(repo().join("configs/demo.toml")).expect("demo.toml");
@@ -306,6 +318,7 @@ fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
 
     // Playback: the fused track lists arrive byte for byte, in order.
     let ns2 = s::namespace("play");
+    let cleanup = s::Cleanup(ns2.clone());
     let node = IpcNode::new("play-check", &ns2).unwrap();
     let sub: ValueSubscriber<Tracks> = ValueSubscriber::open(
         &node,
@@ -348,7 +361,9 @@ fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
     );
     drop(sub);
     drop(node);
+    drop(cleanup);
     assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
+    assert!(s::shm_left(&ns2).is_empty(), "{:?}", s::shm_left(&ns2));
 }
 
 #[test]
