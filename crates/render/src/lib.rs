@@ -197,6 +197,20 @@ pub struct Renderer {
     /// Per pixel: 1 + index into `drawn` of the object drawn there, 0 = background.
     ids: Vec<u16>,
     noise_lut: [i16; 256],
+    background: BackgroundCache,
+}
+
+/// Sky and ground of one camera pose without the frame's light gain: per colour channel
+/// `colour = scaled·gain + added` (ground: albedo × wetness × night falloff × (1 − fog), and
+/// the fog's horizon colour; sky: its colour, nothing added). The pose changes only at a
+/// scenario's decalibration events, so the per-pixel ray casting, texture and layout lookups run
+/// once per pose and a frame's background is one multiply–add per byte.
+#[derive(Debug)]
+struct BackgroundCache {
+    /// The camera pose the arrays hold (`None`: not filled yet).
+    pose: Option<PinholeCamera>,
+    scaled: Vec<f32>,
+    added: Vec<f32>,
 }
 
 /// A small fast generator for per-pixel noise and streaks (SplitMix64).
@@ -527,6 +541,11 @@ impl Renderer {
             labels: Vec::with_capacity(n),
             ids: vec![0; size.0 as usize * size.1 as usize],
             noise_lut,
+            background: BackgroundCache {
+                pose: None,
+                scaled: vec![0.0; 3 * size.0 as usize * size.1 as usize],
+                added: vec![0.0; 3 * size.0 as usize * size.1 as usize],
+            },
         }
     }
 
@@ -606,7 +625,11 @@ impl Renderer {
         let light = self.light(t);
         let mut rng = Rng(mix(self.seed, RENDER_STREAM, index));
         self.world.states_at(t, &mut self.states);
-        self.background(&cam, &light, out, stride);
+        if self.background.pose != Some(cam) {
+            self.fill_background(&cam, &light);
+            self.background.pose = Some(cam);
+        }
+        self.background(&light, out, stride);
         self.ids.fill(0);
         self.objects(&cam, &light, out, stride);
         if self.weather == Weather::Rain {
@@ -668,8 +691,26 @@ impl Renderer {
         }
     }
 
-    /// Sky and ground, per pixel.
-    fn background(&self, cam: &PinholeCamera, light: &Light, out: &mut [u8], stride: usize) {
+    /// A frame's sky and ground from the cache: `(scaled·gain + added)·(1 − haze) + grey`.
+    fn background(&self, light: &Light, out: &mut [u8], stride: usize) {
+        let (w, h) = (self.size.0 as usize, self.size.1 as usize);
+        let (gain, keep, grey) = (light.gain, 1.0 - light.haze, 128.0 * light.haze);
+        let cache = &self.background;
+        for v in 0..h {
+            let row = &mut out[v * stride..v * stride + 3 * w];
+            let at = v * 3 * w..(v + 1) * 3 * w;
+            for ((px, s), a) in row
+                .iter_mut()
+                .zip(&cache.scaled[at.clone()])
+                .zip(&cache.added[at])
+            {
+                *px = ((s * gain + a) * keep + grey).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+
+    /// Sky and ground of the camera pose `cam`, per pixel, into the cache.
+    fn fill_background(&mut self, cam: &PinholeCamera, light: &Light) {
         let (w, h) = self.size;
         let [fx, fy, cx, cy] = cam.intrinsics;
         let [right, down, fwd] = cam.rotation;
@@ -680,9 +721,7 @@ impl Renderer {
         } else {
             1.0
         };
-        let gain = light.gain;
-        let haze = light.haze;
-        let grey = 128.0 * haze;
+        let cache = &mut self.background;
         for v in 0..h as usize {
             let b = (v as f64 + 0.5 - cy) / fy;
             // Ray of pixel (u, v): d0 + u·du (world).
@@ -697,12 +736,15 @@ impl Renderer {
                 (right[1] / fx) as f32,
                 (right[2] / fx) as f32,
             ];
-            let row = &mut out[v * stride..v * stride + 3 * w as usize];
-            for (u, px) in row.chunks_exact_mut(3).enumerate() {
+            let at = v * 3 * w as usize..(v + 1) * 3 * w as usize;
+            let rows = cache.scaled[at.clone()]
+                .chunks_exact_mut(3)
+                .zip(cache.added[at].chunks_exact_mut(3));
+            for (u, (scaled, added)) in rows.enumerate() {
                 let uf = u as f32;
                 let d = [d0[0] + uf * du[0], d0[1] + uf * du[1], d0[2] + uf * du[2]];
                 let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                let col = if d[2] < -1e-4 * norm {
+                let (sc, ad) = if d[2] < -1e-4 * norm {
                     let t = -cz / d[2];
                     let gx = c[0] as f32 + t * d[0];
                     let gy = c[1] as f32 + t * d[1];
@@ -722,24 +764,28 @@ impl Renderer {
                                     2,
                                 ));
                     let alb = self.layout.albedo(gx, gy, tex);
-                    let mut lit = gain * wet;
+                    let mut lit = wet;
                     if light.falloff_m > 0.0 {
                         let r = dist / light.falloff_m;
                         lit *= 0.08 + 1.0 / (1.0 + r * r);
                     }
                     // d / (d + fog): like 1 − exp(−d / fog) near and far, without a libm call per pixel.
                     let fog = dist / (dist + light.fog_m);
-                    [0, 1, 2].map(|k| alb[k] * lit * (1.0 - fog) + light.horizon[k] * fog)
+                    (
+                        [0, 1, 2].map(|k| alb[k] * lit * (1.0 - fog)),
+                        [0, 1, 2].map(|k| light.horizon[k] * fog),
+                    )
                 } else {
                     let e = (d[2] / norm).clamp(0.0, 1.0);
                     let s = (e * 3.0).min(1.0);
-                    [0, 1, 2].map(|k| {
-                        (light.horizon[k] + s * (light.zenith[k] - light.horizon[k])) * gain
-                    })
+                    (
+                        [0, 1, 2]
+                            .map(|k| light.horizon[k] + s * (light.zenith[k] - light.horizon[k])),
+                        [0.0; 3],
+                    )
                 };
-                px[0] = (col[0] * (1.0 - haze) + grey).clamp(0.0, 255.0) as u8;
-                px[1] = (col[1] * (1.0 - haze) + grey).clamp(0.0, 255.0) as u8;
-                px[2] = (col[2] * (1.0 - haze) + grey).clamp(0.0, 255.0) as u8;
+                scaled.copy_from_slice(&sc);
+                added.copy_from_slice(&ad);
             }
         }
     }
