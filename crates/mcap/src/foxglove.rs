@@ -52,6 +52,18 @@ pub const SCENE_UPDATE: JsonSchema = JsonSchema {
     ),
 };
 
+/// `foxglove.FrameTransform`.
+pub const FRAME_TRANSFORM: JsonSchema = JsonSchema {
+    name: "foxglove.FrameTransform",
+    schema: concat!(
+        r#"{"title":"foxglove.FrameTransform","type":"object","properties":{"timestamp":"#,
+        r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"#,
+        r#""parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"#,
+        r#""translation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
+        r#""rotation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}"#
+    ),
+};
+
 /// Unused but kept visible: the `Time` sub-schema the others inline.
 pub const TIME_SCHEMA: &str = TIME;
 
@@ -65,6 +77,8 @@ pub mod topics {
     pub const TRACKS_FUSION: &str = "/foxglove/tracks/fusion";
     /// Radar detections (`SceneUpdate`).
     pub const RADAR_DETECTIONS: &str = "/foxglove/radar/detections";
+    /// The camera pose in the radar frame (`FrameTransform`, parent `radar`, child `camera`).
+    pub const CAMERA_POSE: &str = "/foxglove/tf";
 }
 
 fn time(ns: u64) -> Value {
@@ -129,6 +143,17 @@ pub fn detections_scene(t_ns: u64, dets: &RadarDetections) -> Vec<u8> {
         .into_bytes()
 }
 
+/// The camera pose as a `FrameTransform` from frame `radar` (parent) to `camera` (the optical
+/// frame the images are in: x right, y down, z forward).
+pub fn camera_transform(t_ns: u64, pose: &crate::pose::CameraPose) -> Vec<u8> {
+    let [x, y, z] = pose.translation;
+    let [qx, qy, qz, qw] = pose.rotation;
+    json!({"timestamp": time(t_ns), "parent_frame_id": "radar", "child_frame_id": "camera",
+        "translation": {"x": x, "y": y, "z": z}, "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}})
+    .to_string()
+    .into_bytes()
+}
+
 /// A `CompressedImage` of JPEG bytes.
 pub fn compressed_image(t_ns: u64, frame_id: &str, format: &str, data: &[u8]) -> Vec<u8> {
     let b64 = base64::engine::general_purpose::STANDARD.encode(data);
@@ -172,7 +197,7 @@ mod tests {
 
     #[test]
     fn schemas_are_json() {
-        for s in [COMPRESSED_IMAGE, RAW_IMAGE, SCENE_UPDATE] {
+        for s in [COMPRESSED_IMAGE, RAW_IMAGE, SCENE_UPDATE, FRAME_TRANSFORM] {
             let v: Value = serde_json::from_str(s.schema).unwrap();
             assert_eq!(v["title"], s.name);
         }

@@ -5,7 +5,8 @@
 //!   message encoding `rcmot.raw` (the exact shared-memory bytes: header, then slice
 //!   elements), schema named after the header's versioned iceoryx2 type name
 //!   (`rcmot.Tracks.v1`), so replay is exact and a layout change is refused.
-//! - [`foxglove`]: derived Foxglove channels (JSON): images, the RA heatmap, scene updates.
+//! - [`foxglove`]: derived Foxglove channels (JSON): images, the RA heatmap, scene updates,
+//!   the camera pose ([`pose`]: from a calibration and the camera intrinsics).
 //! - [`write::RecordingWriter`] and [`read::Recording`] (a checked reader: truncation and
 //!   corruption are reported with the file and the byte offset; a schema this binary does not
 //!   read is refused naming both versions).
@@ -31,6 +32,7 @@
 pub mod channels;
 pub mod foxglove;
 pub mod play;
+pub mod pose;
 pub mod read;
 pub mod write;
 

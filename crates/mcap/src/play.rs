@@ -9,7 +9,9 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use rcmot_ipc::runtime::lockstep::{CONSUMERS, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES};
+use rcmot_ipc::runtime::lockstep::{
+    CONSUMERS, JOIN_TIMEOUT, LOCKSTEP_SIZING, LOCKSTEP_TIMEOUT, SOURCES,
+};
 use rcmot_ipc::{
     Inbox, IpcNode, OpenError, Pod, ProcessContext, SlicePublisher, ValuePublisher, ValueSubscriber,
 };
@@ -32,8 +34,15 @@ pub enum Pacing {
     },
     /// No waiting.
     AsFastAsPossible,
-    /// Detection frames only after the consumers acknowledged the previous one.
-    Lockstep,
+    /// Detection frames only after the consumers acknowledged the previous one; with a
+    /// `speed`, also not before their recorded sensor time divided by it (so that observers
+    /// of the consumers' output — the supervisor's tracks log, a recorder, the viewer, with
+    /// their bounded queues — keep up; unpaced, a recording plays at thousands of frames per
+    /// second).
+    Lockstep {
+        /// `None`: as fast as the consumers acknowledge.
+        speed: Option<f64>,
+    },
 }
 
 /// Errors of playback.
@@ -185,7 +194,7 @@ pub fn play(
         let m = &rec.messages()[*i];
         let ch = pubs[&m.channel].0;
         match (pacing, lockstep_role(ch)) {
-            (Pacing::Lockstep, Some(_)) => {
+            (Pacing::Lockstep { .. }, Some(_)) => {
                 read_value::<FrameHeader>(rec.data(m)).map_or(m.log_time, |f| f.t_capture_ns)
             }
             _ => m.log_time,
@@ -194,7 +203,7 @@ pub fn play(
     order.sort_by_key(key);
 
     let mut feed = match pacing {
-        Pacing::Lockstep => Some(Feed::open(ctx)?),
+        Pacing::Lockstep { .. } => Some(Feed::open(ctx)?),
         _ => None,
     };
     let mut summary = PlaySummary::default();
@@ -202,6 +211,7 @@ pub fn play(
         .first()
         .map(|i| rec.messages()[*i].log_time)
         .unwrap_or(0);
+    let sensor_t0 = order.first().map(key).unwrap_or(0);
     let start = Instant::now();
     for i in order {
         if !ctx.running() {
@@ -217,15 +227,15 @@ pub fn play(
                 let due = Duration::from_secs_f64(
                     m.log_time.saturating_sub(t0) as f64 * 1e-9 / speed.max(1e-6),
                 );
-                while let Some(left) = due.checked_sub(start.elapsed()) {
-                    if left.is_zero() || !ctx.running() {
-                        break;
-                    }
-                    std::thread::sleep(left.min(Duration::from_millis(50)));
-                }
+                sleep_until(start, due, ctx);
             }
-            Pacing::AsFastAsPossible => {}
-            Pacing::Lockstep => {}
+            Pacing::AsFastAsPossible | Pacing::Lockstep { speed: None } => {}
+            Pacing::Lockstep { speed: Some(speed) } => {
+                let due = Duration::from_secs_f64(
+                    key(&i).saturating_sub(sensor_t0) as f64 * 1e-9 / speed.max(1e-6),
+                );
+                sleep_until(start, due, ctx);
+            }
         }
         let ok = publisher
             .publish(data)
@@ -246,6 +256,16 @@ pub fn play(
         f.finish()?;
     }
     Ok(summary)
+}
+
+/// Sleeps until `due` after `start` (in steps of at most 50 ms, so a shutdown request is seen).
+fn sleep_until(start: Instant, due: Duration, ctx: &mut ProcessContext) {
+    while let Some(left) = due.checked_sub(start.elapsed()) {
+        if left.is_zero() || !ctx.running() {
+            break;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(50)));
+    }
 }
 
 /// Playback's side of lockstep: both source roles in one process, which already knows the
@@ -293,13 +313,26 @@ impl Feed {
             ack_in,
             inbox,
             acked: [[0; SOURCES.len()]; CONSUMERS.len()],
-            seen: [true; CONSUMERS.len()],
+            seen: [false; CONSUMERS.len()],
             published: [0; SOURCES.len()],
         };
-        // Every consumer is waited for: a hello published before this subscriber existed is
-        // not delivered again (the consumers publish nothing else until they ack), so its
-        // absence says nothing. A consumer that never acks costs LOCKSTEP_TIMEOUT per frame.
-        f.drain()?;
+        // Before the first frame every consumer must have said hello (it does so once its
+        // inputs are open; its hello reaches this later subscriber as the ack publisher's
+        // history), else that frame would be published before it subscribed and be lost.
+        // After JOIN_TIMEOUT playback goes on, waiting for every consumer's acks (bounded by
+        // LOCKSTEP_TIMEOUT per frame).
+        let start = Instant::now();
+        while ctx.running() && start.elapsed() < JOIN_TIMEOUT {
+            f.drain()?;
+            if f.seen.iter().all(|s| *s) {
+                break;
+            }
+            let _ = f.inbox.wait(Duration::from_millis(20));
+        }
+        if !f.seen.iter().all(|s| *s) {
+            tracing::warn!(seen = ?f.seen, consumers = ?CONSUMERS, "lockstep: not every consumer said hello within the join timeout; playing anyway");
+            f.seen = [true; CONSUMERS.len()];
+        }
         Ok(f)
     }
 

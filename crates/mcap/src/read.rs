@@ -342,8 +342,7 @@ impl Recording {
             let ok = match l.element {
                 None => n == l.header_bytes,
                 Some(_) => {
-                    n >= l.header_bytes
-                        && (n - l.header_bytes).is_multiple_of(l.element_bytes.max(1))
+                    n >= l.header_bytes && (n - l.header_bytes) % l.element_bytes.max(1) == 0
                 }
             };
             if !ok {
@@ -415,6 +414,84 @@ impl Recording {
     }
 }
 
+/// The attachment `name` of the MCAP file at `path`, without reading the file whole: walks the
+/// top-level records by their lengths (a seek per record; chunks are skipped, not read) up to
+/// the data end, so it costs a few reads even on a multi-gigabyte recording. `Ok(None)` when
+/// the file has no such attachment. The file is not otherwise checked ([`Recording::open`]
+/// does that).
+pub fn read_attachment(path: &Path, name: &str) -> Result<Option<Vec<u8>>, ReadError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let magic = mcap::MAGIC;
+    let mut head = vec![0u8; magic.len()];
+    if f.read_exact(&mut head).is_err() || head != magic {
+        return Err(ReadError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    let truncated = |offset: u64, what: &str| ReadError::Truncated {
+        path: path.to_path_buf(),
+        offset,
+        len,
+        what: what.into(),
+        messages: 0,
+    };
+    let mut pos = magic.len() as u64;
+    while pos < len {
+        let mut rh = [0u8; RECORD_HEAD];
+        if len - pos < RECORD_HEAD as u64 {
+            return Err(truncated(pos, "the file ends inside a record header"));
+        }
+        f.read_exact(&mut rh).map_err(io)?;
+        let opcode = rh[0];
+        let body_len = u64::from_le_bytes(rh[1..].try_into().expect("8 bytes"));
+        let body_start = pos + RECORD_HEAD as u64;
+        if body_len > len - body_start {
+            return Err(truncated(
+                pos,
+                &format!(
+                    "record of {body_len} bytes, {} bytes left in the file",
+                    len - body_start
+                ),
+            ));
+        }
+        match opcode {
+            // Data end, footer: no attachment after them.
+            0x0F | 0x02 => return Ok(None),
+            // Attachment.
+            0x09 => {
+                let mut body = vec![0u8; body_len as usize];
+                f.read_exact(&mut body).map_err(io)?;
+                let corrupt = |reason: String| ReadError::Corrupt {
+                    path: path.to_path_buf(),
+                    offset: pos,
+                    opcode,
+                    reason,
+                };
+                match mcap::parse_record(opcode, &body).map_err(|e| corrupt(e.to_string()))? {
+                    Record::Attachment { header, data, .. } if header.name == name => {
+                        return Ok(Some(data.into_owned()));
+                    }
+                    _ => {}
+                }
+            }
+            _ => {
+                f.seek(SeekFrom::Start(body_start + body_len)).map_err(io)?;
+            }
+        }
+        pos = body_start + body_len;
+    }
+    Err(truncated(
+        len,
+        "no data end: the recording was not finished",
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -451,6 +528,24 @@ mod tests {
         assert_eq!(t.frame.seq, 3);
         assert_eq!(r.info().unwrap()["clock_offset_ns"], "5");
         assert_eq!(r.attachment("radar.cfg"), Some(&b"profileCfg 0"[..]));
+    }
+
+    #[test]
+    fn one_attachment_is_read_without_the_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, bytes) = sample(dir.path());
+        assert_eq!(
+            read_attachment(&path, "radar.cfg").unwrap().as_deref(),
+            Some(&b"profileCfg 0"[..])
+        );
+        assert_eq!(read_attachment(&path, "meta.json").unwrap(), None);
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let e = read_attachment(&cut, "meta.json").unwrap_err().to_string();
+        assert!(e.contains("cut.mcap") && e.contains("truncated"), "{e}");
+        std::fs::write(&cut, b"not an mcap").unwrap();
+        let e = read_attachment(&cut, "meta.json").unwrap_err().to_string();
+        assert!(e.contains("not an MCAP file"), "{e}");
     }
 
     #[test]

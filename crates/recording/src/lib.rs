@@ -184,6 +184,61 @@ pub struct Meta {
     pub radar_outage_frames: Vec<u64>,
 }
 
+/// The radar frame clock of a recording: radar frame `i` is at `t0_ns + i·period_ns`. A track
+/// list's `frame` column is the radar frame nearest its time, as `rcmot replay` writes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameClock {
+    /// Time of radar frame 0 (`meta.json`'s `t0_wall_ns`), ns.
+    pub t0_ns: u64,
+    /// Radar frame period, ns (≥ 1).
+    pub period_ns: u64,
+}
+
+impl FrameClock {
+    /// The clock of a recording's `meta.json`.
+    pub fn of(meta: &Meta) -> Self {
+        Self {
+            t0_ns: meta.t0_wall_ns,
+            period_ns: meta.radar_period_ns.max(1),
+        }
+    }
+
+    /// The radar frame nearest `t_ns` (frame 0 for times before it).
+    pub fn frame_of(&self, t_ns: u64) -> u64 {
+        let p = self.period_ns.max(1);
+        (t_ns.saturating_sub(self.t0_ns) + p / 2) / p
+    }
+}
+
+/// Keeps the last item of each frame of a time-ordered stream: [`push`](Self::push) returns
+/// the previous frame's last item once a later frame begins, [`finish`](Self::finish) the
+/// held one. How a tracks CSV gets one list per radar frame when a tracker also publishes on
+/// camera-only steps (the supervisor's lockstep log, `rcmot eval` on an MCAP file).
+#[derive(Debug, Clone, Default)]
+pub struct LastPerFrame<T> {
+    held: Option<(u64, T)>,
+}
+
+impl<T> LastPerFrame<T> {
+    /// An empty holder.
+    pub fn new() -> Self {
+        Self { held: None }
+    }
+
+    /// `item` of `frame`; returns the finished frame it closes, if any.
+    pub fn push(&mut self, frame: u64, item: T) -> Option<(u64, T)> {
+        match self.held.replace((frame, item)) {
+            Some((f, prev)) if f != frame => Some((f, prev)),
+            _ => None,
+        }
+    }
+
+    /// The held frame (end of the stream).
+    pub fn finish(&mut self) -> Option<(u64, T)> {
+        self.held.take()
+    }
+}
+
 /// Paths of a recording directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Recording {
@@ -586,6 +641,25 @@ pub fn write_tracks_csv(path: &Path, rows: &[TrackRow]) -> Result<(), RecordingE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_clock_and_last_per_frame() {
+        let c = FrameClock {
+            t0_ns: 1_000,
+            period_ns: 100,
+        };
+        assert_eq!(
+            [0, 1_000, 1_049, 1_050, 1_340].map(|t| c.frame_of(t)),
+            [0, 0, 0, 1, 3]
+        );
+        let mut l = LastPerFrame::new();
+        let mut out: Vec<_> = [(0, 'a'), (0, 'b'), (1, 'c'), (3, 'd'), (3, 'e')]
+            .into_iter()
+            .filter_map(|(f, x)| l.push(f, x))
+            .collect();
+        out.extend(l.finish());
+        assert_eq!(out, [(0, 'b'), (1, 'c'), (3, 'e')]);
+    }
 
     #[test]
     fn camera_round_trip() {

@@ -25,8 +25,11 @@ use std::thread::JoinHandle;
 use crossbeam_channel::{Receiver, Sender, bounded};
 use rcmot_mcap::channels::read_value;
 use rcmot_mcap::foxglove::{self, topics};
+use rcmot_mcap::pose;
 use rcmot_mcap::{RcmotChannel, RecordingWriter, WriteError};
-use shm_types::{CameraFrameHeader, PixelFormat, RadCubeHeader, RadarDetections, Tracks};
+use shm_types::{
+    CalibMode, Calibration, CameraFrameHeader, PixelFormat, RadCubeHeader, RadarDetections, Tracks,
+};
 
 /// What to record and how.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +46,9 @@ pub struct RecorderConfig {
     pub jpeg_quality: u8,
     /// Write the Foxglove views besides the rcmot channels.
     pub foxglove: bool,
+    /// Camera intrinsics `[fx, fy, cx, cy]` (px): with the Foxglove views, each calibration
+    /// also becomes a `foxglove.FrameTransform` (the camera pose it implies, `rcmot_mcap::pose`).
+    pub camera_intrinsics: Option<[f64; 4]>,
     /// Files stored as attachments (name → path), e.g. `radar.cfg`.
     pub attachments: Vec<(String, PathBuf)>,
     /// Extra `rcmot.recording` metadata (e.g. the scenario).
@@ -58,6 +64,7 @@ impl Default for RecorderConfig {
             compress_images: false,
             jpeg_quality: 80,
             foxglove: true,
+            camera_intrinsics: None,
             attachments: Vec::new(),
             metadata: BTreeMap::new(),
         }
@@ -234,6 +241,7 @@ impl Recorder {
             compress_images: cfg.compress_images,
             jpeg_quality: cfg.jpeg_quality.clamp(1, 100),
             foxglove: cfg.foxglove,
+            camera_intrinsics: cfg.camera_intrinsics,
         };
         let writer = std::thread::Builder::new()
             .name("mcap-writer".into())
@@ -321,6 +329,7 @@ struct WriterOptions {
     compress_images: bool,
     jpeg_quality: u8,
     foxglove: bool,
+    camera_intrinsics: Option<[f64; 4]>,
 }
 
 fn write_loop(
@@ -440,6 +449,22 @@ fn write_job(
             }
         }
         RcmotChannel::CameraFrames => write_image(w, job, opts, scratch, summary)?,
+        RcmotChannel::Calibration => {
+            if let (Some(k), Some(c)) = (opts.camera_intrinsics, read_value::<Calibration>(data))
+                && c.is_valid()
+                && c.calib_mode() == CalibMode::Cartesian
+                && let Some(pose) = pose::camera_pose(&c.upper, k, f64::from(c.image_height_px))
+            {
+                let json = foxglove::camera_transform(pt, &pose);
+                w.write_json(
+                    topics::CAMERA_POSE,
+                    foxglove::FRAME_TRANSFORM,
+                    lt,
+                    pt,
+                    &json,
+                )?;
+            }
+        }
         _ => {}
     }
     Ok(())
@@ -644,5 +669,48 @@ mod tests {
             .decode(v["data"].as_str().unwrap())
             .unwrap();
         assert_eq!(&jpeg[..2], &[0xFF, 0xD8]);
+    }
+
+    #[test]
+    fn a_calibration_becomes_the_camera_pose_when_intrinsics_are_known() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = RecorderConfig {
+            path: dir.path().join("p.mcap"),
+            channels: vec![RcmotChannel::Calibration],
+            camera_intrinsics: Some([500.0, 500.0, 320.0, 240.0]),
+            ..Default::default()
+        };
+        let mut rec = Recorder::start(&cfg, 0).unwrap();
+        // A level camera 1.6 m above the radar looking along +y (image → ground homography).
+        let c = Calibration {
+            epoch: 1,
+            image_height_px: 480.0,
+            upper: [1.6, 0.0, -512.0, 0.0, 0.0, 800.0, 0.0, 1.0, -240.0],
+            ..Default::default()
+        };
+        assert!(c.is_valid());
+        let never = Calibration::default();
+        for cal in [never, c] {
+            assert!(rec.offer(RcmotChannel::Calibration, 5, 5, &[value_bytes(&cal)], 0));
+        }
+        rec.finish(BTreeMap::new()).unwrap();
+        let r = Recording::open(&cfg.path).unwrap();
+        assert_eq!(r.messages_of(RcmotChannel::Calibration).count(), 2);
+        let ch = r
+            .channels()
+            .values()
+            .find(|c| c.topic == topics::CAMERA_POSE)
+            .expect("a /foxglove/tf channel");
+        assert_eq!(ch.schema, "foxglove.FrameTransform");
+        let msgs: Vec<_> = r.messages().iter().filter(|m| m.channel == ch.id).collect();
+        assert_eq!(msgs.len(), 1, "only the valid calibration has a pose");
+        let v: serde_json::Value = serde_json::from_slice(r.data(msgs[0])).unwrap();
+        assert_eq!(v["parent_frame_id"], "radar");
+        assert_eq!(v["child_frame_id"], "camera");
+        let t = |k: &str| v["translation"][k].as_f64().unwrap();
+        assert!(
+            t("x").abs() < 1e-9 && t("y").abs() < 1e-9 && (t("z") - 1.6).abs() < 1e-9,
+            "{v}"
+        );
     }
 }

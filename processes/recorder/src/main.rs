@@ -35,6 +35,10 @@ struct Args {
     /// Write only the rcmot channels, no Foxglove views.
     #[arg(long)]
     no_foxglove: bool,
+    /// Camera intrinsics FX,FY,CX,CY (px): each calibration also becomes a
+    /// `foxglove.FrameTransform` on /foxglove/tf, the camera pose in the radar frame it implies.
+    #[arg(long, value_delimiter = ',', value_name = "FX,FY,CX,CY")]
+    camera_intrinsics: Option<Vec<f64>>,
     /// Store a file as an attachment: NAME=PATH (e.g. radar.cfg=configs/radar/x.cfg).
     #[arg(long)]
     attach: Vec<String>,
@@ -62,6 +66,17 @@ fn main() -> Result<()> {
         compress_images: args.compress_images,
         jpeg_quality: args.jpeg_quality,
         foxglove: !args.no_foxglove,
+        camera_intrinsics: match args.camera_intrinsics.as_deref() {
+            None => None,
+            Some(&[fx, fy, cx, cy])
+                if [fx, fy, cx, cy].iter().all(|v| v.is_finite() && *v > 0.0) =>
+            {
+                Some([fx, fy, cx, cy])
+            }
+            Some(v) => anyhow::bail!(
+                "--camera-intrinsics {v:?}: expected four finite positive pixel values FX,FY,CX,CY"
+            ),
+        },
         ..Default::default()
     };
     for a in &args.attach {

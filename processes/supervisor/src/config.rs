@@ -130,6 +130,10 @@ pub struct RecordConfig {
     pub jpeg_quality: u8,
     /// Also write the Foxglove views (images, RA heatmap, scene updates).
     pub foxglove: bool,
+    /// Camera intrinsics `[fx, fy, cx, cy]` (px): with them the recorder writes
+    /// `foxglove.FrameTransform` (the camera pose in the radar frame implied by each
+    /// calibration); without, no camera pose is recorded.
+    pub camera_intrinsics: Option<[f64; 4]>,
     /// CPU core of the recorder (none = any).
     pub core: Option<usize>,
     /// The recorder executable.
@@ -146,6 +150,7 @@ impl Default for RecordConfig {
             compress_images: false,
             jpeg_quality: 80,
             foxglove: true,
+            camera_intrinsics: None,
             core: None,
             binary: "rcmot-recorder".into(),
         }
@@ -188,11 +193,21 @@ impl RecordConfig {
         if self.binary.trim().is_empty() {
             return bad("binary", "must not be empty".into());
         }
+        if let Some(k) = self.camera_intrinsics
+            && let Some(i) = k.iter().position(|v| !v.is_finite() || *v <= 0.0)
+        {
+            return bad(
+                &format!("camera_intrinsics[{i}]"),
+                format!("must be a finite positive number of pixels, got {}", k[i]),
+            );
+        }
         Ok(())
     }
 
-    /// The `[[process]]` that runs the recorder.
-    pub fn process(&self) -> ProcessConfig {
+    /// The `[[process]]` that runs the recorder. `recording` is `[run] recording`: a recording
+    /// directory's `meta.json` and `gt.csv` are stored as attachments too, so the file alone
+    /// replays in lockstep (frame clock) and evaluates (`rcmot eval --gt rec.mcap`).
+    pub fn process(&self, recording: &str) -> ProcessConfig {
         let mut args: Vec<String> = [
             "--namespace",
             "{namespace}",
@@ -212,6 +227,16 @@ impl RecordConfig {
         .iter()
         .map(|s| s.to_string())
         .collect();
+        if !recording.is_empty() && !recording.ends_with(".mcap") {
+            for f in ["meta.json", "gt.csv"] {
+                args.push("--attach".into());
+                args.push(format!("{f}={{recording}}/{f}"));
+            }
+        }
+        if let Some([fx, fy, cx, cy]) = self.camera_intrinsics {
+            args.push("--camera-intrinsics".into());
+            args.push(format!("{fx},{fy},{cx},{cy}"));
+        }
         if !self.channels.is_empty() {
             args.push("--channels".into());
             args.push(self.channels.join(","));
@@ -494,6 +519,18 @@ impl PipelineConfig {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let mut cfg: Self = rcmot_config::parse_unvalidated(text, origin)?;
         cfg.validate(origin)?;
+        if cfg.run.lockstep {
+            // Lockstep runs as fast as its stages: the fused lists come in bursts that an
+            // 8-list queue drained every supervisor tick (20 ms) would lose on a loaded
+            // machine. The largest queue every subscriber of the service (supervisor,
+            // recorder, viewer) may ask for, unless the file sets one.
+            let o = cfg
+                .services
+                .entry(service_names::TRACKS_FUSION.to_string())
+                .or_default();
+            o.subscriber_max_buffer_size
+                .get_or_insert(rcmot_ipc::sizing::MAX_SIZING_VALUE);
+        }
         if cfg.record.enabled {
             cfg.record
                 .validate()
@@ -512,7 +549,8 @@ impl PipelineConfig {
                 });
             }
             // First: subscribed before any data flows, stopped after every producer.
-            cfg.process.insert(0, cfg.record.process());
+            cfg.process
+                .insert(0, cfg.record.process(&cfg.run.recording));
         }
         Ok(cfg)
     }
@@ -1040,6 +1078,20 @@ mod tests {
         );
         assert!(args.contains("--channels tracks/fusion,adc"), "{args}");
         assert!(args.contains("--compress-images"), "{args}");
+        assert!(!args.contains("meta.json"), "no recording: {args}");
+        // On a recording directory its meta.json and ground truth go into the file.
+        let text = format!(
+            "[run]\nrecording = \"rec\"\n{MIN}[record]\nenabled = true\n\
+             camera_intrinsics = [545, 545, 315, 250]\n"
+        );
+        let c = PipelineConfig::parse(&text, "r.toml").unwrap();
+        let args = c.process[0].args.join(" ");
+        assert!(
+            args.contains("--attach meta.json={recording}/meta.json")
+                && args.contains("--attach gt.csv={recording}/gt.csv")
+                && args.contains("--camera-intrinsics 545,545,315,250"),
+            "{args}"
+        );
         // Off (the default): nothing added.
         let c = PipelineConfig::parse(MIN, "r.toml").unwrap();
         assert!(c.process.iter().all(|p| p.name != RECORDER_PROCESS));
@@ -1048,6 +1100,10 @@ mod tests {
             ("queue_frames = 0", "record.queue_frames"),
             ("jpeg_quality = 101", "record.jpeg_quality"),
             ("path = \"{bogus}/r.mcap\"", "record.path"),
+            (
+                "camera_intrinsics = [545, 0, 315, 250]",
+                "record.camera_intrinsics[1]",
+            ),
         ] {
             let text = format!("{MIN}[record]\nenabled = true\n{extra}\n");
             let e = PipelineConfig::parse(&text, "r.toml")

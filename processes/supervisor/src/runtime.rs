@@ -22,7 +22,8 @@ use hdrhistogram::Histogram;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use rcmot_ipc::{IpcNode, TelemetryReport, TelemetrySubscriber, ValueSubscriber};
-use shm_types::{ObjectClass, ServiceSizing, Tracks, monotonic_ns, service_names, wall_ns};
+use rcmot_recording::{FrameClock, LastPerFrame};
+use shm_types::{ObjectClass, Tracks, monotonic_ns, service_names, wall_ns};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -352,10 +353,10 @@ struct TrackLog {
     /// column is then the radar frame index of the list's time and the last list of a frame
     /// stands for it, exactly as `rcmot replay` writes it; otherwise `frame` is the `seq` of
     /// the frame that drove the step and every list is written.
-    frame_clock: Option<(u64, u64)>,
+    frame_clock: Option<FrameClock>,
     /// With `frame_clock`: the latest list of the current frame, written once the next frame
     /// begins (or at the end).
-    held: Option<(u64, Tracks)>,
+    held: LastPerFrame<Tracks>,
 }
 
 impl TrackLog {
@@ -383,35 +384,43 @@ impl TrackLog {
     fn push(&mut self, t: &Tracks) {
         self.frames += 1;
         self.last = Some(*t);
-        let Some((t0, period)) = self.frame_clock else {
+        let Some(clock) = self.frame_clock else {
             self.write(t.frame.seq, t);
             return;
         };
-        let frame = (t.t_update_ns.saturating_sub(t0) + period / 2) / period;
-        match self.held.take() {
-            Some((f, _)) if f == frame => {}
-            Some((f, prev)) => self.write(f, &prev),
-            None => {}
+        if let Some((f, prev)) = self.held.push(clock.frame_of(t.t_update_ns), *t) {
+            self.write(f, &prev);
         }
-        self.held = Some((frame, *t));
     }
 
     /// Writes the held list (end of the run).
     fn finish(&mut self) {
-        if let Some((f, t)) = self.held.take() {
+        if let Some((f, t)) = self.held.finish() {
             self.write(f, &t);
         }
     }
 }
 
 /// `meta.json`'s frame clock of the recording a lockstep run replays (see [`TrackLog`]).
-fn lockstep_frame_clock(cfg: &PipelineConfig, config_dir: &Path) -> Option<(u64, u64)> {
+fn lockstep_frame_clock(cfg: &PipelineConfig, config_dir: &Path) -> Option<FrameClock> {
     if !cfg.run.lockstep || cfg.run.recording.is_empty() {
         return None;
     }
-    let meta = config_dir.join(&cfg.run.recording).join("meta.json");
-    match rcmot_recording::read_meta(&meta) {
-        Ok(m) => Some((m.t0_wall_ns, m.radar_period_ns.max(1))),
+    let rec = config_dir.join(&cfg.run.recording);
+    // An MCAP recording (`rcmot play --lockstep` in the pipeline) carries the directory's
+    // meta.json as an attachment (`[record]` on a recording directory, `rcmot export-mcap`).
+    let meta = if rec.extension().is_some_and(|e| e == "mcap") {
+        match rcmot_mcap::read::read_attachment(&rec, "meta.json") {
+            Ok(Some(bytes)) => rcmot_recording::parse_meta(&String::from_utf8_lossy(&bytes), &rec)
+                .map_err(|e| e.to_string()),
+            Ok(None) => Err(format!("{}: no meta.json attachment", rec.display())),
+            Err(e) => Err(e.to_string()),
+        }
+    } else {
+        rcmot_recording::read_meta(&rec.join("meta.json")).map_err(|e| e.to_string())
+    };
+    match meta {
+        Ok(m) => Some(FrameClock::of(&m)),
         Err(e) => {
             tracing::warn!(error = %e, "lockstep: no recording clock; the tracks CSV frame column is the step's seq");
             None
@@ -669,7 +678,7 @@ impl<'a> Supervisor<'a> {
                 ids: BTreeSet::new(),
                 last: None,
                 frame_clock: lockstep_frame_clock(cfg, &config_dir),
-                held: None,
+                held: LastPerFrame::new(),
             },
             children: Vec::new(),
             slots: Vec::new(),
@@ -731,7 +740,7 @@ impl<'a> Supervisor<'a> {
         let tracks = ValueSubscriber::<Tracks>::open(
             &node,
             service_names::TRACKS_FUSION,
-            &ServiceSizing::TRACKS,
+            &cfg.sizing(service_names::TRACKS_FUSION),
         )
         .map_err(|e| RunError::Ipc(e.to_string()))?;
         Ok(Endpoints {
@@ -869,12 +878,19 @@ impl<'a> Supervisor<'a> {
             return Some(format!("{} fused track lists received", self.tracks.frames));
         }
         self.poll_children(now);
-        if self.children.iter().all(|c| {
+        // The recorder ([record]) only records what the others produce and never ends by
+        // itself: once every other process ended (a lockstep run through its recording, file
+        // sources without looping), the run ends and the shutdown stops it last.
+        let ended = |c: &Child| {
             matches!(
                 c.state,
                 ChildState::Exited | ChildState::Failed { .. } | ChildState::Stopped { .. }
             )
-        }) {
+        };
+        let recorder = |c: &Child| c.launch.name == crate::config::RECORDER_PROCESS;
+        let producers_ended = self.children.iter().any(|c| !recorder(c))
+            && self.children.iter().all(|c| recorder(c) || ended(c));
+        if producers_ended || self.children.iter().all(ended) {
             return Some("every process ended".to_owned());
         }
         self.drain(now);

@@ -16,8 +16,11 @@ use std::path::{Path, PathBuf};
 use rcmot_mcap::channels::{read_value, value_bytes};
 use rcmot_mcap::{RcmotChannel, Recording as Mcap, RecordingWriter};
 use rcmot_radar::RadarConfig;
-use rcmot_recording::{CameraRow, Meta, Recording, write_camera_csv, write_meta};
-use shm_types::{AdcHeader, CameraDetections, FrameHeader, ObjectClass};
+use rcmot_recording::{
+    CameraRow, FrameClock, GtRow, LastPerFrame, Meta, Recording, TrackRow, write_camera_csv,
+    write_meta,
+};
+use shm_types::{AdcHeader, CameraDetections, FrameHeader, ObjectClass, Tracks};
 
 use crate::OfflineError;
 use crate::camera::CameraStage;
@@ -306,6 +309,73 @@ pub fn import(path: &Path, dir: &Path) -> Result<Recording, McapError> {
     };
     write_meta(&rec.meta, &meta).map_err(offline)?;
     Ok(rec)
+}
+
+/// The ground truth an MCAP file carries (its `gt.csv` attachment: recorded on a recording
+/// directory by `[record]`, or written by [`export`]). Read without loading the file whole.
+pub fn gt_rows(path: &Path) -> Result<Vec<GtRow>, McapError> {
+    let bytes =
+        rcmot_mcap::read::read_attachment(path, "gt.csv")?.ok_or_else(|| McapError::Missing {
+            path: path.to_path_buf(),
+            what: "no gt.csv attachment: ground truth is recorded only for runs on a recording \
+               directory ([run] recording) or simulator recordings converted by `rcmot export-mcap`"
+                .into(),
+        })?;
+    rcmot_recording::parse_gt_csv(&String::from_utf8_lossy(&bytes), path).map_err(offline)
+}
+
+/// The track lists of `channel` (`tracks/fusion`, `tracks/radar`, `tracks/camera`) of an MCAP
+/// file as tracks-CSV rows, the way the run wrote its CSV: with the recording's frame clock
+/// (`meta.json` attachment) the `frame` column is the radar frame nearest each list's time and
+/// a frame's last list stands for it (as `rcmot replay` and a lockstep run write it); without
+/// one, `frame` is the `seq` of the frame that drove each list, every list kept (as a
+/// real-time run's `tracks_fusion.csv`).
+pub fn track_rows(path: &Path, channel: RcmotChannel) -> Result<Vec<TrackRow>, McapError> {
+    let m = Mcap::open(path)?;
+    if m.channel_id(channel).is_none() {
+        return Err(McapError::Missing {
+            path: path.to_path_buf(),
+            what: format!(
+                "no /rcmot/{} channel: record it ([record] channels)",
+                channel.service()
+            ),
+        });
+    }
+    let clock = m
+        .attachment("meta.json")
+        .and_then(|b| rcmot_recording::parse_meta(&String::from_utf8_lossy(b), path).ok())
+        .map(|meta| FrameClock::of(&meta));
+    let mut rows = Vec::new();
+    let mut push = |frame: u64, t: &Tracks| {
+        rows.extend(t.as_slice().iter().map(|tr| TrackRow {
+            frame,
+            t_ns: t.t_update_ns,
+            id: tr.id,
+            class: ObjectClass::from_u8(tr.class),
+            x: tr.x_m,
+            y: tr.y_m,
+            vx: tr.vx_mps,
+            vy: tr.vy_mps,
+        }));
+    };
+    let mut held = LastPerFrame::new();
+    for msg in m.messages_of(channel) {
+        let Some(t) = read_value::<Tracks>(m.data(msg)) else {
+            continue;
+        };
+        match clock {
+            Some(c) => {
+                if let Some((f, prev)) = held.push(c.frame_of(t.t_update_ns), t) {
+                    push(f, &prev);
+                }
+            }
+            None => push(t.frame.seq, &t),
+        }
+    }
+    if let Some((f, t)) = held.finish() {
+        push(f, &t);
+    }
+    Ok(rows)
 }
 
 /// The recording directory to replay for `input`: `input` itself when it is a directory,

@@ -245,8 +245,8 @@ fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
     }
     assert_eq!(
         p["accounting"]["dropped_overflow"].as_u64().unwrap_or(0),
-        md.values()
-            .filter_map(|v| v
+        md.iter()
+            .filter_map(|(_, v)| v
                 .split_whitespace()
                 .find_map(|kv| kv.strip_prefix("dropped=")))
             .map(|v| v.parse::<u64>().unwrap())
@@ -514,4 +514,173 @@ fn exported_simulator_recording_replays_like_its_directory() {
         "{}",
         r.stderr
     );
+}
+
+/// `configs/<name>` with `(from, to)` line edits, each of which must apply.
+fn shipped_pipeline(dir: &Path, name: &str, edits: &[(&str, String)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(s::repo().join("configs").join(name)).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name}: no {from:?}");
+        text = text.replace(from, to);
+    }
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run_pipeline(p: &Path, ns: &str) {
+    let r = s::rcmot(
+        &["run", &p.display().to_string(), "--status", "off"],
+        Duration::from_secs(300),
+    );
+    assert!(
+        r.status.success(),
+        "{}: {}\n{}",
+        p.display(),
+        r.stdout,
+        r.stderr
+    );
+    assert!(s::shm_left(ns).is_empty(), "{:?}", s::shm_left(ns));
+}
+
+fn eval_json(gt: &Path, tracks: &Path) -> serde_json::Value {
+    let r = s::rcmot(
+        &[
+            "eval",
+            "--gt",
+            &gt.display().to_string(),
+            "--tracks",
+            &tracks.display().to_string(),
+            "--json",
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    serde_json::from_str(&r.stdout).unwrap()
+}
+
+/// Issue 18's round trip: a supervised lockstep run on a simulated recording is recorded, the
+/// recording is played back in lockstep through the same calibrate + track processes
+/// (`configs/play-lockstep.toml`), and the fused tracks equal the recorded run's byte for
+/// byte; `rcmot eval` on the MCAP file (ground truth and tracks from it) counts what it counts
+/// on the CSV files.
+#[test]
+fn lockstep_run_recorded_and_played_back_gives_the_same_tracks() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let r = s::rcmot(
+        &[
+            "sim",
+            "--scenario",
+            "campus-street",
+            "--seconds",
+            "10",
+            "--seed",
+            "1",
+            "--quiet",
+            "--out",
+            &rec.display().to_string(),
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    let radar_cfg = s::repo().join("configs/radar/awr1843_rad256.cfg");
+
+    let (ns1, out1) = (s::namespace("ls-rec"), dir.path().join("run1"));
+    let p = shipped_pipeline(
+        dir.path(),
+        "lockstep.toml",
+        &[
+            (
+                "output_dir = \"runs/lockstep-{timestamp}\"",
+                format!("output_dir = {:?}", out1.display().to_string()),
+            ),
+            ("namespace = \"lockstep\"", format!("namespace = {ns1:?}")),
+            (
+                "recording = \"../rec/campus\"",
+                format!("recording = {:?}", rec.display().to_string()),
+            ),
+            (
+                "radar_cfg = \"radar/awr1843_rad256.cfg\"",
+                format!("radar_cfg = {:?}", radar_cfg.display().to_string()),
+            ),
+        ],
+    );
+    let mut text = std::fs::read_to_string(&p).unwrap();
+    text += "\n[record]\nenabled = true\nchannels = [\"radar_detections\", \"camera_detections\", \
+             \"calibration\", \"tracks/fusion\"]\ncamera_intrinsics = [545, 545, 315, 250]\n";
+    std::fs::write(&p, text).unwrap();
+    run_pipeline(&p, &ns1);
+    let mcap = out1.join("recording.mcap");
+    let recorded = Recording::open(&mcap).unwrap_or_else(|e| panic!("{e}"));
+    assert!(recorded.attachment("meta.json").is_some() && recorded.attachment("gt.csv").is_some());
+    // The calibration implies a camera pose. After 10 s (62 pairs) its position is rough (the
+    // plane homography's depth is ill-conditioned for a near-level camera); its optical axis
+    // must look forward (+y) and down, as the simulated camera (pitch −5°) does.
+    let tf = recorded
+        .channels()
+        .values()
+        .find(|c| c.topic == "/foxglove/tf")
+        .expect("a camera pose channel");
+    let last = recorded
+        .messages()
+        .iter()
+        .rfind(|m| m.channel == tf.id)
+        .expect("a camera pose");
+    let v: serde_json::Value = serde_json::from_slice(recorded.data(last)).unwrap();
+    let q = |k: &str| v["rotation"][k].as_f64().unwrap();
+    let (x, y, z, w) = (q("x"), q("y"), q("z"), q("w"));
+    // Third column of the rotation: the camera's z (optical) axis in the radar frame.
+    let axis = [
+        2.0 * (x * z + w * y),
+        2.0 * (y * z - w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ];
+    assert!(
+        axis[1] > 0.95 && axis[2] < 0.0,
+        "optical axis {axis:?}: {v}"
+    );
+    for k in ["x", "y", "z"] {
+        assert!(v["translation"][k].as_f64().unwrap().is_finite(), "{v}");
+    }
+
+    let (ns2, out2) = (s::namespace("ls-play"), dir.path().join("run2"));
+    let p = shipped_pipeline(
+        dir.path(),
+        "play-lockstep.toml",
+        &[
+            (
+                "output_dir = \"runs/play-{timestamp}\"",
+                format!("output_dir = {:?}", out2.display().to_string()),
+            ),
+            ("namespace = \"play\"", format!("namespace = {ns2:?}")),
+            (
+                "recording = \"../runs/lockstep/recording.mcap\"",
+                format!("recording = {:?}", mcap.display().to_string()),
+            ),
+        ],
+    );
+    run_pipeline(&p, &ns2);
+
+    let live = std::fs::read_to_string(out1.join("tracks_fusion.csv")).unwrap();
+    let played = std::fs::read_to_string(out2.join("tracks_fusion.csv")).unwrap();
+    assert!(live.lines().count() > 50, "{} rows", live.lines().count());
+    let first_diff = live.lines().zip(played.lines()).position(|(a, b)| a != b);
+    assert!(
+        live == played,
+        "recorded run {} rows, playback {} rows; first difference at row {first_diff:?}",
+        live.lines().count(),
+        played.lines().count(),
+    );
+
+    // eval straight from the MCAP file equals eval of the CSV files.
+    let csv = eval_json(&rec.join("gt.csv"), &out1.join("tracks_fusion.csv"));
+    let from_mcap = eval_json(&mcap, &mcap);
+    for k in ["gt", "matches", "fp", "fn", "idsw"] {
+        assert_eq!(
+            csv["total"][k], from_mcap["total"][k],
+            "{k}: {csv} vs {from_mcap}"
+        );
+    }
+    assert!(csv["total"]["matches"].as_u64().unwrap() > 100, "{csv}");
 }

@@ -16,12 +16,19 @@ use std::path::{Path, PathBuf};
 /// Arguments of `rcmot eval`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Ground truth (`frame,t_ns,id,class,x,y,vx,vy`), e.g. a recording's gt.csv.
+    /// Ground truth (`frame,t_ns,id,class,x,y,vx,vy`), e.g. a recording's gt.csv; or an MCAP
+    /// recording holding one (its `gt.csv` attachment: `[record]` on a recording directory,
+    /// `rcmot export-mcap`).
     #[arg(long)]
     pub gt: PathBuf,
-    /// Tracks CSV of the same format (e.g. tracks_fusion.csv from `rcmot replay`).
+    /// Tracks CSV of the same format (e.g. tracks_fusion.csv from `rcmot replay`); or an MCAP
+    /// recording, whose `--channel` track lists are read (frame column as the run wrote it).
     #[arg(long)]
     pub tracks: PathBuf,
+    /// With an MCAP `--tracks`: the track service to read (`tracks/fusion`, `tracks/radar`,
+    /// `tracks/camera`).
+    #[arg(long, default_value = "tracks/fusion")]
+    pub channel: String,
     /// Matching threshold in metres.
     #[arg(long, default_value_t = 2.0)]
     pub max_dist: f64,
@@ -56,12 +63,51 @@ fn objects(rows: &[GtRow]) -> Vec<Object> {
         .collect()
 }
 
-/// Reads both files as objects.
-fn read_files(gt: &Path, tracks: &Path) -> Result<(Vec<Object>, Vec<Object>)> {
-    let gt_rows = read_gt_csv(gt).with_context(|| format!("reading {}", gt.display()))?;
-    let tr_rows =
-        read_tracks_csv(tracks).with_context(|| format!("reading {}", tracks.display()))?;
+fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// Reads both files as objects (CSV, or MCAP recordings: see [`Args`]).
+fn read_files(gt: &Path, tracks: &Path, channel: &str) -> Result<(Vec<Object>, Vec<Object>)> {
+    let gt_rows = if is_mcap(gt) {
+        mcap_gt(gt)?
+    } else {
+        read_gt_csv(gt).with_context(|| format!("reading {}", gt.display()))?
+    };
+    let tr_rows = if is_mcap(tracks) {
+        mcap_tracks(tracks, channel)?
+    } else {
+        read_tracks_csv(tracks).with_context(|| format!("reading {}", tracks.display()))?
+    };
     Ok((objects(&gt_rows), objects(&tr_rows)))
+}
+
+#[cfg(feature = "mcap")]
+fn mcap_gt(path: &Path) -> Result<Vec<GtRow>> {
+    Ok(rcmot_offline::mcap::gt_rows(path)?)
+}
+
+#[cfg(feature = "mcap")]
+fn mcap_tracks(path: &Path, channel: &str) -> Result<Vec<GtRow>> {
+    use rcmot_mcap::RcmotChannel as C;
+    let ch = match C::from_service(channel) {
+        Some(c @ (C::TracksFusion | C::TracksRadar | C::TracksCamera)) => c,
+        _ => anyhow::bail!(
+            "--channel {channel:?}: not a track service (tracks/fusion, tracks/radar, tracks/camera)"
+        ),
+    };
+    Ok(rcmot_offline::mcap::track_rows(path, ch)?)
+}
+
+#[cfg(not(feature = "mcap"))]
+fn mcap_gt(path: &Path) -> Result<Vec<GtRow>> {
+    anyhow::bail!("{}: MCAP input needs the `mcap` feature", path.display())
+}
+
+#[cfg(not(feature = "mcap"))]
+fn mcap_tracks(path: &Path, _channel: &str) -> Result<Vec<GtRow>> {
+    mcap_gt(path)
 }
 
 fn evaluate_objects(
@@ -172,7 +218,7 @@ fn emit(text: &str) -> Result<()> {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    let (gt, hyp) = read_files(&args.gt, &args.tracks)?;
+    let (gt, hyp) = read_files(&args.gt, &args.tracks, &args.channel)?;
     let m = evaluate_objects(&gt, &hyp, &args.gt, &args.tracks, args.max_dist)?;
     if let Some(dir) = &args.export_mot {
         let (seq, tracker) = export_names(&args);

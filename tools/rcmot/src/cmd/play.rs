@@ -22,9 +22,11 @@ pub struct Args {
     /// iceoryx2 namespace to publish into.
     #[arg(long)]
     pub namespace: String,
-    /// Playback speed relative to the recorded timing.
-    #[arg(long, default_value_t = 1.0, conflicts_with_all = ["as_fast_as_possible", "lockstep"])]
-    pub speed: f64,
+    /// Playback speed relative to the recorded timing (with --lockstep: a frame goes out
+    /// after its acknowledgements and not before its sensor time / speed; default there: as
+    /// fast as the consumers acknowledge).
+    #[arg(long, conflicts_with = "as_fast_as_possible")]
+    pub speed: Option<f64>,
     /// Publish without waiting.
     #[arg(long, conflicts_with = "lockstep")]
     pub as_fast_as_possible: bool,
@@ -40,8 +42,10 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        anyhow::bail!("--speed {}: must be > 0", args.speed);
+    if let Some(speed) = args.speed
+        && !(speed.is_finite() && speed > 0.0)
+    {
+        anyhow::bail!("--speed {speed}: must be > 0");
     }
     let rec = Recording::open(&args.recording)?;
     let mut channels = Vec::new();
@@ -58,11 +62,13 @@ pub fn run(args: Args) -> Result<()> {
                 RcmotChannel::CameraDetections,
             ];
         }
-        Pacing::Lockstep
+        Pacing::Lockstep { speed: args.speed }
     } else if args.as_fast_as_possible {
         Pacing::AsFastAsPossible
     } else {
-        Pacing::Recorded { speed: args.speed }
+        Pacing::Recorded {
+            speed: args.speed.unwrap_or(1.0),
+        }
     };
     let common = CommonArgs {
         namespace: Some(args.namespace.clone()),
