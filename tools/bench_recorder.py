@@ -76,7 +76,11 @@ def e2e(latency_txt):
     raise RuntimeError("no track/e2e.radar row in latency.txt")
 
 
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
 def recorder_line(log):
+    log = ANSI.sub("", log)
     line = next((l for l in log.splitlines() if "recording written" in l), None)
     if line is None:
         return None
