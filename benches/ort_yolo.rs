@@ -8,6 +8,11 @@
 //! output, and the whole `PixelDetector::detect` per frame. This is rcmot's share of a
 //! detector frame; a real YOLOv8n adds its own inference time (see docs/benchmarks.md).
 //!
+//! The shipped camera detector (`models/camera_detector.onnx`, 320×256 input): the whole
+//! `PixelDetector::detect` on rendered 640×480 frames (campus-street, seed 121, every 30th frame,
+//! so decode and NMS see real boxes) — the per-frame cost of `camera_detect` in
+//! `configs/pixels.toml`; its model card quotes these numbers.
+//!
 //! `taskset -c 1 cargo bench --bench ort_yolo` (needs .venv's ONNX Runtime, see tools/setup-python.sh)
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -138,6 +143,7 @@ fn bench(c: &mut Criterion) {
             );
         }
     }
+    shipped_detector(&rt);
     let mut g = c.benchmark_group("ort_yolo");
     g.bench_function("yolov5_fixture_infer", |b| {
         b.iter(|| black_box(v5.infer().unwrap().len()))
@@ -146,6 +152,38 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(v8.infer().unwrap().len()))
     });
     g.finish();
+}
+
+/// `PixelDetector::detect` with the shipped model on rendered frames (see the module docs).
+fn shipped_detector(rt: &rcmot_onnx::Runtime) {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/camera_detector.onnx");
+    let mut det = PixelDetector::load_with(rt, &PixelDetectorConfig::for_model(model)).unwrap();
+    let scenario = rcmot_sim::Scenario::load("campus-street").unwrap();
+    let mut r = rcmot_render::Renderer::new(&scenario, 121, rcmot_render::RenderOptions::default());
+    let (w, h) = r.image_size();
+    let frames: Vec<Vec<u8>> = (0..r.num_frames())
+        .step_by(30)
+        .map(|k| {
+            let mut rgb = vec![0u8; 3 * (w * h) as usize];
+            r.render(k, &mut rgb, 3 * w as usize).unwrap();
+            rgb
+        })
+        .collect();
+    let hdr = CameraFrameHeader::packed(FrameHeader::default(), w, h, PixelFormat::Rgb8);
+    let mut out = Box::new(CameraDetections::EMPTY);
+    let mut i = 0;
+    timing_cpu(
+        "camera_detector.onnx: detect (letterbox+run+decode+nms) rgb8 640x480 -> 320x256",
+        600,
+        || {
+            det.detect(&hdr, black_box(&frames[i % frames.len()]), &mut out)
+                .unwrap();
+            i += 1;
+        },
+    );
+    timing_cpu("camera_detector.onnx: run only (ort)", 600, || {
+        det.yolo_mut().run_only().unwrap();
+    });
 }
 
 criterion_group!(benches, bench);
