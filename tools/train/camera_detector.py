@@ -17,14 +17,14 @@ Stages (each reuses what the previous run cached under --work):
 4. eval   the exported model through ONNX Runtime (same letterbox, decode and per-class NMS as
           rcmot_onnx) on the held-out seeds: AP50 and recall per class for boxes >= 24 px tall.
 
-Run (about 40 min on the 2-core dev VM; never run by CI):
+Run (about 28 min on the shared 2-core dev VM; never run by CI):
 
     cargo build --release -p rcmot
     python3 -m venv /work/venv-train && /work/venv-train/bin/pip install torch numpy onnx onnxruntime pillow
     OMP_NUM_THREADS=1 /work/venv-train/bin/python tools/train/camera_detector.py
 
 Everything random (frame choice, pose variants, weights, augmentation, batch order) comes from
---seed; the same command on the same renderer gives the same model (one torch thread).
+--seed, with one torch thread and deterministic algorithms (two --quick runs gave identical files).
 """
 
 import argparse
