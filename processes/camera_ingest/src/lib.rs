@@ -9,6 +9,10 @@
 //!   camera writing files; hidden names, a writer's temporaries, are ignored); no new file is a stalled camera (an outage: nothing published,
 //!   warned once), never a crash. Each image is decoded (the `image` crate) and copied once
 //!   into the buffer.
+//! - [`GstSource`] (feature `gstreamer`): any GStreamer pipeline ending in an `appsink`
+//!   (USB `v4l2src`, Jetson `nvarguscamerasrc`, video files, RTSP); buffer timestamps mapped to
+//!   CLOCK_MONOTONIC, each sample copied once out of the mapped buffer into the caller's
+//!   ([`gst_source`]).
 //!
 //! A frame larger than the buffer (the pipeline's `[camera]` maximum) is refused with a warning
 //! naming it and counted ([`FrameSource::rejected`]).
@@ -24,7 +28,12 @@
 //! assert_eq!(&buf[..3], &[1, 2, 3]);
 //! ```
 
+#[cfg(feature = "gstreamer")]
+pub mod gst_source;
 pub mod node;
+
+#[cfg(feature = "gstreamer")]
+pub use gst_source::GstSource;
 
 use std::path::{Path, PathBuf};
 
@@ -44,6 +53,27 @@ pub enum IngestError {
     /// The simulator could not be set up or render.
     #[error("simulated camera: {0}")]
     Sim(String),
+    /// A GStreamer pipeline does not parse, has no usable appsink or does not start.
+    #[error("gstreamer pipeline {pipeline:?}: {reason}")]
+    GstPipeline {
+        /// The pipeline description (`--pipeline`).
+        pipeline: String,
+        /// What is wrong (GStreamer's parse error names a missing element).
+        reason: String,
+    },
+    /// An element of a running GStreamer pipeline posted an error (device missing, caps
+    /// negotiation failed, stream error).
+    #[error("gstreamer element {element}: {message} (pipeline {pipeline:?}; {debug})")]
+    GstStream {
+        /// The pipeline description (`--pipeline`).
+        pipeline: String,
+        /// The element's path in the pipeline (`/GstPipeline:pipeline0/GstV4l2Src:v4l2src0`).
+        element: String,
+        /// GStreamer's error message.
+        message: String,
+        /// GStreamer's debug detail (source location, reason such as `not-negotiated`).
+        debug: String,
+    },
 }
 
 /// One frame a source wrote into the buffer.

@@ -6,7 +6,8 @@
 //! frame is written once into the loaned sample by its source and the header says which part
 //! of the slice it uses. The runner paces, stamps, sends and records `produce`, `age`, `late`;
 //! frames the camera skipped (outage) are `dropped_overflow`, frames the simulator skipped to
-//! catch up `dropped_late`, refused frames (too large, undecodable) `rejected`.
+//! catch up `dropped_late`, refused frames (too large, undecodable, a format or size
+//! `camera_frames` cannot carry) `rejected`.
 
 use std::path::PathBuf;
 
@@ -28,6 +29,8 @@ pub enum SourceKind {
     Sim,
     /// A directory of PNG/JPEG files, read as they appear.
     Images,
+    /// A GStreamer pipeline ending in an appsink (`--pipeline`; feature `gstreamer`).
+    Gstreamer,
 }
 
 /// The process's source options.
@@ -54,6 +57,10 @@ pub struct CameraArgs {
     /// images: pace the files at this rate (0 = publish each file as it appears).
     #[arg(long, default_value_t = 0.0)]
     pub images_fps: f64,
+    /// gstreamer: the pipeline, gst-launch syntax, ending in `appsink` (`! appsink name=sink`;
+    /// without one, `! videoconvert ! appsink` is appended). See docs/camera.md.
+    #[arg(long)]
+    pub pipeline: Option<String>,
     /// Bytes of the largest frame (the service's slice length; the pipeline's `[camera]`
     /// max_width × max_height × 3). Larger frames are refused.
     #[arg(long, default_value_t = DEFAULT_MAX_FRAME_BYTES)]
@@ -69,6 +76,14 @@ pub enum CameraSetupError {
     /// `--source images` without `--images`.
     #[error("--source images needs --images <dir>")]
     NoDirectory,
+    /// `--source gstreamer` in a binary built without the `gstreamer` feature.
+    #[error(
+        "--source gstreamer needs the `gstreamer` feature: this binary was built without it; build with `cargo build --release -p rcmot-camera-ingest --features gstreamer` (needs the GStreamer >= 1.22 dev packages and pkg-config, see docs/camera.md)"
+    )]
+    NoGstreamer,
+    /// `--source gstreamer` without `--pipeline`.
+    #[error("--source gstreamer needs --pipeline \"<source> ! ... ! appsink name=sink\"")]
+    NoPipeline,
     /// `--weather` is not a known name.
     #[error("--weather {0:?}: expected clear, rain or night")]
     Weather(String),
@@ -104,6 +119,16 @@ fn make_source(args: &CameraArgs) -> Result<Box<dyn FrameSource>, CameraSetupErr
             let src = ImageDirSource::new(&dir, args.images_fps)?;
             tracing::info!(dir = %dir.display(), fps = args.images_fps, "reading images");
             Box::new(src)
+        }
+        #[cfg(not(feature = "gstreamer"))]
+        SourceKind::Gstreamer => return Err(CameraSetupError::NoGstreamer),
+        #[cfg(feature = "gstreamer")]
+        SourceKind::Gstreamer => {
+            let pipeline = args
+                .pipeline
+                .as_deref()
+                .ok_or(CameraSetupError::NoPipeline)?;
+            Box::new(crate::GstSource::new(pipeline)?)
         }
     })
 }
@@ -178,5 +203,55 @@ impl Source for CameraIngest {
 
     fn shutdown(&mut self) {
         self.source.log_summary();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        camera: CameraArgs,
+    }
+
+    fn setup_error(args: &[&str]) -> String {
+        let cli = Cli::try_parse_from(std::iter::once("test").chain(args.iter().copied()))
+            .expect("arguments parse");
+        match make_source(&cli.camera) {
+            Ok(_) => panic!("{args:?}: a source"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[cfg(not(feature = "gstreamer"))]
+    #[test]
+    fn gstreamer_without_the_feature_names_the_feature() {
+        let e = setup_error(&[
+            "--source",
+            "gstreamer",
+            "--pipeline",
+            "videotestsrc ! appsink",
+        ]);
+        assert!(
+            e.contains("`gstreamer` feature") && e.contains("--features gstreamer"),
+            "{e}"
+        );
+    }
+
+    #[cfg(feature = "gstreamer")]
+    #[test]
+    fn gstreamer_needs_a_pipeline_and_names_a_bad_one() {
+        let e = setup_error(&["--source", "gstreamer"]);
+        assert!(e.contains("--pipeline"), "{e}");
+        let e = setup_error(&[
+            "--source",
+            "gstreamer",
+            "--pipeline",
+            "rcmotnosuch ! appsink",
+        ]);
+        assert!(e.contains("rcmotnosuch"), "{e}");
     }
 }
