@@ -6,6 +6,9 @@
 #   2. `cargo check --workspace --all-targets` for aarch64: every crate, binary, test, bench and
 #      example type-checks with its cfg(target_arch = "aarch64") paths (no code generation:
 #      the codegen of the three crates above is exercised by step 1).
+#   Default features only: rcmot-camera-ingest's `gstreamer` feature links the system GStreamer,
+#   which would need the arm64 GStreamer dev packages (multiarch) here; it is built and tested
+#   on the host (tools/test.sh) and builds natively on a Jetson (docs/camera.md).
 # Release profile: measured on this 2-core machine (loaded), the release test build of the three
 # crates took 298 s and their qemu run 9 s, against 592 s and 28 s in the dev profile (deps at
 # opt-level 2 and unoptimised FFT code under qemu); the check took 147 s where the dev build of

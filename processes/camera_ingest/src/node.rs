@@ -78,7 +78,7 @@ pub enum CameraSetupError {
     NoDirectory,
     /// `--source gstreamer` in a binary built without the `gstreamer` feature.
     #[error(
-        "--source gstreamer needs the `gstreamer` feature: this binary was built without it; build with `cargo build --release -p rcmot-camera-ingest --features gstreamer` (needs the GStreamer >= 1.22 dev packages and pkg-config, see docs/camera.md)"
+        "--source gstreamer needs the `gstreamer` feature: this binary was built without it; build with `cargo build --release -p rcmot-camera-ingest --features gstreamer` (needs GStreamer >= 1.14 with its development files and pkg-config: Debian libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev; see docs/camera.md)"
     )]
     NoGstreamer,
     /// `--source gstreamer` without `--pipeline`.
