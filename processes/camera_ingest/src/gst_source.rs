@@ -306,8 +306,12 @@ impl GstSource {
         else {
             return now;
         };
-        match segment.to_running_time(pts) {
-            Some(running) => (base + running).nseconds().min(now),
+        // checked: a stream's PTS is input (an absurd one must not overflow into a panic).
+        match segment
+            .to_running_time(pts)
+            .and_then(|running| base.checked_add(running))
+        {
+            Some(t) => t.nseconds().min(now),
             None => now,
         }
     }
@@ -386,6 +390,8 @@ fn copy_plane(
 
 impl FrameSource for GstSource {
     fn next_frame(&mut self, out: &mut [u8]) -> Result<Next, IngestError> {
+        // Every call: the bus never grows while frames flow, and an error ends the source.
+        self.drain_bus()?;
         let Some(sample) = self
             .sink
             .try_pull_sample(gst::ClockTime::from_nseconds(PULL_TIMEOUT.as_nanos() as u64))
