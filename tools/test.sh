@@ -10,6 +10,18 @@ cd "$(dirname "$0")/.."
 # Every cargo call of the test command resolves features the same way (.ci/run's clippy and
 # scenario steps pass the same flag): a build without it compiles most of the workspace again.
 features=(--features rcmot-camera-ingest/gstreamer)
+gst_pkgs=(pkg-config libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
+  gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
+if ! pkg-config --exists gstreamer-1.0 gstreamer-app-1.0 gstreamer-video-1.0 2>/dev/null &&
+  command -v apt-get >/dev/null; then
+  # A fresh machine: install them (root, or sudo without a password), as .ci/run does.
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo -n"
+  echo "== installing ${gst_pkgs[*]} (GStreamer for camera_ingest's gstreamer feature)" >&2
+  { $SUDO apt-get update -qq &&
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
+      "${gst_pkgs[@]}"; } >&2 || true
+fi
 if ! pkg-config --exists gstreamer-1.0 gstreamer-app-1.0 gstreamer-video-1.0 2>/dev/null; then
   echo "error: the test command builds rcmot-camera-ingest with --features gstreamer, which needs" >&2
   echo "  GStreamer's development files and pkg-config (Debian/Ubuntu, as root or with sudo):" >&2
