@@ -511,6 +511,9 @@ pub struct FusionConfig {
     pub first_radar_within: u32,
     /// Fusion: a matched radar–camera pair is placed at the covariance-weighted mean of both
     /// positions (radar range, camera bearing) instead of the radar's position (the paper's).
+    /// Off by default: it gained 0.1–2.2 fusion MOTA on the tuning presets, but on
+    /// camera-failure seed 4 a car and a walker got new ids across the camera outage
+    /// (`tests/track_scenarios.rs`, `ids_through_outages_over_five_seeds`; not yet understood).
     pub combine_positions: bool,
 }
 
@@ -523,7 +526,7 @@ impl Default for FusionConfig {
             min_camera_ratio: 0.1,
             first_camera_within: 3,
             first_radar_within: 5,
-            combine_positions: true,
+            combine_positions: false,
         }
     }
 }

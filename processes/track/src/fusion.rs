@@ -11,9 +11,9 @@
 //!   scores from `rcmot_assoc`'s [`CommonFeatureDiscriminator::score_frame`], by default its
 //!   calibration-free `BuiltinCfd`);
 //!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion.gate_m`, classes
-//!   compatible). A matched pair gives the covariance-weighted mean of both positions (radar
-//!   range, camera bearing; `fusion.combine_positions = false`: the radar position, the
-//!   paper's) with the camera class; an unmatched
+//!   compatible). A matched pair gives the radar position (the paper's; with
+//!   `fusion.combine_positions`, off by default, the covariance-weighted mean of both: radar
+//!   range, camera bearing) with the camera class; an unmatched
 //!   radar detection gives the radar position with an unknown class; an unmatched camera
 //!   detection gives its calibrated position with the camera class.
 //!
@@ -22,7 +22,8 @@
 //! use rcmot_track::fusion::{Fuser, NoCfd};
 //! use rcmot_track::{Measurement, TrackConfig};
 //! use shm_types::{CameraDetection, Calibration, ObjectClass, RadarDetection};
-//! let cfg = TrackConfig::default();
+//! let mut cfg = TrackConfig::default();
+//! cfg.fusion.combine_positions = true;
 //! // Identity "homography": image (u, v) = radar (x, y).
 //! let calib = Calibration { epoch: 1, upper: [1., 0., 0., 0., 1., 0., 0., 0., 1.], ..Default::default() };
 //! let r = RadarDetection { x_m: 1.0, y_m: 10.0, range_m: 10.05, ..RadarDetection::ZERO };

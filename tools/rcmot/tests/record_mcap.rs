@@ -666,11 +666,17 @@ fn lockstep_run_recorded_and_played_back_gives_the_same_tracks() {
     let played = std::fs::read_to_string(out2.join("tracks_fusion.csv")).unwrap();
     assert!(live.lines().count() > 50, "{} rows", live.lines().count());
     let first_diff = live.lines().zip(played.lines()).position(|(a, b)| a != b);
+    // Fused lists the supervisor's log received in each run (fewer in one: its queue lost
+    // lists, a logging loss, not a tracking difference).
+    let lists = |run: &Path| s::summary(run)["tracks_frames"].clone();
     assert!(
         live == played,
-        "recorded run {} rows, playback {} rows; first difference at row {first_diff:?}",
+        "recorded run {} rows, playback {} rows; first difference at row {first_diff:?}; \
+         fused lists logged {} / {}",
         live.lines().count(),
         played.lines().count(),
+        lists(&out1),
+        lists(&out2),
     );
 
     // eval straight from the MCAP file equals eval of the CSV files.
