@@ -141,6 +141,15 @@ fn camera_detect_runs_the_model_on_shared_memory_frames() {
             if format == PixelFormat::Gray8 {
                 send(seq, format, &bytes, stride, true);
                 seq += 1;
+                // Refused before the next frame goes out: sent back to back, the next one
+                // would replace it in the one-sample buffer on a loaded machine (counted as an
+                // overflow, not a rejection).
+                wait_until(Duration::from_secs(30), "the lying frame refused", || {
+                    let _ = tel.inbox().wait(Duration::from_millis(50));
+                    assert!(detect.try_exit().is_none(), "camera_detect exited");
+                    std::iter::from_fn(|| tel.receive().ok().flatten())
+                        .find(|r| r.process == "camera_detect" && r.counters.rejected >= 1)
+                });
             }
             let sent = send(seq, format, &bytes, stride, false);
             let got = wait_until(

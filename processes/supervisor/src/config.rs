@@ -157,6 +157,17 @@ impl Default for RecordConfig {
     }
 }
 
+/// The services whose subscribers get the largest queue in a lockstep run (see
+/// [`PipelineConfig::parse`]).
+pub const LOCKSTEP_OBSERVED: [&str; 6] = [
+    service_names::RADAR_DETECTIONS,
+    service_names::CAMERA_DETECTIONS,
+    service_names::CALIBRATION,
+    service_names::TRACKS_FUSION,
+    service_names::TRACKS_RADAR,
+    service_names::TRACKS_CAMERA,
+];
+
 /// Name of the process an enabled `[record]` section adds.
 pub const RECORDER_PROCESS: &str = "recorder";
 
@@ -520,16 +531,17 @@ impl PipelineConfig {
         let mut cfg: Self = rcmot_config::parse_unvalidated(text, origin)?;
         cfg.validate(origin)?;
         if cfg.run.lockstep {
-            // Lockstep runs as fast as its stages: the fused lists come in bursts that an
-            // 8-list queue drained every supervisor tick (20 ms) would lose on a loaded
-            // machine. The largest queue every subscriber of the service (supervisor,
-            // recorder, viewer) may ask for, unless the file sets one.
-            let o = cfg
-                .services
-                .entry(service_names::TRACKS_FUSION.to_string())
-                .or_default();
-            o.subscriber_max_buffer_size
-                .get_or_insert(rcmot_ipc::sizing::MAX_SIZING_VALUE);
+            // Lockstep runs as fast as its stages: detections, calibrations and track lists
+            // come in bursts that the observers outside the lockstep (the supervisor's tracks
+            // log, drained every 20 ms; a recorder; the viewer) would lose from an 8-sample
+            // queue on a loaded machine — a recording of a lockstep run that misses a
+            // detection list no longer replays to the run's tracks. The largest queue every
+            // subscriber may ask for, unless the file sets one.
+            for name in LOCKSTEP_OBSERVED {
+                let o = cfg.services.entry(name.to_string()).or_default();
+                o.subscriber_max_buffer_size
+                    .get_or_insert(rcmot_ipc::sizing::MAX_SIZING_VALUE);
+            }
         }
         if cfg.record.enabled {
             cfg.record

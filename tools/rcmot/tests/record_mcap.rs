@@ -607,12 +607,24 @@ fn lockstep_run_recorded_and_played_back_gives_the_same_tracks() {
         ],
     );
     let mut text = std::fs::read_to_string(&p).unwrap();
+    // A lockstep run goes as fast as its stages: a writer queue deep enough for its bursts.
     text += "\n[record]\nenabled = true\nchannels = [\"radar_detections\", \"camera_detections\", \
-             \"calibration\", \"tracks/fusion\"]\ncamera_intrinsics = [545, 545, 315, 250]\n";
+             \"calibration\", \"tracks/fusion\"]\ncamera_intrinsics = [545, 545, 315, 250]\n\
+             queue_frames = 512\n";
     std::fs::write(&p, text).unwrap();
     run_pipeline(&p, &ns1);
     let mcap = out1.join("recording.mcap");
     let recorded = Recording::open(&mcap).unwrap_or_else(|e| panic!("{e}"));
+    // Every detection and track list of the run is in the file (a missing detection list
+    // would replay differently, a missing track list evaluate differently).
+    let md = &recorded.metadata()["rcmot.recorder"];
+    for ch in ["radar_detections", "camera_detections", "tracks/fusion"] {
+        let line = &md[ch];
+        assert!(
+            line.contains("dropped=0 missed=0"),
+            "the recorder lost {ch} lists: {line}"
+        );
+    }
     assert!(recorded.attachment("meta.json").is_some() && recorded.attachment("gt.csv").is_some());
     // The calibration implies a camera pose. After 10 s (62 pairs) its position is rough (the
     // plane homography's depth is ill-conditioned for a near-level camera); its optical axis
@@ -669,14 +681,35 @@ fn lockstep_run_recorded_and_played_back_gives_the_same_tracks() {
     // Fused lists the supervisor's log received in each run (fewer in one: its queue lost
     // lists, a logging loss, not a tracking difference).
     let lists = |run: &Path| s::summary(run)["tracks_frames"].clone();
+    // The processes' warnings of both runs (a lockstep wait that timed out, a late frame).
+    let warnings = |run: &Path| -> String {
+        std::fs::read_dir(run.join("logs"))
+            .map(|rd| {
+                rd.filter_map(Result::ok)
+                    .flat_map(|e| {
+                        let name = e.file_name().to_string_lossy().into_owned();
+                        std::fs::read_to_string(e.path())
+                            .unwrap_or_default()
+                            .lines()
+                            .filter(|l| l.contains("WARN") || l.contains("ERROR"))
+                            .map(|l| format!("{name}: {l}"))
+                            .collect::<Vec<_>>()
+                    })
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            })
+            .unwrap_or_default()
+    };
     assert!(
         live == played,
         "recorded run {} rows, playback {} rows; first difference at row {first_diff:?}; \
-         fused lists logged {} / {}",
+         fused lists logged {} / {}\nwarnings of the recorded run:\n{}\nwarnings of the playback:\n{}",
         live.lines().count(),
         played.lines().count(),
         lists(&out1),
         lists(&out2),
+        warnings(&out1),
+        warnings(&out2),
     );
 
     // eval straight from the MCAP file equals eval of the CSV files.

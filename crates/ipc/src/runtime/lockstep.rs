@@ -52,8 +52,11 @@ pub const STAGES: [Stage; 4] = [
 /// Order breaks ties of equal sensor time: camera first, as `rcmot replay` feeds camera frames
 /// up to and including a radar frame's time before it.
 pub const SOURCES: [Stage; 2] = [Stage::CameraDetect, Stage::RadarIngest];
-/// Longest wait for a turn before the frame is published anyway (with a warning).
-pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(5);
+/// Longest wait for a turn (or a peer's acknowledgement) before going on anyway, with a
+/// warning: a bound against a dead peer, never a pacing element — a peer that is merely slow
+/// (a loaded machine: a calibration estimate took seconds under CI load) must not be passed, or
+/// the run stops being the recording's exact replay.
+pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long a source waits, before its first frame, for every stage ([`STAGES`]) and the other
 /// sources to appear (the supervisor starts the processes one after another; `radar_fft`
 /// pre-faults 160 MiB before it subscribes, which takes seconds on a loaded machine).
