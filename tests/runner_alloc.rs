@@ -181,7 +181,6 @@ fn stage_runners_frame_path_allocates_nothing() {
                 run(seq, &mut fusion_lists, &mut fusion_tracks);
             }
         });
-        drop(run);
         let (allocs, bytes, rcs) = (counted.allocs, counted.bytes, counted.loan_rcs);
         // One tracking step (three lists) per radar frame, each paired with its camera frame.
         assert_eq!(fusion_lists - lists_before, N, "one fused list per frame");

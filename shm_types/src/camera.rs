@@ -241,10 +241,8 @@ mod tests {
         assert_eq!(offset_of!(CameraFrameHeader, payload_bytes), 112);
         assert_eq!(offset_of!(CameraFrameHeader, dropped_before), 120);
         // SAFETY: type_name only reads a static string.
-        assert_eq!(
-            unsafe { CameraFrameHeader::type_name() },
-            "rcmot.CameraFrameHeader.v1"
-        );
+        let name = unsafe { CameraFrameHeader::type_name() };
+        assert_eq!(name, "rcmot.CameraFrameHeader.v1");
     }
 
     #[test]

@@ -206,7 +206,7 @@ pub fn copy_into_value<T: rcmot_ipc::Pod>(dst: &mut T, bytes: &[u8]) -> bool {
 /// `None` when `bytes` is not a whole number of elements or does not fit.
 pub fn copy_into_slice<T: rcmot_ipc::Pod>(dst: &mut [T], bytes: &[u8]) -> Option<usize> {
     let size = size_of::<T>().max(1);
-    if bytes.len() % size != 0 || bytes.len() / size > dst.len() {
+    if !bytes.len().is_multiple_of(size) || bytes.len() / size > dst.len() {
         return None;
     }
     // SAFETY: `dst` holds at least `bytes.len() / size` elements (checked), the regions do not

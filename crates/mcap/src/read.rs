@@ -342,7 +342,8 @@ impl Recording {
             let ok = match l.element {
                 None => n == l.header_bytes,
                 Some(_) => {
-                    n >= l.header_bytes && (n - l.header_bytes) % l.element_bytes.max(1) == 0
+                    n >= l.header_bytes
+                        && (n - l.header_bytes).is_multiple_of(l.element_bytes.max(1))
                 }
             };
             if !ok {

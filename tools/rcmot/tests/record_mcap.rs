@@ -245,8 +245,8 @@ fn supervised_run_is_recorded_played_back_exactly_and_read_back_by_python() {
     }
     assert_eq!(
         p["accounting"]["dropped_overflow"].as_u64().unwrap_or(0),
-        md.iter()
-            .filter_map(|(_, v)| v
+        md.values()
+            .filter_map(|v| v
                 .split_whitespace()
                 .find_map(|kv| kv.strip_prefix("dropped=")))
             .map(|v| v.parse::<u64>().unwrap())
