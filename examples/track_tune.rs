@@ -24,8 +24,8 @@ use rcmot_offline::pipeline::{Event, PipelineConfig, run_recording};
 use rcmot_recording::{Recording, TrackRow, read_gt_csv, write_tracks_csv};
 use rcmot_track::{TrackConfig, TrackNode};
 use shm_types::{
-    Calibration, CameraDetection, CameraDetections, ObjectClass, RadarDetection, RadarDetections,
-    TrackerKind, Tracks,
+    Calibration, CameraDetection, CameraDetections, RadarDetection, RadarDetections, TrackerKind,
+    Tracks,
 };
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -189,18 +189,7 @@ impl Collector {
             self.cur_frame = Some(frame);
             self.cur_start = self.rows.len();
         }
-        for tr in t.as_slice() {
-            self.rows.push(TrackRow {
-                frame,
-                t_ns: t.t_update_ns,
-                id: tr.id,
-                class: ObjectClass::from_u8(tr.class),
-                x: tr.x_m,
-                y: tr.y_m,
-                vx: tr.vx_mps,
-                vy: tr.vy_mps,
-            });
-        }
+        self.rows.extend(rcmot_recording::track_rows(frame, t));
     }
 }
 

@@ -150,6 +150,20 @@ pub struct GtRow {
 /// A tracks CSV row has the ground-truth columns.
 pub type TrackRow = GtRow;
 
+/// The rows of one published track list under `frame` (its time = the list's update time).
+pub fn track_rows(frame: u64, tracks: &shm_types::Tracks) -> impl Iterator<Item = TrackRow> + '_ {
+    tracks.as_slice().iter().map(move |tr| TrackRow {
+        frame,
+        t_ns: tracks.t_update_ns,
+        id: tr.id,
+        class: ObjectClass::from_u8(tr.class),
+        x: tr.x_m,
+        y: tr.y_m,
+        vx: tr.vx_mps,
+        vy: tr.vy_mps,
+    })
+}
+
 /// `meta.json`: what produced the recording.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -346,18 +346,7 @@ pub fn track_rows(path: &Path, channel: RcmotChannel) -> Result<Vec<TrackRow>, M
         .and_then(|b| rcmot_recording::parse_meta(&String::from_utf8_lossy(b), path).ok())
         .map(|meta| FrameClock::of(&meta));
     let mut rows = Vec::new();
-    let mut push = |frame: u64, t: &Tracks| {
-        rows.extend(t.as_slice().iter().map(|tr| TrackRow {
-            frame,
-            t_ns: t.t_update_ns,
-            id: tr.id,
-            class: ObjectClass::from_u8(tr.class),
-            x: tr.x_m,
-            y: tr.y_m,
-            vx: tr.vx_mps,
-            vy: tr.vy_mps,
-        }));
-    };
+    let mut push = |frame: u64, t: &Tracks| rows.extend(rcmot_recording::track_rows(frame, t));
     let mut held = LastPerFrame::new();
     for msg in m.messages_of(channel) {
         let Some(t) = read_value::<Tracks>(m.data(msg)) else {

@@ -19,7 +19,7 @@ use rcmot_radar_detect::DetectorConfig;
 use rcmot_radar_fft::FftOptions;
 use rcmot_recording::{Recording, TrackRow};
 use rcmot_track::{NoCfd, TrackConfig, TrackNode, TrackNodeStats};
-use shm_types::{Calibration, CameraDetections, ObjectClass, TrackerKind, Tracks};
+use shm_types::{Calibration, CameraDetections, TrackerKind, Tracks};
 use std::path::Path;
 
 /// What the pipeline runs.
@@ -283,18 +283,7 @@ impl Collector {
             self.cur_frame = Some(frame);
             self.cur_start = self.rows.len();
         }
-        for tr in t.as_slice() {
-            self.rows.push(TrackRow {
-                frame,
-                t_ns: t.t_update_ns,
-                id: tr.id,
-                class: ObjectClass::from_u8(tr.class),
-                x: tr.x_m,
-                y: tr.y_m,
-                vx: tr.vx_mps,
-                vy: tr.vy_mps,
-            });
-        }
+        self.rows.extend(rcmot_recording::track_rows(frame, t));
     }
 }
 
