@@ -5,55 +5,14 @@
 
 mod detect_common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod alloc_counter;
 
-struct Counting;
-
-thread_local! {
-    // Per thread: the test harness's own threads (printing another test's result while this
-    // one counts) and tests running in parallel never count into each other (a process-wide
-    // counter once saw 7 harness allocations in the FFT's window on CI).
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<usize> = const { Cell::new(0) };
+/// Allocations made by this thread while `f` runs (per thread: the harness printing the other
+/// test's result once counted 7 allocations into the FFT's window with a process-wide count).
+fn counted(f: impl FnOnce()) -> u64 {
+    let c = alloc_counter::count_this_thread(f);
+    c.allocs + c.loan_rcs
 }
-
-fn note() {
-    // `try_with`: the thread-locals may already be gone during thread teardown.
-    if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-    }
-}
-
-/// Allocations made by this thread while `f` runs.
-fn counted(f: impl FnOnce()) -> usize {
-    COUNT.with(|c| c.set(0));
-    ARMED.with(|a| a.set(true));
-    f();
-    ARMED.with(|a| a.set(false));
-    COUNT.with(|c| c.get())
-}
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        note();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        note();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn detect_allocates_nothing_per_frame() {

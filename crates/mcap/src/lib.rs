@@ -37,5 +37,12 @@ pub mod read;
 pub mod write;
 
 pub use channels::RcmotChannel;
+
+/// True for a path with the `.mcap` extension (any case): how commands that take a recording
+/// directory or an MCAP file tell them apart.
+pub fn is_mcap(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
 pub use read::{ReadError, Recording};
 pub use write::{RecordingWriter, WriteError};

@@ -227,7 +227,7 @@ impl FrameClock {
 /// Keeps the last item of each frame of a time-ordered stream: [`push`](Self::push) returns
 /// the previous frame's last item once a later frame begins, [`finish`](Self::finish) the
 /// held one. How a tracks CSV gets one list per radar frame when a tracker also publishes on
-/// camera-only steps (the supervisor's lockstep log, `rcmot eval` on an MCAP file).
+/// camera-only steps ([`TrackListFrames`]).
 #[derive(Debug, Clone, Default)]
 pub struct LastPerFrame<T> {
     held: Option<(u64, T)>,
@@ -250,6 +250,40 @@ impl<T> LastPerFrame<T> {
     /// The held frame (end of the stream).
     pub fn finish(&mut self) -> Option<(u64, T)> {
         self.held.take()
+    }
+}
+
+/// How a run numbers the track lists of its tracks CSV (the supervisor's lockstep log, `rcmot
+/// eval` on an MCAP file): with the recording's [`FrameClock`] the `frame` column is the radar
+/// frame nearest each list's time and a frame's last list stands for it (as `rcmot replay`
+/// writes it); without one every list is written under the `seq` of the frame that drove it
+/// (a real-time run).
+#[derive(Debug, Clone, Default)]
+pub struct TrackListFrames {
+    clock: Option<FrameClock>,
+    held: LastPerFrame<shm_types::Tracks>,
+}
+
+impl TrackListFrames {
+    /// Numbering by `clock`, or by each list's driving frame without one.
+    pub fn new(clock: Option<FrameClock>) -> Self {
+        Self {
+            clock,
+            held: LastPerFrame::new(),
+        }
+    }
+
+    /// The next list `t`; returns the list to write now with its frame, if any.
+    pub fn push(&mut self, t: &shm_types::Tracks) -> Option<(u64, shm_types::Tracks)> {
+        match self.clock {
+            Some(c) => self.held.push(c.frame_of(t.t_update_ns), *t),
+            None => Some((t.frame.seq, *t)),
+        }
+    }
+
+    /// The held list (end of the stream).
+    pub fn finish(&mut self) -> Option<(u64, shm_types::Tracks)> {
+        self.held.finish()
     }
 }
 

@@ -238,7 +238,7 @@ impl RecordConfig {
         .iter()
         .map(|s| s.to_string())
         .collect();
-        if !recording.is_empty() && !recording.ends_with(".mcap") {
+        if !recording.is_empty() && !rcmot_mcap::is_mcap(Path::new(recording)) {
             for f in ["meta.json", "gt.csv"] {
                 args.push("--attach".into());
                 args.push(format!("{f}={{recording}}/{f}"));

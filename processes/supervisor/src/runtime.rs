@@ -22,7 +22,7 @@ use hdrhistogram::Histogram;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use rcmot_ipc::{IpcNode, TelemetryReport, TelemetrySubscriber, ValueSubscriber};
-use rcmot_recording::{FrameClock, LastPerFrame};
+use rcmot_recording::{FrameClock, TrackListFrames};
 use shm_types::{ObjectClass, Tracks, monotonic_ns, service_names, wall_ns};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{IsTerminal, Write};
@@ -349,14 +349,9 @@ struct TrackLog {
     rows: u64,
     ids: BTreeSet<u64>,
     last: Option<Tracks>,
-    /// Lockstep on a recording: `meta.json`'s (`t0_wall_ns`, `radar_period_ns`). The `frame`
-    /// column is then the radar frame index of the list's time and the last list of a frame
-    /// stands for it, exactly as `rcmot replay` writes it; otherwise `frame` is the `seq` of
-    /// the frame that drove the step and every list is written.
-    frame_clock: Option<FrameClock>,
-    /// With `frame_clock`: the latest list of the current frame, written once the next frame
-    /// begins (or at the end).
-    held: LastPerFrame<Tracks>,
+    /// The `frame` column: on a recording in lockstep by `meta.json`'s frame clock, exactly
+    /// as `rcmot replay` writes it; otherwise the `seq` of the frame that drove each list.
+    frames_of: TrackListFrames,
 }
 
 impl TrackLog {
@@ -384,18 +379,14 @@ impl TrackLog {
     fn push(&mut self, t: &Tracks) {
         self.frames += 1;
         self.last = Some(*t);
-        let Some(clock) = self.frame_clock else {
-            self.write(t.frame.seq, t);
-            return;
-        };
-        if let Some((f, prev)) = self.held.push(clock.frame_of(t.t_update_ns), *t) {
-            self.write(f, &prev);
+        if let Some((f, l)) = self.frames_of.push(t) {
+            self.write(f, &l);
         }
     }
 
     /// Writes the held list (end of the run).
     fn finish(&mut self) {
-        if let Some((f, t)) = self.held.finish() {
+        if let Some((f, t)) = self.frames_of.finish() {
             self.write(f, &t);
         }
     }
@@ -409,7 +400,7 @@ fn lockstep_frame_clock(cfg: &PipelineConfig, config_dir: &Path) -> Option<Frame
     let rec = config_dir.join(&cfg.run.recording);
     // An MCAP recording (`rcmot play --lockstep` in the pipeline) carries the directory's
     // meta.json as an attachment (`[record]` on a recording directory, `rcmot export-mcap`).
-    let meta = if rec.extension().is_some_and(|e| e == "mcap") {
+    let meta = if rcmot_mcap::is_mcap(&rec) {
         match rcmot_mcap::read::read_attachment(&rec, "meta.json") {
             Ok(Some(bytes)) => rcmot_recording::parse_meta(&String::from_utf8_lossy(&bytes), &rec)
                 .map_err(|e| e.to_string()),
@@ -677,8 +668,7 @@ impl<'a> Supervisor<'a> {
                 rows: 0,
                 ids: BTreeSet::new(),
                 last: None,
-                frame_clock: lockstep_frame_clock(cfg, &config_dir),
-                held: LastPerFrame::new(),
+                frames_of: TrackListFrames::new(lockstep_frame_clock(cfg, &config_dir)),
             },
             children: Vec::new(),
             slots: Vec::new(),

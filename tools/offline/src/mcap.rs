@@ -17,7 +17,7 @@ use rcmot_mcap::channels::{read_value, value_bytes};
 use rcmot_mcap::{RcmotChannel, Recording as Mcap, RecordingWriter};
 use rcmot_radar::RadarConfig;
 use rcmot_recording::{
-    CameraRow, FrameClock, GtRow, LastPerFrame, Meta, Recording, TrackRow, write_camera_csv,
+    CameraRow, FrameClock, GtRow, Meta, Recording, TrackListFrames, TrackRow, write_camera_csv,
     write_meta,
 };
 use shm_types::{AdcHeader, CameraDetections, FrameHeader, ObjectClass, Tracks};
@@ -345,24 +345,18 @@ pub fn track_rows(path: &Path, channel: RcmotChannel) -> Result<Vec<TrackRow>, M
         .attachment("meta.json")
         .and_then(|b| rcmot_recording::parse_meta(&String::from_utf8_lossy(b), path).ok())
         .map(|meta| FrameClock::of(&meta));
+    let mut frames = TrackListFrames::new(clock);
     let mut rows = Vec::new();
-    let mut push = |frame: u64, t: &Tracks| rows.extend(rcmot_recording::track_rows(frame, t));
-    let mut held = LastPerFrame::new();
-    for msg in m.messages_of(channel) {
-        let Some(t) = read_value::<Tracks>(m.data(msg)) else {
-            continue;
-        };
-        match clock {
-            Some(c) => {
-                if let Some((f, prev)) = held.push(c.frame_of(t.t_update_ns), t) {
-                    push(f, &prev);
-                }
-            }
-            None => push(t.frame.seq, &t),
+    let lists = m
+        .messages_of(channel)
+        .filter_map(|msg| read_value::<Tracks>(m.data(msg)));
+    for t in lists {
+        if let Some((f, l)) = frames.push(&t) {
+            rows.extend(rcmot_recording::track_rows(f, &l));
         }
     }
-    if let Some((f, t)) = held.finish() {
-        push(f, &t);
+    if let Some((f, l)) = frames.finish() {
+        rows.extend(rcmot_recording::track_rows(f, &l));
     }
     Ok(rows)
 }

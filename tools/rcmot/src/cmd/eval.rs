@@ -63,6 +63,7 @@ fn objects(rows: &[GtRow]) -> Vec<Object> {
         .collect()
 }
 
+/// `rcmot_mcap::is_mcap` (here also without the `mcap` feature, to say it is needed).
 fn is_mcap(path: &Path) -> bool {
     path.extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
