@@ -83,8 +83,11 @@ fn pixel_detection_allocates_nothing_of_ours_per_frame() {
             assert!(out.count > 0, "{model} {}", format.name());
             for _ in 0..3 {
                 let (r, n) = counted(|| det.set_input(&hdr, &bytes));
-                let (w, h) = r.unwrap();
+                r.unwrap();
                 assert_eq!(n, 0, "{model} {}: letterbox allocated {n}×", format.name());
+                let (view, n) = counted(|| det.view(&hdr, &bytes));
+                let view = view.unwrap();
+                assert_eq!(n, 0, "{model} {}: frame view allocated {n}×", format.name());
                 let (r, ort_only) = counted(|| det.yolo_mut().run_only());
                 r.unwrap();
                 let (r, with_decode) = counted(|| det.yolo_mut().infer().map(|d| d.len()));
@@ -93,9 +96,17 @@ fn pixel_detection_allocates_nothing_of_ours_per_frame() {
                     with_decode <= ort_only,
                     "{model}: infer allocated {with_decode}×, ONNX Runtime's run alone {ort_only}×"
                 );
-                let ((), n) = counted(|| det.fill(w, h, &mut out));
-                assert_eq!(n, 0, "{model}: fill allocated {n}×");
+                let ((), n) = counted(|| det.fill(&view, &mut out));
+                assert_eq!(
+                    n, 0,
+                    "{model}: fill (crop descriptors included) allocated {n}×"
+                );
                 assert!(out.count > 0);
+                assert!(
+                    out.as_slice()[0].feature[72..].iter().any(|&x| x != 0.0),
+                    "{model} {}: the crop descriptor of the first box is all zeros",
+                    format.name()
+                );
                 eprintln!(
                     "{model} {}: ours 0, ONNX Runtime run {ort_only} allocation(s) per frame (infer {with_decode})",
                     format.name()

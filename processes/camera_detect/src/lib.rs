@@ -6,7 +6,9 @@
 //! end of the data. A camera outage produces no frame (never an empty "alive" frame).
 //!
 //! Features: an ONNX image feature extractor ([`rcmot_onnx::FeatureModel`]) when configured for
-//! the `images` source, else the built-in geometric feature of [`builtin_feature`].
+//! the `images` source, else the built-in feature: box geometry ([`builtin_feature`], slots
+//! 0..72) and, where the source has the pixels (`frames`, `images`), the crop descriptor of the
+//! box's pixels ([`crop::crop_descriptor`], slots 72..128; see [`pixel_feature`]).
 //!
 //! ```
 //! use rcmot_camera_detect::builtin_feature;
@@ -18,6 +20,7 @@
 
 #![warn(missing_docs)]
 
+pub mod crop;
 pub mod frames_node;
 pub mod node;
 pub mod pixels;
@@ -159,7 +162,7 @@ pub enum Pacing {
 /// | 40..56 | `sin(kπ·v_g/H), cos(kπ·v_g/H)`, k = 1..8 |
 /// | 56..64 | `sin(kπ·h_box/H), cos(kπ·h_box/H)`, k = 1..4 |
 /// | 64..72 | `sin(kπ·w_box/W), cos(kπ·w_box/W)`, k = 1..4 |
-/// | 72..128 | reserved 0 (learned features go through the ONNX extractor instead) |
+/// | 72..128 | 0 here; the crop descriptor of the box's pixels where the source has them ([`pixel_feature`], layout in [`crop`]) |
 pub fn builtin_feature(d: &CameraDetection, w: u32, h: u32) -> [f32; FEATURE_DIM] {
     let mut f = [0f32; FEATURE_DIM];
     let (wf, hf) = (w.max(1) as f32, h.max(1) as f32);
@@ -204,6 +207,19 @@ pub fn builtin_feature(d: &CameraDetection, w: u32, h: u32) -> [f32; FEATURE_DIM
             *x = 0.0;
         }
     }
+    f
+}
+
+/// The built-in feature of a detection whose pixels are at hand: [`builtin_feature`] (geometry,
+/// slots 0..72) plus [`crop::crop_descriptor`] of the box in `view` (slots 72..128).
+/// Allocates nothing.
+pub fn pixel_feature(d: &CameraDetection, view: &rcmot_onnx::FrameView<'_>) -> [f32; FEATURE_DIM] {
+    let mut f = builtin_feature(d, view.width() as u32, view.height() as u32);
+    crop::crop_descriptor(
+        view,
+        [d.u0, d.v0, d.u1, d.v1],
+        &mut f[crop::OFFSET..crop::OFFSET + crop::LEN],
+    );
     f
 }
 
@@ -788,7 +804,18 @@ impl CameraSource for ImageSource {
                 Some(fm) => {
                     fm.extract_rgb8(img.as_raw(), w as usize, h as usize, b, &mut cd.feature)?
                 }
-                None => cd.feature = builtin_feature(&cd, w, h),
+                None => {
+                    cd.feature = match rcmot_onnx::FrameView::new(
+                        img.as_raw(),
+                        w as usize,
+                        h as usize,
+                        3 * w as usize,
+                        shm_types::PixelFormat::Rgb8,
+                    ) {
+                        Ok(view) => pixel_feature(&cd, &view),
+                        Err(_) => builtin_feature(&cd, w, h),
+                    }
+                }
             }
             out.push(cd);
         }

@@ -6,7 +6,8 @@
 //! never read) → letterbox straight from the sample's bytes into the model's input tensor
 //! ([`rcmot_onnx::Letterboxer`]: RGB8, BGR8, GRAY8, NV12, YUYV) → ONNX Runtime → decode (+ NMS) →
 //! classes mapped to [`ObjectClass`] → [`CameraDetections`] with the frame's own
-//! [`shm_types::FrameHeader`] (so latency is measured from capture) and the built-in feature.
+//! [`shm_types::FrameHeader`] (so latency is measured from capture) and the built-in feature
+//! (box geometry + the crop descriptor of the box's pixels, read in place: [`crate::pixel_feature`]).
 //! The input tensor, the sampling tables and the output buffers are allocated at load; rcmot's
 //! per-frame work allocates nothing (`tests/detect_frames_alloc.rs`).
 //!
@@ -14,7 +15,7 @@
 //! model's ultralytics `names` metadata, else COCO-80 indices. Names that are not an rcmot
 //! class (`traffic light`, …) are dropped and counted ([`PixelStats::unknown_class`]).
 
-use crate::{CameraError, builtin_feature};
+use crate::{CameraError, pixel_feature};
 use rcmot_onnx::{
     ExecutionProvider, FrameView, ModelOptions, Resize, Runtime, YoloLayout, YoloModel, YoloOptions,
 };
@@ -247,13 +248,13 @@ impl PixelDetector {
         }
     }
 
-    /// Validates the frame and letterboxes it into the model input (reading the pixels in
-    /// place); returns the image size. Allocates nothing.
-    pub fn set_input(
+    /// Validates the frame's header against its sample (counted and refused when bad; the
+    /// pixels are not read then) and returns a view of its pixels in place.
+    pub fn view<'a>(
         &mut self,
         header: &CameraFrameHeader,
-        pixels: &[u8],
-    ) -> Result<(u32, u32), PixelError> {
+        pixels: &'a [u8],
+    ) -> Result<FrameView<'a>, PixelError> {
         let bad = |source| PixelError::BadHeader {
             seq: header.frame.seq,
             source,
@@ -267,7 +268,7 @@ impl PixelDetector {
         };
         // `validate` checked payload_bytes ≤ len and the size/stride/format arithmetic.
         let used = &pixels[..header.payload_bytes as usize];
-        let view = FrameView::new(
+        FrameView::new(
             used,
             header.width as usize,
             header.height as usize,
@@ -284,14 +285,26 @@ impl PixelDetector {
                 },
                 slice_len: pixels.len(),
             })
-        })?;
+        })
+    }
+
+    /// Validates the frame and letterboxes it into the model input (reading the pixels in
+    /// place); returns the image size. Allocates nothing.
+    pub fn set_input(
+        &mut self,
+        header: &CameraFrameHeader,
+        pixels: &[u8],
+    ) -> Result<(u32, u32), PixelError> {
+        let view = self.view(header, pixels)?;
         self.yolo.set_input_frame(&view);
         Ok((header.width, header.height))
     }
 
-    /// Writes the boxes of the last run into `out` (cleared first; `out.frame` is left to the
-    /// caller): classes mapped, boxes clipped to the image, built-in feature. Allocates nothing.
-    pub fn fill(&mut self, width: u32, height: u32, out: &mut CameraDetections) {
+    /// Writes the boxes of the last run on `frame` into `out` (cleared first; `out.frame` is
+    /// left to the caller): classes mapped, boxes clipped to the image, the built-in feature
+    /// with the crop descriptor of each box's pixels. Allocates nothing.
+    pub fn fill(&mut self, frame: &FrameView<'_>, out: &mut CameraDetections) {
+        let (width, height) = (frame.width() as u32, frame.height() as u32);
         out.clear();
         out.image_width = width;
         out.image_height = height;
@@ -313,7 +326,7 @@ impl PixelDetector {
                 d.bbox[3].clamp(0.0, hf),
             ];
             let mut cd = CameraDetection::from_box(class, d.score, b);
-            cd.feature = builtin_feature(&cd, width, height);
+            cd.feature = pixel_feature(&cd, frame);
             out.push(cd);
             kept += 1;
         }
@@ -321,7 +334,7 @@ impl PixelDetector {
         self.stats.overflow += u64::from(out.overflow);
     }
 
-    /// Detects one frame: [`PixelDetector::set_input`], the model, [`PixelDetector::fill`];
+    /// Detects one frame: [`PixelDetector::view`], letterbox, the model, [`PixelDetector::fill`];
     /// `out.frame` becomes the frame's header (seq, capture time, stage stamps).
     pub fn detect(
         &mut self,
@@ -329,9 +342,10 @@ impl PixelDetector {
         pixels: &[u8],
         out: &mut CameraDetections,
     ) -> Result<(), PixelError> {
-        let (w, h) = self.set_input(header, pixels)?;
+        let view = self.view(header, pixels)?;
+        self.yolo.set_input_frame(&view);
         self.yolo.infer()?;
-        self.fill(w, h, out);
+        self.fill(&view, out);
         out.frame = header.frame;
         self.stats.frames += 1;
         Ok(())
