@@ -11,7 +11,7 @@
 //! The shipped camera detector (`models/camera_detector.onnx`, 320×256 input): the whole
 //! `PixelDetector::detect` on rendered 640×480 frames (campus-street, seed 121, every 30th frame,
 //! so decode and NMS see real boxes) — the per-frame cost of `camera_detect` in
-//! `configs/pixels.toml`; its model card quotes these numbers.
+//! `configs/demo.toml`; its model card quotes these numbers.
 //!
 //! `taskset -c 1 cargo bench --bench ort_yolo` (needs .venv's ONNX Runtime, see tools/setup-python.sh)
 

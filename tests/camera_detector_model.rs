@@ -4,7 +4,7 @@
 //! tuning seed (1–10), not one of the model card's evaluation seeds (101–120) — and rcmot's own
 //! pixel path (`PixelDetector`: letterbox from the frame bytes, ONNX Runtime, decode, per-class
 //! NMS, class mapping from the model's `names` metadata) detects on them at the pixel
-//! pipeline's threshold (`configs/pixels.toml`).
+//! pipeline's threshold (`configs/demo.toml`).
 //!
 //! Scored as the model card's numbers are (tools/train/camera_detector.py): IoU ≥ 0.5 with the
 //! renderer's label of the same class, greedy by score; ground truth counts when its box is
@@ -26,7 +26,7 @@ use shm_types::{CameraDetections, CameraFrameHeader, FrameHeader, ObjectClass, P
 const SEED: u64 = 121;
 /// Every this many camera frames (30 s scenarios at 30 Hz: 20 frames per preset).
 const FRAME_STEP: u64 = 45;
-/// The score threshold of `configs/pixels.toml`.
+/// The score threshold of `configs/demo.toml`.
 const CONF_THRESHOLD: f32 = 0.45;
 const MIN_HEIGHT_PX: f32 = 24.0;
 const MIN_VISIBLE: f32 = 0.5;

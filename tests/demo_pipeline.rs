@@ -1,5 +1,7 @@
-//! The demo pipeline (`configs/demo.toml`) as real processes under `rcmot run`: it tracks the
-//! simulated objects, survives `kill -9` of the FFT, keeps fusing when one sensor stops, counts
+//! The demo pipeline as real processes under `rcmot run`: the default demo (`configs/demo.toml`,
+//! camera on rendered pixels through the shipped detector) tracks the simulated objects and
+//! shuts down cleanly; on the box-simulator variant (`configs/sim-boxes.toml`, the same pipeline
+//! without pixels) it survives `kill -9` of the FFT, keeps fusing when one sensor stops, counts
 //! the drops of a slow tracker, and leaves nothing in /dev/shm. Every test runs its own
 //! namespace and output directory; every wait is bounded.
 
@@ -154,12 +156,32 @@ fn monotonic_now() -> u64 {
     shm_types::monotonic_ns()
 }
 
+/// ONNX Runtime for the pixel demo: required under CI / RCMOT_REQUIRE_ORT, else the test skips.
+fn ort_available() -> bool {
+    match rcmot_onnx::find_onnxruntime(None) {
+        Ok(_) => true,
+        Err(e) => {
+            let required =
+                std::env::var_os("CI").is_some() || std::env::var_os("RCMOT_REQUIRE_ORT").is_some();
+            assert!(
+                !required,
+                "ONNX Runtime required (CI / RCMOT_REQUIRE_ORT set): {e}"
+            );
+            eprintln!("skipping: {e}");
+            false
+        }
+    }
+}
+
 #[test]
 fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
+    if !ort_available() {
+        return;
+    }
     let _one = serial();
     let dir = tempfile::tempdir().unwrap();
     let ns = s::namespace("demo");
-    let p = s::demo_pipeline(dir.path(), &ns, 0.0, |_| {});
+    let p = s::pixel_demo_pipeline(dir.path(), &ns, 0.0, |_| {});
     let run = dir.path().join("run");
     let mut t_warm = 0;
     let r = s::run_with(&p, &[], |_| {
@@ -180,6 +202,29 @@ fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
     assert!(s::shm_left(&ns).is_empty(), "{:?}", s::shm_left(&ns));
     let text = std::fs::read_to_string(run.join("latency.txt")).unwrap();
     assert!(text.contains("track/e2e.radar"), "{text}");
+    // The camera half ran on pixels: frames rendered and detected, none refused.
+    let by_name = |n: &str| {
+        sum["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == n)
+            .cloned()
+            .unwrap_or_else(|| panic!("no process {n} in the summary"))
+    };
+    let (ingest, detect) = (by_name("camera_ingest"), by_name("camera_detect"));
+    let count = |p: &serde_json::Value, k: &str| p["accounting"][k].as_u64().unwrap_or(0);
+    let (produced, detected) = (count(&ingest, "produced"), count(&detect, "processed"));
+    assert!(
+        produced > 100,
+        "camera_ingest produced {produced} frames: {ingest:#}"
+    );
+    assert_eq!(count(&detect, "rejected"), 0, "frames refused: {detect:#}");
+    // A loaded machine may drop a few frames (counted); most must be detected.
+    assert!(
+        detected * 10 >= produced * 9,
+        "camera_detect detected {detected} of {produced} frames: {detect:#}"
+    );
 }
 
 // Known gap (issue 7): the restart itself, the resumption of fused tracks and the clean shutdown

@@ -8,8 +8,8 @@ reads the radar end-to-end latency (`track/e2e.radar` of `latency.txt`) and the 
 shutdown line (`recording written`: bytes, MB/s, CPU of all its threads by getrusage, queue
 drops). Two pipelines:
 
-  demo    configs/demo.toml (no camera frames): off | detections+tracks | all but rad (ADC, RA)
-  pixels  configs/pixels.toml (camera_ingest renders 640x480 RGB frames at 30 fps):
+  demo    configs/sim-boxes.toml (no camera frames): off | detections+tracks | all but rad (ADC, RA)
+  pixels  configs/demo.toml (camera_ingest renders 640x480 RGB frames at 30 fps):
           off | + raw camera frames | + JPEG camera frames (worker thread)
 
 Prints a Markdown table (medians over the reps, min-max in brackets) and the p99 ratio of each
@@ -46,7 +46,8 @@ VARIANTS = {
 
 
 def pipeline_text(name, out_dir, ns, seconds, record):
-    text = (ROOT / "configs" / f"{name}.toml").read_text()
+    file = {"demo": "sim-boxes", "pixels": "demo"}[name]
+    text = (ROOT / "configs" / f"{file}.toml").read_text().replace("{config_dir}", str(ROOT / "configs"))
     lines, section = [], ""
     for line in text.splitlines():
         s = line.strip()

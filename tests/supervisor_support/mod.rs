@@ -184,16 +184,42 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Writes a variant of `configs/demo.toml` into `dir`: namespace `ns`, output `dir/run`,
-/// absolute radar profile path, `duration_s`, then `edit` on the TOML tree.
+/// Writes a variant of `configs/sim-boxes.toml` (the demo pipeline with the box-simulator
+/// camera: no pixels, no ONNX Runtime) into `dir`: namespace `ns`, output `dir/run`, absolute
+/// radar profile path, `duration_s`, then `edit` on the TOML tree.
 pub fn demo_pipeline(
     dir: &Path,
     ns: &str,
     duration_s: f64,
     edit: impl FnOnce(&mut toml::Table),
 ) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("configs/demo.toml")).expect("demo.toml");
-    let mut t: toml::Table = toml::from_str(&text).expect("demo.toml parses");
+    pipeline_variant("configs/sim-boxes.toml", dir, ns, duration_s, edit)
+}
+
+/// Writes a variant of `configs/demo.toml` (the default demo: camera frames rendered by
+/// `camera_ingest`, detected on pixels with the shipped model; needs ONNX Runtime) into `dir`,
+/// as [`demo_pipeline`] does; `{config_dir}` paths (the model) point into the repository.
+pub fn pixel_demo_pipeline(
+    dir: &Path,
+    ns: &str,
+    duration_s: f64,
+    edit: impl FnOnce(&mut toml::Table),
+) -> PathBuf {
+    pipeline_variant("configs/demo.toml", dir, ns, duration_s, edit)
+}
+
+fn pipeline_variant(
+    file: &str,
+    dir: &Path,
+    ns: &str,
+    duration_s: f64,
+    edit: impl FnOnce(&mut toml::Table),
+) -> PathBuf {
+    let configs = repo().join("configs").display().to_string();
+    let text = std::fs::read_to_string(repo().join(file))
+        .unwrap_or_else(|e| panic!("{file}: {e}"))
+        .replace("{config_dir}", &configs);
+    let mut t: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{file}: {e}"));
     {
         let run = t
             .get_mut("run")

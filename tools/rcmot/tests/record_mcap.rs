@@ -122,9 +122,11 @@ mod s {
         }
     }
 
-    /// `configs/demo.toml` for namespace `ns`, output `dir/run`, `seconds`, plus `extra` TOML.
+    /// `configs/sim-boxes.toml` (the demo pipeline with the box-simulator camera) for namespace
+    /// `ns`, output `dir/run`, `seconds`, plus `extra` TOML.
     pub fn demo_pipeline(dir: &Path, ns: &str, seconds: f64, extra: &str) -> PathBuf {
-        let text = std::fs::read_to_string(repo().join("configs/demo.toml")).expect("demo.toml");
+        let text =
+            std::fs::read_to_string(repo().join("configs/sim-boxes.toml")).expect("sim-boxes.toml");
         let mut t: toml_edit_free::Table = toml_edit_free::parse(&text);
         t.set("run", "namespace", &format!("{ns:?}"));
         t.set(
