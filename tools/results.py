@@ -5,6 +5,7 @@ usage: tools/results.py [--seeds tune|eval|all] [--seconds 40] [--jobs 2] [--pre
                         [--work /tmp/rcmot-results] [--rcmot target/release/rcmot]
                         [--out docs/results.md] [--max-dist 2.0] [--keep-recordings]
                         [--tag NAME] [--first N] [--report-only]
+                        [--camera-model models/camera_detector.onnx | --no-pixels]
 
 Evaluation discipline (docs/tracking.md): seeds 1–10 are the *tuning* set (choose parameters on
 these only), seeds 101–110 the *held-out* set (the headline numbers; never tune on them), 1000+
@@ -14,8 +15,10 @@ binary, the held-out one first.
 For each preset and seed: `rcmot sim --seconds S --seed K`, `rcmot replay` (cold start: the online
 calibration starts from nothing), and for the sensor-failure presets a second replay warm-started
 with the calibration the first pass estimated (`--initial-calibration`, as the calibrate process
-reloads its persisted calibration.json), then `rcmot eval --json --per-class` (CLEAR MOT, HOTA,
-IDF1) for the radar, camera and fusion trackers. Writes docs/results.md (mean ± 95 % CI over
+reloads its persisted calibration.json), a third replay with the camera on pixels (`--camera-model`: every
+camera frame rendered as camera_ingest renders it live and detected by the shipped detector, as in
+configs/demo.toml; cold start), then `rcmot eval --json --per-class` (CLEAR MOT, HOTA,
+IDF1) for the radar, camera and fusion trackers of every pass. Writes docs/results.md (mean ± 95 % CI over
 seeds, Student t) and trajectory plots docs/results/<preset>.png (ground truth vs each tracker,
 first seed of the headline set) with a small built-in PNG writer (no matplotlib needed).
 
@@ -111,15 +114,18 @@ def run_dir(args, preset, seed):
     return os.path.join(args.work, "runs", args.tag, preset, str(seed))
 
 
-def passes(preset):
-    return ["cold", "warm"] if preset in FAILURE else ["cold"]
+def passes(preset, args=None):
+    p = ["cold", "warm"] if preset in FAILURE else ["cold"]
+    if args is not None and args.camera_model:
+        p.append("pixels")
+    return p
 
 
 def cached(args, preset, seed):
     """{pass: {tracker: eval json}} of the passes fully cached for (preset, seed)."""
     d = run_dir(args, preset, seed)
     res = {}
-    for p in ("cold", "warm"):
+    for p in ("cold", "warm", "pixels"):
         files = [os.path.join(d, f"eval_{p}_{t}.json") for t in TRACKERS]
         if all(os.path.exists(f) for f in files):
             res[p] = {}
@@ -132,8 +138,9 @@ def cached(args, preset, seed):
 def one_run(args, preset, seed):
     """Simulates, replays and evaluates one (preset, seed) unless cached; returns its results."""
     have = cached(args, preset, seed)
-    if all(p in have for p in passes(preset)) or (os.path.exists(
-            os.path.join(run_dir(args, preset, seed), "no_warm")) and "cold" in have):
+    want = [p for p in passes(preset, args)
+            if not (p == "warm" and os.path.exists(os.path.join(run_dir(args, preset, seed), "no_warm")))]
+    if all(p in have for p in want):
         return have, True
     d = run_dir(args, preset, seed)
     rec = os.path.join(args.work, "rec", f"{preset}-{seed}-{args.seconds:g}s")
@@ -143,9 +150,14 @@ def one_run(args, preset, seed):
         run([args.rcmot, "sim", "--scenario", preset, "--out", rec, "--seconds", f"{args.seconds:g}",
              "--seed", str(seed), "--quiet"])
     results = {}
-    for p in passes(preset):
+    for p in passes(preset, args):
+        if p in have:
+            results[p] = have[p]
+            continue
         o = os.path.join(d, f"out_{p}")
         extra = []
+        if p == "pixels":
+            extra = ["--camera-model", args.camera_model, "--camera-conf", "0.45"]
         if p == "warm":
             calib = os.path.join(d, "out_cold", "calibration.json")
             if not os.path.exists(calib):
@@ -162,6 +174,7 @@ def one_run(args, preset, seed):
                                 "--per-class", "--json"]))
             with open(os.path.join(o, "replay.json")) as fh:
                 j["replay"] = json.load(fh)
+            j["seed"] = seed
             with open(os.path.join(d, f"eval_{p}_{t}.json"), "w") as fh:
                 json.dump(j, fh)
             results[p][t] = j
@@ -302,7 +315,14 @@ def main():
     ap.add_argument("--tag", help="cache name of this tracker build (default: hash of --rcmot)")
     ap.add_argument("--report-only", action="store_true",
                     help="only write the report from the runs already cached under --work")
+    ap.add_argument("--camera-model", default="models/camera_detector.onnx",
+                    help="camera detector of the pixel pass (rendered frames → YOLO, as configs/demo.toml)")
+    ap.add_argument("--no-pixels", action="store_true", help="skip the pixel-camera pass")
     args = ap.parse_args()
+    if args.no_pixels:
+        args.camera_model = None
+    elif not os.path.exists(args.camera_model):
+        ap.error(f"--camera-model {args.camera_model} missing (or pass --no-pixels)")
     presets = [p for p in args.presets.split(",") if p]
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
@@ -338,7 +358,7 @@ def main_table(L, presets, table, s):
     L.append("| preset | start | tracker | " + " | ".join(h for _, h, _ in COLUMNS) + " | seeds |")
     L.append("|---|---|---|" + "---|" * len(COLUMNS) + "---|")
     for preset in presets:
-        for p in ("cold", "warm"):
+        for p in ("cold", "warm", "pixels"):
             per = table.get((s, preset, p))
             if not per:
                 continue
@@ -363,6 +383,39 @@ def class_table(L, presets, table, s):
                 cells = [fmt(*mean_ci([j["per_class"][cls].get(k) for j in js]), pct)
                          for k, _, pct in CLASS_COLUMNS]
                 L.append(f"| {preset} | {t} | {cls} | " + " | ".join(cells) + " |")
+
+
+PIXEL_COLUMNS = [("mota", "MOTA %"), ("hota", "HOTA %"), ("idf1", "IDF1 %"), ("fnr", "FNR %"),
+                 ("class_accuracy", "class acc %")]
+
+
+def pixel_table(L, presets, table, s):
+    """Camera and fusion trackers with the box-simulator camera (cold) and the pixel camera:
+    box → pixels per metric, and the paired difference (pixels − box) with its 95 % CI."""
+    L.append("| preset | tracker | " + " | ".join(f"{h} box → pixels (Δ)" for _, h in PIXEL_COLUMNS)
+             + " | seeds |")
+    L.append("|---|---|" + "---|" * len(PIXEL_COLUMNS) + "---|")
+    for preset in presets:
+        box, pix = table.get((s, preset, "cold")), table.get((s, preset, "pixels"))
+        if not box or not pix:
+            continue
+        for t in ("camera", "fusion"):
+            seeds_box = {j.get("seed"): j for j in box.get(t, [])}
+            pairs = [(seeds_box[j.get("seed")], j) for j in pix.get(t, []) if j.get("seed") in seeds_box]
+            cells = []
+            for k, _ in PIXEL_COLUMNS:
+                b = [a["total"].get(k) for a, _ in pairs]
+                p = [c["total"].get(k) for _, c in pairs]
+                d = [y - x for x, y in zip(b, p) if x is not None and y is not None]
+                mb, _ = mean_ci(b)
+                mp, _ = mean_ci(p)
+                md, cd = mean_ci(d)
+                if mb is None or mp is None or md is None:
+                    cells.append("–")
+                    continue
+                ci = f" ± {100 * cd:.1f}" if cd is not None else ""
+                cells.append(f"{100 * mb:.1f} → {100 * mp:.1f} ({100 * md:+.1f}{ci})")
+            L.append(f"| {preset} | {t} | " + " | ".join(cells) + f" | {len(pairs)} |")
 
 
 def write_md(args, presets, sets, table, plots_dir):
@@ -395,6 +448,18 @@ def write_md(args, presets, sets, table, plots_dir):
     for s in sets:
         L.append(f"## Per preset and tracker, {title(s)} (paper Table IV layout)\n")
         main_table(L, presets, table, s)
+        L.append("")
+    for s in sets:
+        if not any(k[0] == s and k[2] == "pixels" for k in table):
+            continue
+        L.append(f"## Camera on pixels vs the box simulator, {title(s)} (cold start)\n")
+        L.append("The same recordings replayed twice: *box* with the box simulator's camera.csv "
+                 "(boxes from ground truth with the simulator's detection model: misses, jitter, "
+                 "false alarms), *pixels* with every camera frame rendered as `camera_ingest` renders "
+                 "it live and detected by the shipped `models/camera_detector.onnx` at score 0.45, as "
+                 "in `configs/demo.toml` (`rcmot replay --camera-model`). Δ = pixels − box, mean ± "
+                 "95 % CI of the per-seed differences. The radar tracker is the same in both.\n")
+        pixel_table(L, presets, table, s)
         L.append("")
     for s in sets:
         L.append(f"## Person vs car, {title(s)} (paper Table V layout; cold start)\n")

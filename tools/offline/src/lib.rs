@@ -33,10 +33,12 @@ pub mod camera;
 #[cfg(feature = "mcap")]
 pub mod mcap;
 pub mod pipeline;
+pub mod pixel_camera;
 pub mod radar;
 
 pub use pipeline::{
-    Event, PipelineConfig, ReplayOutput, Summary, TrackerSetup, replay, run_recording,
+    Event, PipelineConfig, ReplayOutput, Summary, TrackerSetup, replay, replay_with_camera,
+    run_recording,
 };
 pub use radar::{CSV_HEADER, RadarFrame, detect_recording, write_csv_rows};
 
@@ -111,6 +113,14 @@ pub enum OfflineError {
         path: PathBuf,
         /// The cause.
         source: rcmot_camera_detect::CameraError,
+    },
+    /// The pixel camera could not render or detect a recording's frames.
+    #[error("pixel camera on {recording}: {reason}")]
+    PixelCamera {
+        /// The recording directory.
+        recording: PathBuf,
+        /// What failed.
+        reason: String,
     },
     /// A calibration config is invalid.
     #[error("calibration config: {0}")]

@@ -34,6 +34,9 @@ pub struct PipelineConfig {
     pub calibrators: Vec<CalibConfig>,
     /// The tracker, if one runs.
     pub tracker: Option<TrackerSetup>,
+    /// Camera detections from this file instead of the recording's `camera.csv` (same format;
+    /// e.g. the pixel camera's, [`crate::pixel_camera`]).
+    pub camera_csv: Option<std::path::PathBuf>,
 }
 
 /// The tracking stage of a [`PipelineConfig`].
@@ -169,8 +172,11 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
     cfg: &PipelineConfig,
     mut on_event: F,
 ) -> Result<Summary, OfflineError> {
-    let rec = Recording::open(dir)?;
+    let mut rec = Recording::open(dir)?;
     let meta = rec.read_meta()?;
+    if let Some(p) = &cfg.camera_csv {
+        rec.camera_csv = p.clone();
+    }
     let mut radar = RadarStage::open(&rec, &meta, &cfg.detector, cfg.fft)?;
     let mut camera = CameraStage::open(&rec, &meta)?;
     let cals = cfg
@@ -296,6 +302,18 @@ pub fn replay(
     calib: CalibConfig,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayOutput, OfflineError> {
+    replay_with_camera(dir, tracker, calib, None, progress)
+}
+
+/// [`replay`] with the camera detections of `camera_csv` (same format as `camera.csv`, e.g.
+/// the pixel camera's, [`crate::pixel_camera::detect_rendered`]) instead of the recording's.
+pub fn replay_with_camera(
+    dir: &Path,
+    tracker: TrackerSetup,
+    calib: CalibConfig,
+    camera_csv: Option<&Path>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ReplayOutput, OfflineError> {
     let meta = Recording::open(dir)?.read_meta()?;
     let period = meta.radar_period_ns.max(1);
     let t0 = meta.t0_wall_ns;
@@ -304,6 +322,7 @@ pub fn replay(
     let cfg = PipelineConfig {
         calibrators: vec![calib],
         tracker: Some(tracker),
+        camera_csv: camera_csv.map(Path::to_path_buf),
         ..Default::default()
     };
     let mut collectors: [Collector; 3] = Default::default();

@@ -2,7 +2,13 @@
 //!
 //! ```text
 //! rcmot replay rec/c1 --out out/c1 [--track-config track.toml] [--no-cfd] [--quiet]
+//! rcmot replay rec/c1 --out out/c1p --camera-model models/camera_detector.onnx --camera-conf 0.45
 //! ```
+//!
+//! `--camera-model`: the camera on pixels instead of the recording's `camera.csv` (simulated
+//! recordings): every camera frame is rendered as `camera_ingest` renders it live and detected
+//! with the model as `camera_detect --source frames` does (`rcmot_offline::pixel_camera`); the
+//! boxes are written to `<out>/camera_pixels.csv` and replayed in place of `camera.csv`.
 //!
 //! The chain is the offline pipeline (`rcmot_offline::replay`): the live processes' stage
 //! structs on their data paths — the file source, `RadFft::process_with_power`,
@@ -17,7 +23,7 @@
 
 use anyhow::{Context, Result};
 use rcmot_calibrate::CalibConfig;
-use rcmot_offline::{TrackerSetup, replay};
+use rcmot_offline::{TrackerSetup, replay_with_camera};
 use rcmot_recording::write_tracks_csv;
 use rcmot_track::TrackConfig;
 use shm_types::TrackerKind;
@@ -46,6 +52,15 @@ pub struct Args {
     /// Fusion without the CFD stage (distance-only association of radar and camera).
     #[arg(long)]
     pub no_cfd: bool,
+    /// Camera on pixels: render the recording's camera frames (simulated recordings) and detect
+    /// them with this YOLO ONNX model (the shipped `models/camera_detector.onnx`, or an own
+    /// ultralytics export) instead of replaying its `camera.csv`; boxes in
+    /// `<out>/camera_pixels.csv`.
+    #[arg(long)]
+    pub camera_model: Option<PathBuf>,
+    /// Score threshold of `--camera-model` (configs/demo.toml passes 0.45 for the shipped model).
+    #[arg(long, default_value_t = 0.45, requires = "camera_model")]
+    pub camera_conf: f32,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -129,10 +144,42 @@ pub fn run(args: Args) -> Result<()> {
         initial,
     };
     let recording = input_dir(&args.recording, &args.out)?;
-    let r = replay(&recording, setup, calib_cfg, &mut |done, total| {
-        bar.set_length(total);
-        bar.set_position(done);
-    })
+    let pixels = match &args.camera_model {
+        Some(model) => {
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&args.camera_conf),
+                "--camera-conf {}: expected a score in [0, 1]",
+                args.camera_conf
+            );
+            std::fs::create_dir_all(&args.out)
+                .with_context(|| format!("creating {}", args.out.display()))?;
+            let csv = args.out.join("camera_pixels.csv");
+            let cfg = rcmot_camera_detect::pixels::PixelDetectorConfig {
+                conf_threshold: args.camera_conf,
+                ..rcmot_camera_detect::pixels::PixelDetectorConfig::for_model(model.clone())
+            };
+            let rec = rcmot_recording::Recording::open(&recording)?;
+            bar.set_message("(camera: rendering and detecting)");
+            let s = rcmot_offline::pixel_camera::detect_rendered(&rec, &cfg, &csv, |d, t| {
+                bar.set_length(t);
+                bar.set_position(d);
+            })
+            .with_context(|| format!("pixel camera on {}", recording.display()))?;
+            bar.set_message("");
+            Some((csv, s))
+        }
+        None => None,
+    };
+    let r = replay_with_camera(
+        &recording,
+        setup,
+        calib_cfg,
+        pixels.as_ref().map(|(p, _)| p.as_path()),
+        &mut |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        },
+    )
     .with_context(|| format!("replaying {}", args.recording.display()))?;
     bar.finish_and_clear();
     std::fs::create_dir_all(&args.out)
@@ -179,6 +226,9 @@ pub fn run(args: Args) -> Result<()> {
         // Only a malformed camera.csv has these (clean recordings keep the same replay.json).
         info["camera_rows_duplicate"] = rows.duplicate_rows.into();
         info["camera_rows_truncated"] = rows.truncated_rows.into();
+    }
+    if let Some((_, px)) = &pixels {
+        info["pixel_camera"] = serde_json::to_value(px)?;
     }
     let p = args.out.join("replay.json");
     std::fs::write(&p, serde_json::to_string_pretty(&info)? + "\n")
