@@ -481,6 +481,20 @@ pub fn rss_kib(pid: u32) -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// CPU time (user + system, seconds) process `pid` used so far, from `/proc/<pid>/stat`.
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces and parentheses): state is field 3,
+    // utime 14 and stime 15 (1-based, proc(5)).
+    let rest = &text[text.rfind(')')? + 1..];
+    let mut f = rest.split_whitespace().skip(11);
+    let utime: u64 = f.next()?.parse().ok()?;
+    let stime: u64 = f.next()?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let tck = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (tck > 0).then(|| (utime + stime) as f64 / tck as f64)
+}
+
 /// Number of CPUs the supervisor may run on.
 pub fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
@@ -489,6 +503,21 @@ pub fn available_cores() -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cpu_seconds_of_a_busy_process_grow() {
+        let me = std::process::id();
+        let a = cpu_seconds(me).expect("own /proc/<pid>/stat");
+        let t = std::time::Instant::now();
+        let mut x = 0u64;
+        while t.elapsed() < std::time::Duration::from_millis(300) {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        }
+        std::hint::black_box(x);
+        let b = cpu_seconds(me).unwrap();
+        assert!(b - a >= 0.1, "{a} → {b} after 300 ms of spinning");
+        assert_eq!(cpu_seconds(u32::MAX), None);
+    }
 
     fn launch(program: &str, args: &[&str], restart: RestartPolicy, max: u32) -> Launch {
         Launch {

@@ -269,6 +269,11 @@ pub struct ProcessSummary {
     pub telemetry_samples: u64,
     /// Peak resident set size seen, KiB.
     pub peak_rss_kib: u64,
+    /// CPU time (user + system) of all its instances, seconds, sampled from `/proc/<pid>/stat`
+    /// with the status lines and at shutdown (the last instant before SIGTERM; 0 for external
+    /// processes).
+    #[serde(default)]
+    pub cpu_s: f64,
     /// Warnings (pinning, real-time fallback).
     pub warnings: Vec<String>,
 }
@@ -412,7 +417,7 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
     let _ = writeln!(s, "frame accounting");
     let _ = writeln!(
         s,
-        "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9}",
+        "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9} {:>7}",
         "process",
         "produced",
         "received",
@@ -426,13 +431,14 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
         "state",
         "restarts",
         "stalls",
-        "rss MiB"
+        "rss MiB",
+        "cpu %"
     );
     for p in &summary.processes {
         let a = &p.accounting;
         let _ = writeln!(
             s,
-            "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9.1}",
+            "  {:<16} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>10} {:>12} {:>9}  {:<10} {:>8} {:>6} {:>9.1} {:>7.1}",
             p.name,
             a.produced,
             a.received,
@@ -446,7 +452,8 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
             p.state,
             p.restarts,
             p.stalls,
-            p.peak_rss_kib as f64 / 1024.0
+            p.peak_rss_kib as f64 / 1024.0,
+            cpu_percent(p, summary.duration_s)
         );
     }
     for p in summary.processes.iter().filter(|p| p.stalls > 0) {
@@ -499,6 +506,15 @@ pub fn format_text(summary: &RunSummary, latency: &LatencyTable) -> String {
     s
 }
 
+/// CPU use of a process over the run, % of one core.
+fn cpu_percent(p: &ProcessSummary, duration_s: f64) -> f64 {
+    if duration_s > 0.0 {
+        100.0 * p.cpu_s / duration_s
+    } else {
+        0.0
+    }
+}
+
 /// The Markdown report (`report.md`): the same content as [`format_text`] in tables.
 pub fn format_markdown(
     summary: &RunSummary,
@@ -531,17 +547,17 @@ pub fn format_markdown(
     let _ = writeln!(s, "\n## Frame accounting\n");
     let _ = writeln!(
         s,
-        "| process | produced | received | processed | dropped | late | errors | incomplete | missing bytes | rejected | state | restarts | stalls | last exit | peak RSS MiB |"
+        "| process | produced | received | processed | dropped | late | errors | incomplete | missing bytes | rejected | state | restarts | stalls | last exit | peak RSS MiB | CPU s | CPU % |"
     );
     let _ = writeln!(
         s,
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | --- | ---: |"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: |"
     );
     for p in &summary.processes {
         let a = &p.accounting;
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} | {} | {:.1} | {:.2} | {:.1} |",
             p.name,
             a.produced,
             a.received,
@@ -561,7 +577,9 @@ pub fn format_markdown(
             p.restarts,
             p.stalls,
             p.exit,
-            p.peak_rss_kib as f64 / 1024.0
+            p.peak_rss_kib as f64 / 1024.0,
+            p.cpu_s,
+            cpu_percent(p, summary.duration_s)
         );
     }
     let _ = writeln!(

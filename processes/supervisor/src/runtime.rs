@@ -134,6 +134,11 @@ struct Slot {
     current_pid: u32,
     telemetry_samples: u64,
     peak_rss_kib: u64,
+    /// CPU seconds of earlier instances (restarts) and of the current one (pid `cpu_pid`), as
+    /// last sampled.
+    cpu_base_s: f64,
+    cpu_current_s: f64,
+    cpu_pid: u32,
     /// Histograms since the last status line, by histogram name.
     recent: BTreeMap<String, Histogram<u64>>,
     processed_at_last_status: u64,
@@ -1194,6 +1199,7 @@ impl<'a> Supervisor<'a> {
                     accounting: s.total(),
                     telemetry_samples: s.telemetry_samples,
                     peak_rss_kib: s.peak_rss_kib,
+                    cpu_s: s.cpu_base_s + s.cpu_current_s,
                     warnings: c.warnings.clone(),
                 }
             })
@@ -1385,6 +1391,16 @@ fn sample_resources(ns: &str, children: &[Child], slots: &mut [Slot], shm_peak: 
     for (c, s) in children.iter().zip(slots.iter_mut()) {
         if let Some(kib) = c.pid().and_then(child::rss_kib) {
             s.peak_rss_kib = s.peak_rss_kib.max(kib);
+        }
+        if let Some(pid) = c.pid() {
+            if pid != s.cpu_pid {
+                s.cpu_base_s += s.cpu_current_s;
+                s.cpu_current_s = 0.0;
+                s.cpu_pid = pid;
+            }
+            if let Some(cpu) = child::cpu_seconds(pid) {
+                s.cpu_current_s = cpu;
+            }
         }
     }
     let files = shm_files(ns);

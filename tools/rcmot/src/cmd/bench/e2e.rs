@@ -100,6 +100,9 @@ fn verdict(ok: bool) -> &'static str {
     if ok { "PASS" } else { "FAIL" }
 }
 
+/// The camera path's histogram in pixel pipelines: the detector's output age.
+const CAMERA_TAG: &str = "camera_detect/age";
+
 /// The Markdown result of one benchmark run.
 pub fn format_result(
     cfg: &PipelineConfig,
@@ -164,11 +167,11 @@ pub fn format_result(
     let _ = writeln!(s, "\nFrame accounting and memory:\n");
     let _ = writeln!(
         s,
-        "| process | produced | received | processed | dropped | late | errors | restarts | peak RSS MiB |"
+        "| process | produced | received | processed | dropped | late | errors | restarts | peak RSS MiB | CPU % of a core |"
     );
     let _ = writeln!(
         s,
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
     );
     let mut drops = 0;
     for p in &summary.processes {
@@ -176,7 +179,7 @@ pub fn format_result(
         drops += a.dropped();
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} |",
             p.name,
             a.produced,
             a.received,
@@ -185,7 +188,31 @@ pub fn format_result(
             a.dropped_late,
             a.errors,
             p.restarts,
-            p.peak_rss_kib as f64 / 1024.0
+            p.peak_rss_kib as f64 / 1024.0,
+            if summary.duration_s > 0.0 {
+                100.0 * p.cpu_s / summary.duration_s
+            } else {
+                0.0
+            }
+        );
+    }
+    let cpu: f64 = summary.processes.iter().map(|p| p.cpu_s).sum();
+    if summary.duration_s > 0.0 {
+        let _ = writeln!(
+            s,
+            "\nCPU of all processes: {:.1} % of one core ({:.2} of the {cores} cores), user + \
+             system from /proc, over the whole run including start-up.",
+            100.0 * cpu / summary.duration_s,
+            cpu / summary.duration_s
+        );
+    }
+    if let Some(h) = steady.get(CAMERA_TAG) {
+        let p = Percentiles::of(h);
+        let _ = writeln!(
+            s,
+            "\nCamera path (camera frame complete → camera detections published, `{CAMERA_TAG}`, \
+             after warm-up): p50 {:.2} ms, p99 {:.2} ms, p99.9 {:.2} ms over {} frames.",
+            p.p50, p.p99, p.p999, p.count
         );
     }
     let shm_mib = summary.shm_peak_size_bytes as f64 / 1048576.0;
