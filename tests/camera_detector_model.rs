@@ -17,6 +17,8 @@
 //! Needs ONNX Runtime (`ORT_DYLIB_PATH` or `.venv`, as tools/test.sh sets up): skipped with a
 //! note without it, a failure when `CI` or `RCMOT_REQUIRE_ORT` is set.
 
+mod ort_support;
+
 use rcmot_camera_detect::pixels::{PixelDetector, PixelDetectorConfig};
 use rcmot_render::{RenderOptions, Renderer, Weather};
 use rcmot_sim::Scenario;
@@ -35,22 +37,6 @@ const RECALL_FLOOR: f64 = 0.8;
 const PRECISION_FLOOR: f64 = 0.8;
 /// Per preset, so one scene cannot carry the rest.
 const PRESET_RECALL_FLOOR: f64 = 0.6;
-
-fn ort_available() -> bool {
-    match rcmot_onnx::find_onnxruntime(None) {
-        Ok(_) => true,
-        Err(e) => {
-            let required =
-                std::env::var_os("CI").is_some() || std::env::var_os("RCMOT_REQUIRE_ORT").is_some();
-            assert!(
-                !required,
-                "ONNX Runtime required (CI / RCMOT_REQUIRE_ORT set): {e}"
-            );
-            eprintln!("skipping: {e}");
-            false
-        }
-    }
-}
 
 fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
     let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
@@ -120,7 +106,7 @@ fn score_frame(dets: &CameraDetections, labels: &[(ObjectClass, [f32; 4], f32)])
 
 #[test]
 fn shipped_camera_detector_finds_objects_on_unseen_rendered_frames() {
-    if !ort_available() {
+    if !ort_support::ort_available() {
         return;
     }
     let model =

@@ -5,6 +5,8 @@
 //! the drops of a slow tracker, and leaves nothing in /dev/shm. Every test runs its own
 //! namespace and output directory; every wait is bounded.
 
+mod ort_support;
+
 mod supervisor_support;
 
 use rcmot_sim::{Scenario, Scene};
@@ -156,26 +158,9 @@ fn monotonic_now() -> u64 {
     shm_types::monotonic_ns()
 }
 
-/// ONNX Runtime for the pixel demo: required under CI / RCMOT_REQUIRE_ORT, else the test skips.
-fn ort_available() -> bool {
-    match rcmot_onnx::find_onnxruntime(None) {
-        Ok(_) => true,
-        Err(e) => {
-            let required =
-                std::env::var_os("CI").is_some() || std::env::var_os("RCMOT_REQUIRE_ORT").is_some();
-            assert!(
-                !required,
-                "ONNX Runtime required (CI / RCMOT_REQUIRE_ORT set): {e}"
-            );
-            eprintln!("skipping: {e}");
-            false
-        }
-    }
-}
-
 #[test]
 fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
-    if !ort_available() {
+    if !ort_support::ort_available() {
         return;
     }
     let _one = serial();

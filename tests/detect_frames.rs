@@ -22,6 +22,7 @@ use shm_types::{
 };
 
 mod common;
+mod ort_support;
 use common::{Proc, assert_no_leftovers, namespace, wait_until};
 
 const W: u32 = 128;
@@ -54,23 +55,9 @@ fn frames() -> Vec<(PixelFormat, Vec<u8>, u32, f32)> {
     ]
 }
 
-fn ort_available() -> bool {
-    match rcmot_onnx::find_onnxruntime(None) {
-        Ok(_) => true,
-        Err(e) => {
-            assert!(
-                std::env::var_os("RCMOT_REQUIRE_ORT").is_none(),
-                "ONNX Runtime required: {e}"
-            );
-            eprintln!("skipping: {e}");
-            false
-        }
-    }
-}
-
 #[test]
 fn camera_detect_runs_the_model_on_shared_memory_frames() {
-    if !ort_available() {
+    if !ort_support::ort_available() {
         return;
     }
     let ns = namespace("detframes");
