@@ -2,6 +2,9 @@
 //! street with markings, clear) and of `urban-intersection` (rain: streaks and haze), noise on.
 //! Budget: ≤ 3 ms per frame on one core (a 30 fps live camera leaves the core mostly idle).
 //!
+//! Also the crop descriptor (`rcmot_camera_detect::crop`, the camera feature from pixels) of
+//! every labelled box of a rendered campus-street frame, per box.
+//!
 //! `cargo bench --bench render` (optionally `taskset -c 1`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -49,9 +52,47 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+fn crop(c: &mut Criterion) {
+    use rcmot_camera_detect::crop::{LEN, crop_descriptor};
+    let s = Scenario::load("campus-street").expect("preset");
+    let mut r = Renderer::new(&s, 1, RenderOptions::default());
+    let (w, h) = r.image_size();
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    r.render(150, &mut rgb, 3 * w as usize).expect("render");
+    let boxes: Vec<[f32; 4]> = r.labels().iter().map(|l| l.box_px).collect();
+    assert!(!boxes.is_empty(), "no object in the frame");
+    let view = rcmot_onnx::FrameView::new(
+        &rgb,
+        w as usize,
+        h as usize,
+        3 * w as usize,
+        shm_types::PixelFormat::Rgb8,
+    )
+    .expect("view");
+    let mut out = [0f32; LEN];
+    let (t0, n) = (thread_cpu_ns(), 20_000u64);
+    for k in 0..n {
+        crop_descriptor(&view, boxes[k as usize % boxes.len()], &mut out);
+        black_box(&out);
+    }
+    println!(
+        "crop_descriptor: {:.2} µs CPU per box (thread CPU time, {n} boxes of {} sizes)",
+        (thread_cpu_ns() - t0) as f64 / n as f64 * 1e-3,
+        boxes.len()
+    );
+    let mut k = 0usize;
+    c.bench_function("crop_descriptor_per_box", |b| {
+        b.iter(|| {
+            k = (k + 1) % boxes.len();
+            crop_descriptor(&view, black_box(boxes[k]), &mut out);
+            black_box(&out);
+        })
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().measurement_time(Duration::from_secs(5)).sample_size(30);
-    targets = bench
+    targets = bench, crop
 }
 criterion_main!(benches);

@@ -6,7 +6,7 @@
 //!
 //! The box is sampled on a fixed [`GRID`] × [`GRID`] lattice of pixel centres (nearest pixel,
 //! any [`shm_types::PixelFormat`] through [`FrameView::rgb`]), so the cost does not depend on
-//! the box size (≈ 2 µs per box) and nothing is allocated. Each block is normalised so that
+//! the box size (≈ 10 µs per box on one core, `cargo bench --bench render -- crop`) and nothing is allocated. Each block is normalised so that
 //! it does not depend on the box's size or the exposure more than it must:
 //!
 //! | index | content |
