@@ -3,7 +3,9 @@
 //! `camera.csv` that the offline pipeline then replays in place of the box simulator's.
 //!
 //! Frame `j` of the recording is rendered exactly as `camera_ingest` renders it live
-//! ([`rcmot_render::Renderer`]: the recording's scenario and seed, the preset's weather), put in
+//! ([`rcmot_render::Renderer`]: the recording's scenario — its `scenario.toml` copy, with the
+//! recording's duration, over which the scene loops ([`recording_scenario`]) — and seed, the
+//! preset's weather), put in
 //! a [`CameraFrameHeader`] like the live sample, and detected by the same
 //! [`PixelDetector`] as `camera_detect` (letterbox from the frame's bytes, the model, decode,
 //! class mapping). Rows carry the box simulator's times (`offset + j · period`, the recording's
@@ -36,6 +38,25 @@ pub struct PixelCameraSummary {
     pub unknown_class: u64,
 }
 
+/// The scenario a simulated recording was made from: its `scenario.toml` copy (which has the
+/// recording's duration: `rcmot sim --seconds` changes it, and the scene loops over it), else
+/// the preset named in `meta.json` with the recording's duration.
+pub fn recording_scenario(
+    rec: &Recording,
+    meta: &rcmot_recording::Meta,
+) -> Result<rcmot_sim::Scenario, String> {
+    if rec.scenario.is_file() {
+        let p = rec.scenario.display().to_string();
+        return rcmot_sim::Scenario::load(&p).map_err(|e| format!("{p}: {e}"));
+    }
+    let mut s = rcmot_sim::Scenario::load(&meta.scenario)
+        .map_err(|e| format!("scenario {:?} of meta.json: {e}", meta.scenario))?;
+    if meta.duration_s > 0.0 {
+        s.duration_s = meta.duration_s;
+    }
+    Ok(s)
+}
+
 /// Renders and detects every camera frame of the simulated recording `rec` with `detector`
 /// (see the module docs) and writes the boxes to `out_csv` (`camera.csv` format).
 /// `progress(done, total)` is called after each frame.
@@ -50,8 +71,7 @@ pub fn detect_rendered(
         recording: rec.dir.clone(),
         reason,
     };
-    let scenario = rcmot_sim::Scenario::load(&meta.scenario)
-        .map_err(|e| pixel_err(format!("scenario {:?} of meta.json: {e}", meta.scenario)))?;
+    let scenario = recording_scenario(rec, &meta).map_err(pixel_err)?;
     let mut det = PixelDetector::load(detector).map_err(|source| OfflineError::Camera {
         path: detector.model.clone(),
         source,
@@ -64,7 +84,13 @@ pub fn detect_rendered(
             meta.image_width, meta.image_height
         )));
     }
-    let times = rcmot_sim::live::LiveCamera::new(&meta.scenario, meta.seed)
+    // Frame times as the box simulator stamps them (they do not depend on the duration).
+    let scenario_ref = if rec.scenario.is_file() {
+        rec.scenario.display().to_string()
+    } else {
+        meta.scenario.clone()
+    };
+    let times = rcmot_sim::live::LiveCamera::new(&scenario_ref, meta.seed)
         .map_err(|e| pixel_err(format!("camera timing: {e}")))?;
     let (offset, period) = (times.offset_ns(), times.period_ns());
     let stride = 3 * w as usize;
@@ -115,4 +141,37 @@ pub fn detect_rendered(
     s.unknown_class = det.stats().unknown_class;
     rcmot_recording::write_camera_csv(out_csv, &rows)?;
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recording shorter than its preset loops the scene over the recording's duration: the
+    /// renderer must see that duration, not the preset's (else every frame after the preset's
+    /// duration showed the scene from one preset-duration earlier).
+    #[test]
+    fn the_recording_scenario_has_the_recording_duration() {
+        let dir = tempfile::tempdir().unwrap();
+        let preset = rcmot_sim::Scenario::load("controlled-1").unwrap();
+        assert!(preset.duration_s > 1.0);
+        rcmot_sim::write_recording(
+            &preset,
+            dir.path(),
+            &rcmot_sim::RecordOptions {
+                seconds: Some(0.5),
+                seed: Some(3),
+            },
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let rec = Recording::open(dir.path()).unwrap();
+        let meta = rec.read_meta().unwrap();
+        let s = recording_scenario(&rec, &meta).unwrap();
+        assert_eq!(s.duration_s, 0.5);
+        // Without the scenario.toml copy, the preset with the recording's duration.
+        std::fs::remove_file(&rec.scenario).unwrap();
+        let s = recording_scenario(&rec, &meta).unwrap();
+        assert_eq!((s.name.as_str(), s.duration_s), ("controlled-1", 0.5));
+    }
 }

@@ -6,8 +6,8 @@
 //! rcmot render-camera --scenario urban-intersection --seed 3 --out /tmp/ui [--frames 0..30]
 //! ```
 //!
-//! With `--recording` the scenario and seed come from its `meta.json` and the files go next to
-//! it: `camera/000123.png`, `camera_gt.csv` (frame,t_ns,id,class,u0,v0,u1,v1,visible).
+//! With `--recording` the scenario (its `scenario.toml` copy, with the recording's duration) and
+//! seed come from the recording and the files go next to it: `camera/000123.png`, `camera_gt.csv` (frame,t_ns,id,class,u0,v0,u1,v1,visible).
 
 use anyhow::{Context, Result};
 use rcmot_render::export::{ExportSummary, write_frames};
@@ -75,19 +75,25 @@ impl std::fmt::Display for Report {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> Result<()> {
-    let (name, seed, out) = match (&args.recording, &args.scenario) {
+    let (name, scenario, seed, out) = match (&args.recording, &args.scenario) {
         (Some(dir), _) => {
             let rec = rcmot_recording::Recording::open(dir)
                 .with_context(|| format!("opening recording {}", dir.display()))?;
             let meta = rec.read_meta()?;
+            // The recording's own scenario (its duration: the scene loops over it).
+            let scenario = rcmot_offline::pixel_camera::recording_scenario(&rec, &meta)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("loading the scenario of {}", dir.display()))?;
             (
                 meta.scenario,
+                scenario,
                 Some(meta.seed),
                 args.out.clone().unwrap_or_else(|| dir.clone()),
             )
         }
         (None, Some(s)) => (
             s.clone(),
+            Scenario::load(s).with_context(|| format!("loading scenario {s:?}"))?,
             args.seed,
             args.out
                 .clone()
@@ -95,7 +101,6 @@ pub fn run(args: Args) -> Result<()> {
         ),
         (None, None) => anyhow::bail!("give --recording DIR or --scenario NAME --out DIR"),
     };
-    let scenario = Scenario::load(&name).with_context(|| format!("loading scenario {name:?}"))?;
     let seed = seed.unwrap_or(scenario.seed);
     let weather = match args.weather.as_deref() {
         None => None,
