@@ -49,8 +49,13 @@ pub fn recording_scenario(
         let p = rec.scenario.display().to_string();
         return rcmot_sim::Scenario::load(&p).map_err(|e| format!("{p}: {e}"));
     }
-    let mut s = rcmot_sim::Scenario::load(&meta.scenario)
-        .map_err(|e| format!("scenario {:?} of meta.json: {e}", meta.scenario))?;
+    let mut s = rcmot_sim::Scenario::load(&meta.scenario).map_err(|e| {
+        format!(
+            "scenario {:?} of meta.json (producer {:?}): {e}; the pixel camera renders the \
+                 simulated scene, so it needs a simulated recording (`rcmot sim`)",
+            meta.scenario, meta.producer
+        )
+    })?;
     if meta.duration_s > 0.0 {
         s.duration_s = meta.duration_s;
     }
