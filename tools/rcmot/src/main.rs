@@ -33,6 +33,9 @@ enum Command {
     Dca1000Replay(cmd::dca1000_replay::Args),
     /// Run radar detection on a recording and write one CSV row per detection.
     Detect(cmd::detect::Args),
+    /// Export what the radar chain produces on a recording (RA dB maps, CFAR detections) for training.
+    #[command(name = "export-dataset")]
+    ExportDataset(cmd::export_dataset::Args),
     /// Render RA heatmaps with detections (and ground truth) as PNG images.
     Render(cmd::render::Args),
     /// Render the simulator's camera images (PNG) and their ground-truth boxes for a recording.
@@ -66,6 +69,7 @@ fn main() -> std::process::ExitCode {
         Command::Dca1000Replay(a) => cmd::dca1000_replay::run(a),
         Command::Detect(a) => cmd::detect::run(a),
         Command::Render(a) => cmd::render::run(a),
+        Command::ExportDataset(a) => cmd::export_dataset::run(a),
         Command::RenderCamera(a) => cmd::render_camera::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Replay(a) => cmd::replay::run(a),

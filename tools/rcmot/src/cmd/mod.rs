@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod dca1000_replay;
 pub mod detect;
 pub mod eval;
+pub mod export_dataset;
 #[cfg(feature = "mcap")]
 pub mod export_mcap;
 pub mod fft;

@@ -1,0 +1,165 @@
+//! `rcmot export-dataset`: what the live radar chain produces on a recording, written for the
+//! training scripts under `tools/train/` (docs in tools/train/README.md).
+//!
+//! ```text
+//! rcmot export-dataset --recording rec/ --out ds/ [--every 3] [--frames 0..300]
+//! ```
+//!
+//! It runs the offline pipeline's radar chain (`rcmot_offline::radar`: the live file source, the
+//! FFT with the fused RA power map, `detect_with_power` with the default CFAR detector), so every
+//! array is what `radar_detect` sees or publishes:
+//!
+//! - `ra_db.npy` — `[F, R, A]` f32, the detector's dB heatmap `10·log10(Σ_d |RAD|² + 1)` (the
+//!   RadarYOLO input before normalisation) of every `--every`-th frame;
+//! - `frames.csv` — `row,frame,t_ns`: which recording frame each row of `ra_db.npy` is;
+//! - `cfar.csv` — the CFAR detections of those frames (the `rcmot detect` CSV);
+//! - `radar.json` — the cube dims and resolutions.
+
+use anyhow::{Context, Result};
+use rcmot_offline::{CSV_HEADER, detect_recording, write_csv_rows};
+use rcmot_radar_fft::FftOptions;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `rcmot export-dataset`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Recording directory (radar.cfg, adc.bin, meta.json).
+    #[arg(long)]
+    pub recording: PathBuf,
+    /// Output directory (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Keep every N-th frame (consecutive frames are nearly the same scene).
+    #[arg(long, default_value_t = 1)]
+    pub every: u64,
+    /// Frames `A..B` (half-open); default: all.
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Detector TOML for `cfar.csv` (default: the built-in CFAR settings).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// A `.npy` v1.0 header for a C-order little-endian f32 array of `shape`, padded to 64 bytes.
+fn npy_header(shape: &[usize]) -> Vec<u8> {
+    let dims = shape
+        .iter()
+        .map(|d| format!("{d},"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({dims}), }}");
+    // Magic (6) + version (2) + length (2) + dict + '\n', a multiple of 64.
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut h = b"\x93NUMPY\x01\x00".to_vec();
+    h.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    h.extend_from_slice(dict.as_bytes());
+    h
+}
+
+fn create(path: &Path) -> Result<BufWriter<std::fs::File>> {
+    Ok(BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    ))
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> Result<()> {
+    anyhow::ensure!(args.every >= 1, "--every must be at least 1");
+    let cfg = super::detect::load_config(args.config.as_ref())?;
+    let range = args
+        .frames
+        .as_deref()
+        .map(super::detect::parse_frames)
+        .transpose()?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let npy_path = args.out.join("ra_db.npy");
+    let mut npy = create(&npy_path)?;
+    // The header is rewritten with the real frame count at the end; reserve its size now
+    // (the shape's digits only grow the dict inside the same 128-byte header).
+    let reserve = npy_header(&[usize::MAX >> 8, 65536, 65536]).len();
+    npy.write_all(&vec![b' '; reserve])?;
+    let mut frames_csv = String::from("row,frame,t_ns\n");
+    let mut cfar = String::from(CSV_HEADER);
+    cfar.push('\n');
+    let (mut rows, mut dims, mut info) = (0usize, (0usize, 0usize), None);
+    let mut write_err = None;
+    let n = detect_recording(&args.recording, &cfg, FftOptions::default(), range, |f| {
+        if f.index % args.every != 0 {
+            return true;
+        }
+        let h = f.header;
+        dims = (h.range_bins as usize, h.azimuth_bins as usize);
+        info.get_or_insert_with(|| {
+            serde_json::json!({
+                "range_bins": h.range_bins,
+                "azimuth_bins": h.azimuth_bins,
+                "doppler_bins": h.doppler_bins,
+                "range_resolution_m": h.range_resolution_m,
+                "velocity_resolution_mps": h.velocity_resolution_mps,
+                "wavelength_m": h.wavelength_m,
+            })
+        });
+        let mut bytes = Vec::with_capacity(f.detector.heatmap().len() * 4);
+        for v in f.detector.heatmap() {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        if let Err(e) = npy.write_all(&bytes) {
+            write_err = Some(e);
+            return false;
+        }
+        frames_csv.push_str(&format!("{rows},{},{}\n", f.index, f.t_ns));
+        write_csv_rows(f.index, f.t_ns, f.detections, &mut cfar);
+        rows += 1;
+        true
+    })
+    .with_context(|| format!("exporting recording {}", args.recording.display()))?;
+    if let Some(e) = write_err {
+        return Err(e).with_context(|| format!("writing {}", npy_path.display()));
+    }
+    let mut file = npy
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .with_context(|| format!("writing {}", npy_path.display()))?;
+    let mut header = npy_header(&[rows, dims.0, dims.1]);
+    // Pad the real header to the reserved size (spaces before the final newline).
+    header.pop();
+    header.resize(reserve - 1, b' ');
+    header.push(b'\n');
+    let dict_len = (header.len() - 10) as u16;
+    header[8..10].copy_from_slice(&dict_len.to_le_bytes());
+    file.seek(SeekFrom::Start(0))?;
+    file.write_all(&header)
+        .with_context(|| format!("writing {}", npy_path.display()))?;
+    for (name, text) in [
+        ("frames.csv", frames_csv),
+        ("cfar.csv", cfar),
+        (
+            "radar.json",
+            serde_json::to_string_pretty(&info.unwrap_or_default())?,
+        ),
+    ] {
+        let p = args.out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+    }
+    eprintln!("{n} frames read, {rows} exported -> {}", args.out.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::npy_header;
+
+    #[test]
+    fn npy_header_is_aligned_and_names_the_shape() {
+        let h = npy_header(&[3, 256, 128]);
+        assert_eq!(h.len() % 64, 0);
+        let text = String::from_utf8_lossy(&h[10..]);
+        assert!(text.contains("'shape': (3, 256, 128, )"), "{text}");
+        assert_eq!(u16::from_le_bytes([h[8], h[9]]) as usize, h.len() - 10);
+    }
+}
