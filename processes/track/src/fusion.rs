@@ -7,14 +7,17 @@
 //!   calibration's `reproj_error_m`. Without a valid calibration a camera detection cannot be
 //!   placed and yields no measurement.
 //! - Fusion ([`Fuser::fuse`]): stage 1 matches radar–camera pairs whose CFD score exceeds
-//!   `fusion.cfd_threshold` and whose distance is ≤ `fusion.gate_m` (optimal assignment on `1 − score`;
+//!   `fusion.cfd_threshold`, whose distance is ≤ `fusion.gate_m` and whose classes are
+//!   compatible (`gate.category_check`: a radar detection's class is RadarYOLO's, or unknown
+//!   for CFAR, which is compatible with every class) (optimal assignment on `1 − score`;
 //!   scores from `rcmot_assoc`'s [`CommonFeatureDiscriminator::score_frame`], by default its
 //!   calibration-free `BuiltinCfd`);
 //!   stage 2 matches the rest by optimal assignment on distance (≤ `fusion.gate_m`, classes
 //!   compatible). A matched pair gives the radar position (the paper's; with
 //!   `fusion.combine_positions`, off by default, the covariance-weighted mean of both: radar
-//!   range, camera bearing) with the camera class; an unmatched
-//!   radar detection gives the radar position with an unknown class; an unmatched camera
+//!   range, camera bearing) with the camera class (the radar's when the camera has none); an
+//!   unmatched radar detection gives the radar position with the detector's class (unknown
+//!   for CFAR), which the tracker's category check and class vote use; an unmatched camera
 //!   detection gives its calibrated position with the camera class.
 //!
 //! ```
@@ -239,7 +242,11 @@ impl RadarClusterer {
                     let dv_ab = dv + cfg.cluster.cross_mps as f64 * sin_ab;
                     let vel_ok = !(va.is_finite() && vb.is_finite())
                         || ((va - vb).abs() <= dv_ab && (va.abs() > vs) == (vb.abs() > vs));
-                    if d <= eps && vel_ok {
+                    // Detections a detector labelled with different classes (RadarYOLO) are
+                    // different objects; CFAR's are all unknown and merge on distance alone.
+                    let class_ok =
+                        ObjectClass::from_u8(a.class).compatible(ObjectClass::from_u8(b.class));
+                    if d <= eps && vel_ok && class_ok {
                         let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
                         if ri != rj {
                             self.parent[ri.max(rj)] = ri.min(rj);
@@ -416,6 +423,7 @@ impl Fuser {
                     let mut c = FORBIDDEN;
                     if let (Some(rm), Some(cm)) = (&self.radar[i], &self.camera[j])
                         && dist(rm, cm) <= gate
+                        && (!cfg.gate.category_check || rm.class.compatible(cm.class))
                     {
                         let s = self.cluster_scores[i * nc + j];
                         if s.is_finite() && s > cfg.fusion.cfd_threshold {
@@ -451,7 +459,9 @@ impl Fuser {
                         let mut c = FORBIDDEN;
                         if let (Some(rm), Some(cm)) = (&self.radar[i], &self.camera[j]) {
                             let d = dist(rm, cm);
-                            if d <= gate && rm.class.compatible(cm.class) {
+                            if d <= gate
+                                && (!cfg.gate.category_check || rm.class.compatible(cm.class))
+                            {
                                 c = d as f32;
                                 any = true;
                             }
@@ -594,6 +604,94 @@ mod tests {
             image_width: 640,
             image_height: 480,
         }
+    }
+
+    /// RadarYOLO's class takes part in fusion: a radar person pairs with the camera person even
+    /// when a camera car is nearer and the CFD scores both; a radar-only detection keeps its
+    /// class; two nearby radar detections of different classes stay two objects. CFAR's unknown
+    /// class pairs with anything (the category check lets it through).
+    #[test]
+    fn the_learned_radar_class_gates_pairs_and_clusters() {
+        let mut cfg = TrackConfig::default();
+        cfg.fusion.combine_positions = false;
+        let mut f = Fuser::new(&cfg);
+        let mut out = Vec::with_capacity(MAX_MEASUREMENTS);
+        let calib = identity_calib();
+        let mut r = rdet(0.0, 10.0);
+        r.class = ObjectClass::Person as u8;
+        let car = cdet(ObjectClass::Car, 0.1, 10.0);
+        let person = cdet(ObjectClass::Person, 0.8, 10.0);
+        // Every pair scores 1 (equal tags): only the class tells them apart.
+        f.fuse(
+            &view(&[r], &[car, person]),
+            Some(&calib),
+            &mut TagCfd,
+            &cfg,
+            &mut out,
+        );
+        assert_eq!(f.last_stage_pairs, [1, 0]);
+        let fused = out
+            .iter()
+            .find(|m| m.sources == Track::SRC_RADAR | Track::SRC_CAMERA)
+            .unwrap();
+        assert_eq!((fused.x, fused.class), (0.0, ObjectClass::Person));
+        // Without the category check the nearer car wins (stage 1 by score, ties by order).
+        let mut open = cfg.clone();
+        open.gate.category_check = false;
+        f.fuse(
+            &view(&[r], &[car]),
+            Some(&calib),
+            &mut NoCfd,
+            &open,
+            &mut out,
+        );
+        assert_eq!(f.last_stage_pairs, [0, 1]);
+        f.fuse(
+            &view(&[r], &[car]),
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut out,
+        );
+        assert_eq!(f.last_stage_pairs, [0, 0]);
+        let radar_only = out.iter().find(|m| m.sources == Track::SRC_RADAR).unwrap();
+        assert_eq!(radar_only.class, ObjectClass::Person);
+        // A CFAR detection (unknown class) pairs with the car.
+        f.fuse(
+            &view(&[rdet(0.0, 10.0)], &[car]),
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut out,
+        );
+        assert_eq!(f.last_stage_pairs, [0, 1]);
+        // Two detections 0.5 m apart, same Doppler: one body when unlabelled, two when
+        // RadarYOLO calls one a person and the other a car.
+        let a = rdet(0.0, 10.0);
+        let b = rdet(0.5, 10.0);
+        f.fuse(
+            &view(&[a, b], &[]),
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut out,
+        );
+        assert_eq!(out.len(), 1);
+        let (mut pa, mut cb) = (a, b);
+        pa.class = ObjectClass::Person as u8;
+        cb.class = ObjectClass::Car as u8;
+        f.fuse(
+            &view(&[pa, cb], &[]),
+            Some(&calib),
+            &mut NoCfd,
+            &cfg,
+            &mut out,
+        );
+        assert_eq!(out.len(), 2);
+        assert_eq!(
+            (out[0].class, out[1].class),
+            (ObjectClass::Person, ObjectClass::Car)
+        );
     }
 
     #[test]
