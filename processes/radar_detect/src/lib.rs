@@ -179,9 +179,27 @@ pub enum ConfigError {
 pub const MAX_WINDOW_CELLS: usize = 4096;
 
 impl DetectorConfig {
-    /// Reads a TOML detector config (`rcmot_config::load`).
+    /// Reads a TOML detector config (`rcmot_config::load`). Relative paths in `[yolo]`
+    /// (`model`, `class_names`, `onnxruntime`) are relative to the file's directory, so a
+    /// config next to its model works from any working directory.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        Ok(rcmot_config::load(path.as_ref())?)
+        let path = path.as_ref();
+        let mut cfg: Self = rcmot_config::load(path)?;
+        if let (Some(y), Some(dir)) = (cfg.yolo.as_mut(), path.parent()) {
+            let rebase = |p: &mut std::path::PathBuf| {
+                if p.is_relative() {
+                    *p = dir.join(&*p);
+                }
+            };
+            rebase(&mut y.model);
+            if let Some(p) = y.class_names.as_mut() {
+                rebase(p);
+            }
+            if let Some(p) = y.onnxruntime.as_mut() {
+                rebase(p);
+            }
+        }
+        Ok(cfg)
     }
 
     /// Parses TOML text; `origin` names it in errors (`rcmot_config::parse`).
@@ -1114,6 +1132,24 @@ fn parabolic(a: f32, b: f32, c: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn relative_model_paths_are_relative_to_the_config_file() {
+        let dir = std::env::temp_dir().join(format!("rcmot-detcfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("det.toml");
+        std::fs::write(
+            &file,
+            "backend = \"yolo\"\n[yolo]\nmodel = \"../models/m.onnx\"\nclass_names = \"/abs/n.names\"\n",
+        )
+        .unwrap();
+        let c = DetectorConfig::from_file(&file).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let y = c.yolo.unwrap();
+        assert_eq!(y.model, dir.join("../models/m.onnx"));
+        assert_eq!(y.class_names.as_deref(), Some(Path::new("/abs/n.names")));
+        assert_eq!(y.onnxruntime, None);
+    }
 
     #[test]
     fn config_rejects_unknown_and_bad_fields() {
