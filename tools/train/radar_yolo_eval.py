@@ -4,7 +4,8 @@
 Both detectors run through rcmot's own radar chain (`rcmot detect`: the live file source, the FFT
 with the fused RA power map, `detect_with_power`), CFAR with the default detector config and
 RadarYOLO with configs/radar_yolo.toml, on the same simulated frames (four presets x seeds
-101-120, the first `--seconds` of each). Scored against gt.csv:
+101-120, `--seconds` of each: the first, in urban-intersection from 7 s on, when its truck drives
+through). Scored against gt.csv:
 
 - a ground-truth object counts when it lies inside the RA map (in front, within the range bins);
   the simulator's bus is the model's truck;
@@ -38,16 +39,29 @@ import radar_dataset as rd  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 
 
+# The evaluated window of each preset (seconds): the first `--seconds`, except in
+# urban-intersection, whose one truck drives through from 7 s to 16.3 s: 7 s on.
+START_S = {"urban-intersection": 7.0}
+
+
+def window(preset, seconds):
+    a = round(START_S.get(preset, 0.0) * 30)
+    return a, a + round(seconds * 30)
+
+
 def one(args, rcmot, preset, seed):
     d = Path(args.work) / f"{preset}-s{seed}"
     done = d / "done"
+    a, b = window(preset, args.seconds)
     if not done.exists():
         rec = d / "rec"
-        rd.run([rcmot, "sim", "--scenario", preset, "--seed", str(seed), "--seconds", str(args.seconds),
+        rd.run([rcmot, "sim", "--scenario", preset, "--seed", str(seed), "--seconds", str(b / 30 + 0.1),
                 "--out", str(rec), "--quiet"])
-        rd.run([rcmot, "detect", "--recording", str(rec), "--out", str(d / "cfar.csv")])
-        rd.run([rcmot, "detect", "--recording", str(rec), "--out", str(d / "yolo.csv"), "--config", args.config])
+        for name, extra in (("cfar", []), ("yolo", ["--config", args.config])):
+            rd.run([rcmot, "detect", "--recording", str(rec), "--out", str(d / f"{name}.csv"),
+                    "--frames", f"{a}..{b}", *extra])
         (rec / "adc.bin").unlink(missing_ok=True)
+        (d / "window").write_text(f"{a} {b}\n")
         done.write_text("ok\n")
     return d
 
@@ -62,8 +76,8 @@ def score(dirs, radar, gate):
         for d in dirs:
             gt = rd.read_gt(d / "rec" / "gt.csv")
             dets = rd.read_dets_csv(d / f"{name}.csv")
-            frames = json.loads((d / "rec" / "meta.json").read_text())["radar_frames"]
-            for f in range(frames):
+            a, b = (int(x) for x in (d / "window").read_text().split())
+            for f in range(a, b):
                 truth = [g for g in gt.get(f, []) if rd.in_map(g[1], g[2], radar) is not None]
                 dd = dets.get(f, [])
                 s["frames"] += 1
@@ -122,6 +136,9 @@ def markdown(rows, allrow, tot, frames):
            "| class | objects | CFAR recall | YOLO precision | YOLO recall | YOLO F1 | YOLO recall (any class) |",
            "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
+        if r["objects"] == 0:
+            out.append(f"| {r['cls']} | 0 | — | — | — | — | — |")
+            continue
         out.append(f"| {r['cls']} | {r['objects']} | {r['cfar_recall']:.3f} | {r['yolo_precision']:.3f} | "
                    f"{r['yolo_recall']:.3f} | {r['yolo_f1']:.3f} | {r['yolo_recall_any']:.3f} |")
     out += ["", "| all classes | precision | recall | F1 | loc. error mean / median / p90 (m) | class accuracy |",
@@ -156,7 +173,7 @@ def main():
                 str(probe / "rec"), "--quiet"])
         rd.run([rcmot, "export-dataset", "--recording", str(probe / "rec"), "--out", str(probe)])
     radar = json.loads((probe / "radar.json").read_text())
-    rows, allrow, tot, frames = score(dirs, radar, args.gate_m)
+    rows, allrow, tot, frames = table(score(dirs, radar, args.gate_m))
     md = markdown(rows, allrow, tot, frames)
     print(md)
     Path(args.out).write_text(json.dumps(dict(seeds=args.seeds, presets=rd.EVAL_PRESETS, seconds=args.seconds,

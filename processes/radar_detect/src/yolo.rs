@@ -142,13 +142,23 @@ impl RadarYolo {
             ..YoloOptions::default()
         };
         let model = YoloModel::load(&rt, &cfg.model, opts)?;
-        Ok(Self {
+        let mut y = Self {
             model,
             classes,
             db_range: (cfg.db_min_db, cfg.db_max_db),
             boxes: Vec::with_capacity(128),
             scratch: Vec::with_capacity(rows * cols),
-        })
+        };
+        // One run on an empty map at start: ONNX Runtime's first run of a session plans and
+        // allocates (~100 ms here), which would otherwise land on the first radar frame.
+        y.scratch.resize(rows * cols, 0.0);
+        let blank = std::mem::take(&mut y.scratch);
+        let warm = y.run(&blank, rows, cols);
+        y.scratch = blank;
+        y.scratch.clear();
+        warm?;
+        y.boxes.clear();
+        Ok(y)
     }
 
     /// Runs the model on the dB heatmap (`rows × cols`).

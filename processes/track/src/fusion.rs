@@ -636,7 +636,7 @@ mod tests {
             .unwrap();
         assert_eq!((fused.x, fused.class), (0.0, ObjectClass::Person));
         // Without the category check the nearer car wins (stage 1 by score, ties by order).
-        let mut open = cfg.clone();
+        let mut open = cfg;
         open.gate.category_check = false;
         f.fuse(
             &view(&[r], &[car]),
