@@ -419,6 +419,17 @@ impl RadarDetector {
     /// Builds a detector for cubes shaped like `h` (solves the CFAR thresholds, allocates buffers,
     /// loads the RadarYOLO model if selected).
     pub fn new(cfg: DetectorConfig, h: &RadCubeHeader) -> Result<Self, DetectorInitError> {
+        Self::with_yolo(cfg, h, None)
+    }
+
+    /// [`new`](Self::new) with a RadarYOLO model loaded before ([`yolo::RadarYolo::new`]), so a
+    /// process can load it at start instead of when the first cube (and its dims) arrives;
+    /// `None` loads it here when the config selects it. Ignored for `backend = "cfar"`.
+    pub fn with_yolo(
+        cfg: DetectorConfig,
+        h: &RadCubeHeader,
+        preloaded: Option<yolo::RadarYolo>,
+    ) -> Result<Self, DetectorInitError> {
         cfg.validate()?;
         let (rows, cols, dbins) = (
             h.range_bins as usize,
@@ -467,8 +478,12 @@ impl RadarDetector {
                 rows_valid: (row_lo, row_hi),
             },
         );
-        let yolo = match (&cfg.backend, &cfg.yolo) {
-            (Backend::Yolo, Some(y)) => Some(yolo::RadarYolo::new(y, rows, cols)?),
+        let yolo = match (&cfg.backend, &cfg.yolo, preloaded) {
+            (Backend::Yolo, Some(_), Some(mut y)) => {
+                y.reserve(rows, cols);
+                Some(y)
+            }
+            (Backend::Yolo, Some(y), None) => Some(yolo::RadarYolo::new(y, rows, cols)?),
             _ => None,
         };
         let n = rows * cols;

@@ -7,7 +7,7 @@
 //! ([`RadarDetector::detect_with_power`]). A cube without its map is detected from the cube
 //! itself ([`RadarDetector::detect`]), counted in the shutdown log. The detector is created when
 //! the first cube arrives (its dims come from the cube header) and re-created if the dims
-//! change. Histograms: `hop.rad`, `proc` (received → published), `age` (capture → published).
+//! change; a RadarYOLO model is loaded at start and handed to the first detector. Histograms: `hop.rad`, `proc` (received → published), `age` (capture → published).
 
 use rcmot_ipc::runtime::{
     BoxError, Io, Setup, SliceInput, Stage, Work, loan_failed, stamp_and_send,
@@ -29,6 +29,8 @@ pub struct DetectStage {
     power_in: Option<SliceSubscriber<f32, RadCubeHeader>>,
     output: ValuePublisher<RadarDetections>,
     detector: Option<(RadarDetector, (u32, u32, u32))>,
+    /// RadarYOLO loaded at start (`backend = "yolo"`), handed to the first detector.
+    preloaded: Option<crate::yolo::RadarYolo>,
     pending: Option<PowerSample>,
     fused: u64,
     from_cube: u64,
@@ -64,12 +66,19 @@ impl Stage for DetectStage {
         )?;
         let h_proc = setup.histogram("proc")?;
         let h_age = setup.histogram("age")?;
+        // The model (ONNX Runtime, session, a warm-up run) loads now, not on the first cube:
+        // that took 70-100 ms of the first frame's latency. A bad model fails the start.
+        let preloaded = match (&cfg.backend, &cfg.yolo) {
+            (crate::Backend::Yolo, Some(y)) => Some(crate::yolo::RadarYolo::new(y, 256, 256)?),
+            _ => None,
+        };
         Ok(Self {
             cfg,
             input,
             power_in,
             output,
             detector: None,
+            preloaded,
             pending: None,
             fused: 0,
             from_cube: 0,
@@ -85,7 +94,7 @@ impl Stage for DetectStage {
         let h = *cube.header();
         let dims = (h.range_bins, h.azimuth_bins, h.doppler_bins);
         if self.detector.as_ref().is_none_or(|(_, d)| *d != dims) {
-            match RadarDetector::new(self.cfg.clone(), &h) {
+            match RadarDetector::with_yolo(self.cfg.clone(), &h, self.preloaded.take()) {
                 Ok(d) => {
                     tracing::info!(?dims, "detector ready");
                     self.detector = Some((d, dims));

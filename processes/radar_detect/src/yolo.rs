@@ -161,6 +161,15 @@ impl RadarYolo {
         Ok(y)
     }
 
+    /// Makes room for `rows × cols` maps (the noise reference's scratch), so frames of these
+    /// dims allocate nothing.
+    pub fn reserve(&mut self, rows: usize, cols: usize) {
+        let n = rows * cols;
+        if self.scratch.capacity() < n {
+            self.scratch.reserve(n - self.scratch.len());
+        }
+    }
+
     /// Runs the model on the dB heatmap (`rows × cols`).
     pub fn run(&mut self, db: &[f32], rows: usize, cols: usize) -> Result<(), RadarYoloError> {
         let (lo, hi) = if self.db_range == (0.0, 0.0) {
