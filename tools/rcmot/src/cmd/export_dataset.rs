@@ -43,11 +43,15 @@ pub struct Args {
 
 /// A `.npy` v1.0 header for a C-order little-endian f32 array of `shape`, padded to 64 bytes.
 fn npy_header(shape: &[usize]) -> Vec<u8> {
-    let dims = shape
-        .iter()
-        .map(|d| format!("{d},"))
-        .collect::<Vec<_>>()
-        .join(" ");
+    // numpy's spelling: `(3,)` for one dimension, `(3, 256, 128)` for more.
+    let dims = match shape {
+        [d] => format!("{d},"),
+        _ => shape
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+    };
     let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({dims}), }}");
     // Magic (6) + version (2) + length (2) + dict + '\n', a multiple of 64.
     while (10 + dict.len() + 1) % 64 != 0 {
@@ -159,7 +163,9 @@ mod tests {
         let h = npy_header(&[3, 256, 128]);
         assert_eq!(h.len() % 64, 0);
         let text = String::from_utf8_lossy(&h[10..]);
-        assert!(text.contains("'shape': (3, 256, 128, )"), "{text}");
+        assert!(text.contains("'shape': (3, 256, 128)"), "{text}");
+        let one = npy_header(&[7]);
+        assert!(String::from_utf8_lossy(&one).contains("'shape': (7,)"));
         assert_eq!(u16::from_le_bytes([h[8], h[9]]) as usize, h.len() - 10);
     }
 }
