@@ -894,6 +894,41 @@ mod tests {
         assert_eq!(out.as_slice()[0].class, ObjectClass::Car as u8);
     }
 
+    /// RadarYOLO's class on radar-only hits: the radar tracker's track takes the voted class,
+    /// and with the category check a detection of another class does not update it.
+    #[test]
+    fn radar_only_hits_with_a_learned_class_vote_and_are_gated_by_it() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let person =
+            |y: f64| Measurement::isotropic(0.0, y, 0.2, ObjectClass::Person, Track::SRC_RADAR);
+        for i in 0..20u64 {
+            t.update(i * DT, &[person(10.0 + 0.01 * i as f64)], &cfg);
+        }
+        let mut out = Tracks::EMPTY;
+        t.write(&mut out, &cfg);
+        assert_eq!(out.as_slice().len(), 1);
+        assert_eq!(out.as_slice()[0].class, ObjectClass::Person as u8);
+        let id = out.as_slice()[0].id;
+        // A car detection 1.2 m beside the person (a loose one: inside the 3 m gate and the χ²
+        // gate of the person track) starts its own track; without the category check the
+        // person track explains it and no car track is born.
+        for i in 20..40u64 {
+            let car = Measurement::isotropic(1.2, 10.2, 1.0, ObjectClass::Car, Track::SRC_RADAR);
+            t.update(i * DT, &[person(10.0 + 0.01 * i as f64), car], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        let person_track = out.as_slice().iter().find(|tr| tr.id == id).unwrap();
+        assert_eq!(person_track.class, ObjectClass::Person as u8);
+        assert!(
+            out.as_slice()
+                .iter()
+                .any(|tr| tr.id != id && tr.class == ObjectClass::Car as u8),
+            "{:?}",
+            out.as_slice()
+        );
+    }
+
     fn identity_view() -> CameraView {
         // Image (u, v) = ground (x, y): the camera sees 0 ≤ x < 640, 0 ≤ y < 480.
         let c = shm_types::Calibration {
