@@ -350,7 +350,10 @@ mod tests {
                 if p.is_file() {
                     let (kind, _) = validate_file(&p, None, false)
                         .unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
+                    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
                     let want = match dir {
+                        // The one radar detector config next to the pipelines that use it.
+                        "configs" if name == "radar_yolo.toml" => Kind::Detector,
                         "configs" => Kind::Pipeline,
                         "configs/radar" => Kind::RadarCfg,
                         _ => Kind::Scenario,
