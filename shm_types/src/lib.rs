@@ -42,7 +42,9 @@ pub use header::{FrameHeader, MAX_STAGES, Stage};
 pub use rad::{C32, RadCubeHeader};
 pub use services::{ServiceSizing, service_names};
 pub use telemetry::{TELEMETRY_MAX_BYTES, TelemetryHeader};
-pub use tracks::{MAX_TRACKS, Track, TrackState, TrackerKind, Tracks};
+pub use tracks::{
+    MAX_SITE_TRACKS, MAX_TRACKS, SiteTrack, SiteTracks, Track, TrackState, TrackerKind, Tracks,
+};
 
 /// Monotonic clock (`CLOCK_MONOTONIC`) in nanoseconds: the time base of every `t_*_ns` stamp
 /// inside one run. Comparable across processes on the same host.

@@ -43,6 +43,10 @@ pub mod service_names {
     /// the pipeline's maximum frame size.
     pub const CAMERA_FRAMES: &str = "camera_frames";
 
+    /// The site picture of `rcmot-fleet` (`SiteTracks`), on the server. Not part of a rig
+    /// pipeline (not in [`ALL`]).
+    pub const SITE_TRACKS: &str = "site/tracks";
+
     /// Every service name, for cleanup and listing.
     pub const ALL: [&str; 11] = [
         ADC,
@@ -173,6 +177,9 @@ impl ServiceSizing {
         max_loaned_samples: 1,
         max_nodes: 20,
     };
+
+    /// Site tracks (~10 KiB): viewers, recorders, user consumers on the server.
+    pub const SITE_TRACKS: Self = Self::TRACKS;
 
     /// Samples preallocated per publisher:
     /// `max_subscribers × (buffer + borrowed) + history + loaned`.

@@ -217,3 +217,141 @@ mod tests {
         assert_eq!(TrackerKind::from_u32(1), TrackerKind::Camera);
     }
 }
+
+/// Capacity of [`SiteTracks`].
+pub const MAX_SITE_TRACKS: usize = 256;
+
+/// One object of the site picture (`rcmot-fleet`): site frame, metres.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("rcmot.SiteTrack.v1")]
+pub struct SiteTrack {
+    /// Global id: one per road user for the whole run, kept through hand-offs between rigs,
+    /// never reused.
+    pub global_id: u64,
+    /// x in the site frame, m.
+    pub x_m: f32,
+    /// y in the site frame, m.
+    pub y_m: f32,
+    /// Velocity along site x, m/s.
+    pub vx_mps: f32,
+    /// Velocity along site y, m/s.
+    pub vy_mps: f32,
+    /// Position standard deviation of the fused estimate, m.
+    pub pos_std_m: f32,
+    /// Bit `i` set: rig `i` (index in the fleet config) contributed to this update.
+    pub rigs: u32,
+    /// Milliseconds since any rig last saw the object (0 = seen in this update; coasting above).
+    pub coast_ms: u32,
+    /// [`crate::ObjectClass`] as u8.
+    pub class: u8,
+    /// [`TrackState`] as u8 (`Confirmed` or `Coasting`).
+    pub state: u8,
+    /// Number of rigs that contributed to this update.
+    pub rig_count: u8,
+    /// Reserved, zero.
+    pub reserved: u8,
+}
+
+const _: () = assert!(core::mem::size_of::<SiteTrack>() == 40);
+const _: () = assert!(core::mem::align_of::<SiteTrack>() == 8);
+
+/// The site picture after one fleet update.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rcmot.SiteTracks.v1")]
+pub struct SiteTracks {
+    /// `seq`: update number; `t_capture_ns`: the state time of the tracks (site clock, wall ns);
+    /// `t_sensor_wall_ns`: the same; `stage_publish_ns`: unused (the fleet runs on another host).
+    pub frame: FrameHeader,
+    /// Site time of the update (wall-clock ns of the site clock, the time the tracks are
+    /// predicted to).
+    pub t_site_ns: u64,
+    /// Rigs whose data reached the fleet in the last second (bit per rig index).
+    pub rigs_live: u32,
+    /// Valid entries in `tracks`.
+    pub count: u32,
+    /// Tracks not stored for lack of room.
+    pub overflow: u32,
+    /// Rigs flagged with a clock offset (bit per rig index).
+    pub rigs_clock_suspect: u32,
+    /// The objects; the first `count` are valid.
+    pub tracks: [SiteTrack; MAX_SITE_TRACKS],
+}
+
+const _: () = assert!(core::mem::size_of::<SiteTracks>() == 96 + 24 + 40 * MAX_SITE_TRACKS);
+const _: () = assert!(core::mem::align_of::<SiteTracks>() == 8);
+
+impl SiteTracks {
+    /// An empty list.
+    pub const EMPTY: Self = Self {
+        frame: crate::RadarDetections::EMPTY.frame,
+        t_site_ns: 0,
+        rigs_live: 0,
+        count: 0,
+        overflow: 0,
+        rigs_clock_suspect: 0,
+        tracks: [SiteTrack {
+            global_id: 0,
+            x_m: 0.0,
+            y_m: 0.0,
+            vx_mps: 0.0,
+            vy_mps: 0.0,
+            pos_std_m: 0.0,
+            rigs: 0,
+            coast_ms: 0,
+            class: 0,
+            state: 0,
+            rig_count: 0,
+            reserved: 0,
+        }; MAX_SITE_TRACKS],
+    };
+
+    /// The valid tracks.
+    pub fn as_slice(&self) -> &[SiteTrack] {
+        &self.tracks[..(self.count as usize).min(MAX_SITE_TRACKS)]
+    }
+
+    /// Removes all tracks.
+    pub fn clear(&mut self) {
+        self.count = 0;
+        self.overflow = 0;
+    }
+
+    /// Appends `t`; when full, counts it in `overflow` and returns false.
+    pub fn push(&mut self, t: SiteTrack) -> bool {
+        let n = self.count as usize;
+        if n < MAX_SITE_TRACKS {
+            self.tracks[n] = t;
+            self.count += 1;
+            true
+        } else {
+            self.overflow += 1;
+            false
+        }
+    }
+}
+
+impl Default for SiteTracks {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+#[cfg(test)]
+mod site_tests {
+    use super::*;
+    use core::mem::offset_of;
+
+    #[test]
+    fn site_layout_is_pinned() {
+        assert_eq!(offset_of!(SiteTrack, global_id), 0);
+        assert_eq!(offset_of!(SiteTrack, rigs), 28);
+        assert_eq!(offset_of!(SiteTrack, class), 36);
+        assert_eq!(offset_of!(SiteTracks, t_site_ns), 96);
+        assert_eq!(offset_of!(SiteTracks, count), 108);
+        assert_eq!(offset_of!(SiteTracks, tracks), 120);
+        // SAFETY: type_name only reads a static string.
+        assert_eq!(unsafe { SiteTracks::type_name() }, "rcmot.SiteTracks.v1");
+    }
+}

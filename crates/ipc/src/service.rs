@@ -56,6 +56,9 @@ unsafe impl Pod for shm_types::Calibration {}
 // SAFETY: `#[repr(C)]`; FrameHeader, u64/u32 fields, tracks of u64/f32/u32/u8 (state and class
 // are stored as raw u8, not as enums).
 unsafe impl Pod for shm_types::Tracks {}
+// SAFETY: `#[repr(C)]`; FrameHeader, u64/u32 fields, site tracks of u64/f32/u32/u8 fields without
+// padding (sizes pinned in shm_types); class and state are raw u8.
+unsafe impl Pod for shm_types::SiteTracks {}
 // SAFETY: `#[repr(C)]`; u64/u32 fields and a u64 array.
 unsafe impl Pod for shm_types::FrameHeader {}
 // SAFETY: `#[repr(C)]`; FrameHeader and u32/u64 fields.

@@ -42,7 +42,8 @@ framed!(
     CameraDetections,
     CameraFrameHeader,
     Calibration,
-    Tracks
+    Tracks,
+    shm_types::SiteTracks
 );
 
 impl Framed for FrameHeader {
