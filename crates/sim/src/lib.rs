@@ -69,6 +69,9 @@ truth_mod!(
 );
 #[cfg(feature = "truth")]
 pub mod record;
+/// Multi-rig sites: one world seen by several rigs, one recording per rig plus site truth.
+#[cfg(feature = "truth")]
+pub mod site;
 /// A small deterministic truth generator for the tracker's tests and benchmarks (moved out of
 /// the tracker's production library, `rcmot_track::synthetic` before).
 #[cfg(feature = "truth")]

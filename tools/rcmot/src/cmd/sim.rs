@@ -3,7 +3,11 @@
 //! ```text
 //! rcmot sim --scenario controlled-1 --out rec/c1 [--seconds 10] [--seed 7]
 //! rcmot sim --list
+//! rcmot sim --site site-intersection --rigs w,e --out rec/site [--seconds 20]
 //! ```
+//!
+//! `--site` writes one recording per rig under `<out>/<rig>/` plus the site ground truth
+//! `<out>/site_gt.csv` and `<out>/site.toml` (rcmot_sim::site).
 
 use anyhow::Context;
 use rcmot_sim::{PRESETS, RecordOptions, Scenario, write_recording};
@@ -13,8 +17,15 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Preset name (see --list) or path of a scenario TOML file.
-    #[arg(long, required_unless_present = "list")]
+    #[arg(long, required_unless_present_any = ["list", "site"], conflicts_with = "site")]
     pub scenario: Option<String>,
+    /// A multi-rig site (preset name, e.g. `site-intersection`, or a `.site.toml` path): one
+    /// recording per rig plus the site ground truth.
+    #[arg(long)]
+    pub site: Option<String>,
+    /// With --site: the rigs to record, comma separated (default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub rigs: Vec<String>,
     /// Output recording directory (created; existing files are overwritten).
     #[arg(long, required_unless_present = "list")]
     pub out: Option<PathBuf>,
@@ -44,6 +55,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 s.description
             );
         }
+        return Ok(());
+    }
+    if let Some(site) = &args.site {
+        let Some(out) = &args.out else {
+            anyhow::bail!("--out is required");
+        };
+        let site =
+            rcmot_sim::site::Site::load(site).with_context(|| format!("loading site {site:?}"))?;
+        let rigs: Vec<&str> = args.rigs.iter().map(String::as_str).collect();
+        let s = rcmot_sim::site::write_site_recording(&site, &rigs, out, args.seconds, args.seed)?;
+        for (rig, r) in &s.rigs {
+            println!(
+                "{}/{rig}: {} radar frames, {} camera rows, {} ground-truth rows (seed {})",
+                out.display(),
+                r.radar_frames,
+                r.camera_rows,
+                r.gt_rows,
+                r.seed
+            );
+        }
+        println!("{}/site_gt.csv: {} rows", out.display(), s.site_gt_rows);
         return Ok(());
     }
     let (Some(name), Some(out)) = (args.scenario, args.out) else {
