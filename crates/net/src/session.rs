@@ -103,10 +103,12 @@ pub fn zenoh_config(z: &ZenohSection) -> Result<zenoh::Config, SessionError> {
         set("connect/timeout_ms", z.connect_timeout_ms().to_string())?;
         set("connect/exit_on_failure", "true".into())?;
     }
-    set("connect/retry/period_init_ms", "100".into())?;
     set(
-        "connect/retry/period_max_ms",
-        z.reconnect_max_ms().to_string(),
+        "connect/retry",
+        format!(
+            "{{\"period_init_ms\": 100, \"period_max_ms\": {}, \"period_increase_factor\": 2}}",
+            z.reconnect_max_ms()
+        ),
     )?;
     if let Some(p) = &z.tls_root_ca {
         set(
