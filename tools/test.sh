@@ -9,7 +9,9 @@ cd "$(dirname "$0")/.."
 
 # Every cargo call of the test command resolves features the same way (.ci/run's clippy and
 # scenario steps pass the same flag): a build without it compiles most of the workspace again.
-features=(--features rcmot-camera-ingest/gstreamer)
+# `rcmot-workspace/zenoh` builds rcmot-bridge and rcmot-fleet with Zenoh (TCP + TLS transports,
+# user/password auth) and enables their loopback tests (tests/fleet_bridge.rs, fleet_site.rs).
+features=(--features rcmot-camera-ingest/gstreamer,rcmot-workspace/zenoh)
 gst_pkgs=(pkg-config libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
   gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
 if ! pkg-config --exists gstreamer-1.0 gstreamer-app-1.0 gstreamer-video-1.0 2>/dev/null &&
