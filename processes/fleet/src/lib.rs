@@ -33,7 +33,8 @@
 //! use rcmot_fleet::{FleetTracker, FleetSection, RigSection};
 //! use shm_types::{Track, Tracks, SiteTracks};
 //! let rigs = vec![RigSection::at("a", 0.0, 0.0, 0.0), RigSection::at("b", 10.0, 0.0, 0.0)];
-//! let mut fleet = FleetTracker::new(FleetSection::default(), &rigs);
+//! let cfg = FleetSection { min_updates: 1, ..Default::default() }; // publish at once
+//! let mut fleet = FleetTracker::new(cfg, &rigs);
 //! let mut list = Box::new(Tracks::EMPTY);
 //! list.push(Track { id: 1, x_m: 5.0, y_m: 10.0, pos_std_m: 0.3, state: 1, ..Default::default() });
 //! fleet.on_tracks(0, &list, 1_000_000_000, 1_000_000_000);
@@ -66,7 +67,7 @@ fn d_update() -> u64 {
     33
 }
 fn d_min_gate() -> f64 {
-    2.0
+    3.0
 }
 fn d_max_gate() -> f64 {
     6.0
@@ -81,7 +82,13 @@ fn d_stale() -> f64 {
     0.4
 }
 fn d_merge() -> f64 {
-    1.5
+    2.5
+}
+fn d_report_coast() -> f64 {
+    0.15
+}
+fn d_min_updates() -> u32 {
+    8
 }
 fn d_merge_updates() -> u32 {
     5
@@ -112,7 +119,8 @@ pub struct FleetSection {
     /// Association gate: at least this many metres (on top of the χ²(2) 99 % gate).
     #[serde(default = "d_min_gate")]
     pub min_gate_m: f64,
-    /// Association gate: never more than this many metres.
+    /// Association gate: never more than this many metres; along the direction of motion of a
+    /// moving object (> 2 m/s) the gate is this wide, since two rigs see opposite faces.
     #[serde(default = "d_max_gate")]
     pub max_gate_m: f64,
     /// A linked rig track farther than this from its global track breaks the link (m).
@@ -121,10 +129,19 @@ pub struct FleetSection {
     /// How long a global track no rig holds coasts before it is deleted (s).
     #[serde(default = "d_coast")]
     pub coast_s: f64,
+    /// A global track no rig holds is published (as coasting) for this long; it keeps coasting
+    /// internally for `coast_s` so that a later rig track can pick up its id (s).
+    #[serde(default = "d_report_coast")]
+    pub report_coast_s: f64,
+    /// A new global track is published once rigs updated it in this many site updates (a rig's
+    /// short-lived false track does not reach the site picture).
+    #[serde(default = "d_min_updates")]
+    pub min_updates: u32,
     /// A rig contribution older than this no longer counts in the fused state (s).
     #[serde(default = "d_stale")]
     pub stale_s: f64,
-    /// Two global tracks this close (m) ...
+    /// Two global tracks this close across their direction of motion (m; along it up to
+    /// `max_gate_m`) ...
     #[serde(default = "d_merge")]
     pub merge_m: f64,
     /// ... for this many consecutive updates are merged into the older id.
@@ -153,6 +170,8 @@ impl Default for FleetSection {
             max_gate_m: d_max_gate(),
             break_gate_m: d_break(),
             coast_s: d_coast(),
+            report_coast_s: d_report_coast(),
+            min_updates: d_min_updates(),
             stale_s: d_stale(),
             merge_m: d_merge(),
             merge_updates: d_merge_updates(),
@@ -247,6 +266,7 @@ impl Validate for FleetSection {
             ("max_gate_m", self.max_gate_m),
             ("break_gate_m", self.break_gate_m),
             ("coast_s", self.coast_s),
+            ("report_coast_s", self.report_coast_s),
             ("stale_s", self.stale_s),
             ("merge_m", self.merge_m),
             ("accel_std_mps2", self.accel_std_mps2),
@@ -328,6 +348,8 @@ struct Global {
     /// Newest contribution time.
     seen_ns: u64,
     class: u8,
+    /// Site updates with at least one live contribution.
+    updates: u32,
     /// Updates this track has been within `merge_m` of `near` (the other id).
     near: Option<(u64, u32)>,
     alive: bool,
@@ -596,14 +618,17 @@ impl FleetTracker {
                     continue;
                 }
                 let (p, var) = g.predicted(t, accel);
-                let d = dist(p, c.p);
                 let gate = (CHI2_2DOF_99 * (var + c.var))
                     .sqrt()
                     .max(self.cfg.min_gate_m)
                     .min(self.cfg.max_gate_m);
-                if d > gate {
+                // Along the direction of motion two rigs see opposite faces of a vehicle (the
+                // radar measures the nearest one): there the gate is `max_gate_m`.
+                let (along, cross) = along_cross(p, c.p, g.v, c.v);
+                if cross > gate || along > self.cfg.max_gate_m.max(gate) {
                     continue;
                 }
+                let d = cross.hypot(0.5 * along);
                 // Moving objects: the velocities must roughly agree.
                 let dv = dist(g.v, c.v);
                 if dv > 3.0 + 0.3 * norm(g.v).max(norm(c.v)) {
@@ -644,6 +669,7 @@ impl FleetTracker {
                 t_ns: c.t_ns,
                 seen_ns: c.t_ns,
                 class: c.class,
+                updates: 0,
                 near: None,
                 alive: true,
             };
@@ -686,6 +712,7 @@ impl FleetTracker {
                 vy += w * c.v[1];
                 g.seen_ns = g.seen_ns.max(c.t_ns);
             }
+            g.updates = g.updates.saturating_add(1);
             g.p = [px / wsum, py / wsum];
             g.v = [vx / wsum, vy / wsum];
             g.var = 1.0 / wsum;
@@ -723,7 +750,8 @@ impl FleetTracker {
                     .contribs
                     .iter()
                     .any(|c| gb.contribs.iter().any(|o| o.rig == c.rig));
-                if disjoint && dist(ga.p, gb.p) < m && dist(ga.v, gb.v) < 2.0 {
+                let (along, cross) = along_cross(ga.p, gb.p, ga.v, gb.v);
+                if disjoint && cross < m && along < self.cfg.max_gate_m && dist(ga.v, gb.v) < 2.0 {
                     found = Some(b);
                     break;
                 }
@@ -786,7 +814,14 @@ impl FleetTracker {
             }
         }
         let period_ns = self.cfg.update_period_ms * 1_000_000;
+        let report_ns = (self.cfg.report_coast_s * 1e9) as u64;
         for g in self.globals.iter().filter(|g| g.alive) {
+            if g.contribs.is_empty() && t_ns.saturating_sub(g.seen_ns) > report_ns {
+                continue; // coasting silently: kept for its id, not published
+            }
+            if g.updates < self.cfg.min_updates {
+                continue; // not yet confirmed at the site level
+            }
             let mut rigs = 0u32;
             let mut fresh = 0u8;
             for c in &g.contribs {
@@ -830,6 +865,23 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
+/// The distance of `a` and `b` along and across the mean direction of motion of `va` and `vb`
+/// (both the plain distance when slower than 2 m/s).
+fn along_cross(a: [f64; 2], b: [f64; 2], va: [f64; 2], vb: [f64; 2]) -> (f64, f64) {
+    let v = [0.5 * (va[0] + vb[0]), 0.5 * (va[1] + vb[1])];
+    let s = norm(v);
+    let d = [b[0] - a[0], b[1] - a[1]];
+    if s < 2.0 {
+        let n = norm(d);
+        return (n, n);
+    }
+    let u = [v[0] / s, v[1] / s];
+    (
+        (d[0] * u[0] + d[1] * u[1]).abs(),
+        (d[0] * u[1] - d[1] * u[0]).abs(),
+    )
+}
+
 fn norm(v: [f64; 2]) -> f64 {
     v[0].hypot(v[1])
 }
@@ -840,6 +892,14 @@ mod tests {
     use shm_types::Track;
 
     const S: u64 = 1_000_000_000;
+
+    /// Defaults, but tracks are published from their first update.
+    fn cfg() -> FleetSection {
+        FleetSection {
+            min_updates: 1,
+            ..Default::default()
+        }
+    }
 
     fn list(items: &[(u64, f32, f32, f32, f32)]) -> Box<Tracks> {
         let mut t = Box::new(Tracks::EMPTY);
@@ -867,7 +927,7 @@ mod tests {
             RigSection::at("a", 0.0, 0.0, 0.0),
             RigSection::at("b", 20.0, 0.0, 0.0),
         ];
-        let mut f = FleetTracker::new(FleetSection::default(), &rigs);
+        let mut f = FleetTracker::new(cfg(), &rigs);
         let mut out = Box::new(empty_site_tracks());
         let mut ids = std::collections::BTreeSet::new();
         for k in 0..300u64 {
@@ -901,7 +961,7 @@ mod tests {
             RigSection::at("a", 0.0, 0.0, 0.0),
             RigSection::at("b", 30.0, 0.0, 0.0),
         ];
-        let mut f = FleetTracker::new(FleetSection::default(), &rigs);
+        let mut f = FleetTracker::new(cfg(), &rigs);
         let mut out = Box::new(empty_site_tracks());
         let mut ids = std::collections::BTreeSet::new();
         for k in 0..200u64 {
@@ -930,7 +990,7 @@ mod tests {
     #[test]
     fn distinct_objects_keep_distinct_ids_and_ids_are_never_reused() {
         let rigs = [RigSection::at("a", 0.0, 0.0, 0.0)];
-        let mut f = FleetTracker::new(FleetSection::default(), &rigs);
+        let mut f = FleetTracker::new(cfg(), &rigs);
         let mut out = Box::new(empty_site_tracks());
         f.on_tracks(
             0,
@@ -957,7 +1017,7 @@ mod tests {
             RigSection::at("a", 0.0, 0.0, 0.0),
             RigSection::at("b", 0.0, 0.0, 0.0),
         ];
-        let mut f = FleetTracker::new(FleetSection::default(), &rigs);
+        let mut f = FleetTracker::new(cfg(), &rigs);
         let mut out = Box::new(empty_site_tracks());
         for k in 1..40u64 {
             let t = k * S / 30;
@@ -980,7 +1040,7 @@ mod tests {
     #[test]
     fn bad_values_are_ignored_not_panicked_on() {
         let rigs = [RigSection::at("a", 0.0, 0.0, 0.0)];
-        let mut f = FleetTracker::new(FleetSection::default(), &rigs);
+        let mut f = FleetTracker::new(cfg(), &rigs);
         let mut out = Box::new(empty_site_tracks());
         let mut l = list(&[
             (1, f32::NAN, 10.0, 0.0, 0.0),
