@@ -344,7 +344,10 @@ fn mota(
 }
 
 /// Per ground-truth object and frame, the site id within 2.5 m (nearest), over `[from_s, to_s)`.
-fn site_ids(run: &Run, from_s: f64, to_s: f64) -> BTreeMap<u64, Vec<(u64, Option<u64>)>> {
+/// Per ground-truth object: (frame, matched track id) for each of its frames.
+type IdsPerObject = BTreeMap<u64, Vec<(u64, Option<u64>)>>;
+
+fn site_ids(run: &Run, from_s: f64, to_s: f64) -> IdsPerObject {
     ids_in(run, &run.site_lists, from_s, to_s)
 }
 
@@ -357,7 +360,7 @@ fn ids_in(
 ) -> BTreeMap<u64, Vec<(u64, Option<u64>)>> {
     let gt = read_gt(&run.rec.join("site_gt.csv"));
     let period = run.period_ns as i64;
-    let mut out: BTreeMap<u64, Vec<(u64, Option<u64>)>> = BTreeMap::new();
+    let mut out: IdsPerObject = BTreeMap::new();
     for r in &gt {
         let t = r.frame as i64 * period;
         if (t as f64) < from_s * 1e9 || (t as f64) >= to_s * 1e9 {
@@ -404,7 +407,7 @@ fn site_tracks_keep_ids_through_hand_offs_and_beat_the_best_rig() {
     let ids = site_ids(&run, from, to);
     // Coverage per object: the share of its frames with a track within 2.5 m, by each rig's
     // own tracks and by the site tracks.
-    let rig_ids: Vec<BTreeMap<u64, Vec<(u64, Option<u64>)>>> = (0..RIGS.len())
+    let rig_ids: Vec<IdsPerObject> = (0..RIGS.len())
         .map(|i| ids_in(&run, &run.rig_lists[i], from, to))
         .collect();
     let rig_cov: Vec<BTreeMap<u64, f64>> = rig_ids

@@ -88,6 +88,7 @@ fn bench(c: &mut Criterion) {
         let t = 1_000_000_000 + k * PERIOD_NS;
         for (i, l) in lists.iter_mut().enumerate() {
             scene.list(i, k, l);
+            assert_eq!(l.count, 50, "every rig holds 50 tracks");
             fleet.on_tracks(i, l, t, t);
         }
         fleet.update(t, out);
@@ -96,8 +97,7 @@ fn bench(c: &mut Criterion) {
     for _ in 0..60 {
         step(&mut fleet, &mut out);
     }
-    assert_eq!(lists[0].count, 50);
-    eprintln!("warm: {} site tracks from 4 rigs x 50 tracks", out.count);
+    eprintln!("warm: {} site tracks from 4 rigs x 50 tracks each", out.count);
     c.bench_function("fleet update, 4 rigs x 50 tracks", |b| {
         b.iter(|| {
             step(&mut fleet, &mut out);
