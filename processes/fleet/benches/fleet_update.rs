@@ -97,7 +97,10 @@ fn bench(c: &mut Criterion) {
     for _ in 0..60 {
         step(&mut fleet, &mut out);
     }
-    eprintln!("warm: {} site tracks from 4 rigs x 50 tracks each", out.count);
+    eprintln!(
+        "warm: {} site tracks from 4 rigs x 50 tracks each",
+        out.count
+    );
     c.bench_function("fleet update, 4 rigs x 50 tracks", |b| {
         b.iter(|| {
             step(&mut fleet, &mut out);
