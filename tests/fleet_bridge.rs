@@ -82,6 +82,8 @@ fn export_import_round_trip_refuses_other_versions() {
             router_config(dir.path(), "router.toml", port)
                 .to_str()
                 .unwrap(),
+            "--namespace",
+            &ns_srv,
         ],
     );
     let mut import = Logged::spawn(
@@ -246,6 +248,8 @@ fn a_full_queue_drops_and_counts_never_waits() {
             router_config(dir.path(), "router.toml", port)
                 .to_str()
                 .unwrap(),
+            "--namespace",
+            &ns_rig,
         ],
     );
     let cfg = export_config(dir.path(), "s2", "r1", port, "queue_samples = 1");
@@ -409,7 +413,12 @@ fn tls_credentials_and_access_control() {
         d,
         "router",
         "rcmot-bridge",
-        &["--config", router_cfg.to_str().unwrap()],
+        &[
+            "--config",
+            router_cfg.to_str().unwrap(),
+            "--namespace",
+            &ns_ok,
+        ],
     );
     let mut export = Logged::spawn(
         d,
@@ -561,6 +570,8 @@ fn a_rig_with_a_wrong_clock_is_detected_and_reported() {
         &[
             "--config",
             router_config(d, "router.toml", port).to_str().unwrap(),
+            "--namespace",
+            &ns_srv,
         ],
     );
     // Rig a at the origin looking north; rig b at (20, 0) looking north as well.

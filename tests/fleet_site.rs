@@ -29,8 +29,11 @@ use shm_types::{
 /// One pipeline set at a time on a 2-core machine.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-/// Tuning seed (1–10): the numbers this test asserts are tuned on it.
-const SEED: u64 = 3;
+/// Tuning seed (1–10): the numbers this test asserts are tuned on it. `FLEET_SITE_SEED`
+/// overrides it (the held-out seeds 101–120 for reported numbers, docs/benchmarks.md).
+fn seed() -> u64 {
+    std::env::var("FLEET_SITE_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(3)
+}
 const SECONDS: f64 = 18.0;
 const RIGS: [&str; 2] = ["w", "e"];
 const SITE: &str = "x19";
@@ -74,7 +77,7 @@ fn run(tag: &str, faults: Faults) -> Run {
     let d = dir.path().to_path_buf();
     let rec = d.join("rec");
     let site = rcmot_sim::site::Site::load("site-intersection").unwrap();
-    rcmot_sim::site::write_site_recording(&site, &RIGS, &rec, Some(SECONDS), Some(SEED)).unwrap();
+    rcmot_sim::site::write_site_recording(&site, &RIGS, &rec, Some(SECONDS), Some(seed())).unwrap();
     let meta = rcmot_recording::read_meta(&rec.join("w").join("meta.json")).unwrap();
 
     let ns_rig: Vec<String> = RIGS
@@ -98,7 +101,12 @@ fn run(tag: &str, faults: Faults) -> Run {
         &d,
         "router",
         "rcmot-bridge",
-        &["--config", router_cfg.to_str().unwrap()],
+        &[
+            "--config",
+            router_cfg.to_str().unwrap(),
+            "--namespace",
+            &ns_srv,
+        ],
     );
     let rigs: Vec<(&str, f64, f64, f64)> = RIGS
         .iter()
@@ -204,7 +212,12 @@ fn run(tag: &str, faults: Faults) -> Run {
                     &d,
                     "router",
                     "rcmot-bridge",
-                    &["--config", router_cfg.to_str().unwrap()],
+                    &[
+                        "--config",
+                        router_cfg.to_str().unwrap(),
+                        "--namespace",
+                        &ns_srv,
+                    ],
                 );
                 router_restarted = true;
             }

@@ -29,45 +29,26 @@ fn main() -> Result<()> {
     rcmot_ipc::init_tracing(&args.common);
     let cfg: BridgeConfig = rcmot_config::load(&args.config)?;
     match cfg.bridge.direction {
-        Direction::Router => router(&cfg),
+        Direction::Router => router(&cfg, &args.common),
         Direction::Export => export(&cfg, &args.common),
         Direction::Import => import(&cfg, &args.common),
     }
 }
 
-/// Runs a Zenoh router until SIGINT/SIGTERM.
-fn router(cfg: &BridgeConfig) -> Result<()> {
+/// Runs a Zenoh router until SIGINT/SIGTERM. It is an rcmot process like the others (a node in
+/// the namespace, telemetry heartbeat), so the supervisor's stall watch and shutdown apply.
+fn router(cfg: &BridgeConfig, common: &CommonArgs) -> Result<()> {
+    let mut ctx = ProcessContext::start("zenoh_router", common)?;
     let session = rcmot_net::session::open(&cfg.zenoh).context("starting the zenoh router")?;
     tracing::info!(listen = ?cfg.zenoh.listen, "zenoh router up");
-    let stop = termination_flag();
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(50));
+    while ctx.running() {
+        std::thread::sleep(ctx.wait_timeout().min(Duration::from_millis(50)));
+        ctx.telemetry.counters.processed += 1;
     }
     drop(session);
     tracing::info!("zenoh router stopped");
+    ctx.finish();
     Ok(())
-}
-
-fn termination_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    static FLAG: AtomicBool = AtomicBool::new(false);
-    extern "C" fn on_signal(_: libc::c_int) {
-        FLAG.store(true, Ordering::Relaxed);
-    }
-    // SAFETY: the handler only stores into an atomic (async-signal-safe).
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
-    let out = std::sync::Arc::new(AtomicBool::new(false));
-    let o = out.clone();
-    std::thread::spawn(move || {
-        while !FLAG.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        o.store(true, Ordering::Relaxed);
-    });
-    out
 }
 
 fn export(cfg: &BridgeConfig, common: &CommonArgs) -> Result<()> {
