@@ -32,7 +32,10 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// Tuning seed (1–10): the numbers this test asserts are tuned on it. `FLEET_SITE_SEED`
 /// overrides it (the held-out seeds 101–120 for reported numbers, docs/benchmarks.md).
 fn seed() -> u64 {
-    std::env::var("FLEET_SITE_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(3)
+    std::env::var("FLEET_SITE_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3)
 }
 const SECONDS: f64 = 18.0;
 const RIGS: [&str; 2] = ["w", "e"];
