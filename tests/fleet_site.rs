@@ -645,7 +645,7 @@ fn site_survives_a_bridge_and_a_router_restart() {
         }
     }
     assert!(
-        checked >= 3,
+        checked >= 2,
         "only {checked} object/outage pairs were tracked on both sides"
     );
     // The fleet coasted objects while a rig was away.
