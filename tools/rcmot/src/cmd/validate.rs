@@ -59,6 +59,8 @@ pub enum Kind {
     Calibration,
     /// A recording's `meta.json`.
     Meta,
+    /// A multi-rig site (`rcmot sim --site`: a world scenario and `[[rigs]]` with their poses).
+    Site,
 }
 
 impl Kind {
@@ -75,6 +77,7 @@ impl Kind {
             Self::Track => "track",
             Self::Calibration => "calibration",
             Self::Meta => "meta",
+            Self::Site => "site",
         }
     }
 }
@@ -143,6 +146,8 @@ pub fn classify(path: &Path, text: &str) -> anyhow::Result<Kind> {
     let table = |names: &[&str]| tables.iter().any(|t| names.contains(&t.as_str()));
     let kind = if table(&["run", "process", "services"]) {
         Kind::Pipeline
+    } else if table(&["rigs"]) && key(&["world"]) {
+        Kind::Site
     } else if key(&["duration_s"]) || table(&["objects", "camera", "noise", "clutter"]) {
         Kind::Scenario
     } else if key(&["kind"]) {
@@ -180,7 +185,7 @@ pub fn classify(path: &Path, text: &str) -> anyhow::Result<Kind> {
     } else {
         anyhow::bail!(
             "{}: unknown kind of TOML file (top-level keys [{}], tables [{}]); expected a \
-             pipeline, scenario, detector, fft, camera-source, calib-config or track config; \
+             pipeline, scenario, site, detector, fft, camera-source, calib-config or track config; \
              pass --kind",
             path.display(),
             keys.join(", "),
@@ -261,6 +266,16 @@ pub fn validate_file(
         Kind::Calibration => {
             let c = rcmot_calibrate::persist::parse(path, &text)?;
             format!("epoch {}, {}", c.epoch, c.calib_mode().name())
+        }
+        Kind::Site => {
+            let site = rcmot_sim::site::Site::load(&origin)?;
+            let world = site.world()?;
+            format!(
+                "{} rig(s) on world {:?} ({} s)",
+                site.rigs.len(),
+                world.name,
+                world.duration_s
+            )
         }
         Kind::Meta => {
             let m = rcmot_recording::parse_meta(&text, path)?;
@@ -356,6 +371,7 @@ mod tests {
                         "configs" if name == "radar_yolo.toml" => Kind::Detector,
                         "configs" => Kind::Pipeline,
                         "configs/radar" => Kind::RadarCfg,
+                        _ if name.ends_with(".site.toml") => Kind::Site,
                         _ => Kind::Scenario,
                     };
                     assert_eq!(kind, want, "{}", p.display());
