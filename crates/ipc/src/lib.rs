@@ -68,9 +68,9 @@ pub use process::{
     init_tracing, pin_to_core, start_generation,
 };
 pub use service::{
-    Inbox, OpenError, Pod, PublishError, ReceiveError, SliceLoan, SlicePublisher, SliceSample,
-    SliceSubscriber, ValueLoan, ValuePublisher, ValueSample, ValueSubscriber, WaitError, Waker,
-    Woken, event_id_of, wake_service,
+    Inbox, InboxSet, OpenError, Pod, PublishError, ReceiveError, SliceLoan, SlicePublisher,
+    SliceSample, SliceSubscriber, ValueLoan, ValuePublisher, ValueSample, ValueSubscriber,
+    WaitError, Waker, Woken, event_id_of, wake_service,
 };
 pub use sizing::{
     MLOCKALL_ENV, SERVICE_SIZING_ENV, SizingEnvError, SizingOverrides, SizingPatch, lock_memory,

@@ -338,6 +338,53 @@ impl Woken {
     }
 }
 
+/// One [`Inbox`] per wake group of a set of data services, for an observer that drains many
+/// services of several groups (the recorder, the bridge): [`InboxSet::wait`] waits on the
+/// first group's inbox for at most one poll period and collects the others' notifications
+/// without blocking, so a service of another group waits at most that long.
+#[derive(Debug)]
+pub struct InboxSet {
+    inboxes: Vec<Inbox>,
+}
+
+impl InboxSet {
+    /// Opens one inbox for each distinct wake service of `services`.
+    pub fn open<'a>(
+        node: &IpcNode,
+        services: impl IntoIterator<Item = &'a str>,
+    ) -> Result<Self, OpenError> {
+        let mut groups: Vec<(Cow<'static, str>, &str)> = Vec::new();
+        for service in services {
+            let g = wake_service(service);
+            if !groups.iter().any(|(name, _)| *name == g) {
+                groups.push((g, service));
+            }
+        }
+        let inboxes = groups
+            .iter()
+            .map(|(_, service)| Inbox::open(node, &[service]))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { inboxes })
+    }
+
+    /// Waits on the first inbox for at most `timeout.min(poll)` (sleeps `poll` after a failed
+    /// wait, logged at debug level), then collects the other inboxes' notifications; with no
+    /// inbox, sleeps `timeout.min(poll)`.
+    pub fn wait(&self, timeout: Duration, poll: Duration) {
+        if let Some((first, rest)) = self.inboxes.split_first() {
+            if let Err(e) = first.wait(timeout.min(poll)) {
+                tracing::debug!(error = %e, "inbox wait failed");
+                std::thread::sleep(poll);
+            }
+            for i in rest {
+                let _ = i.try_wait();
+            }
+        } else {
+            std::thread::sleep(timeout.min(poll));
+        }
+    }
+}
+
 impl Inbox {
     /// Opens a listener on the wake service shared by `services` (all must map to the same one).
     pub fn open(node: &IpcNode, services: &[&str]) -> Result<Self, OpenError> {

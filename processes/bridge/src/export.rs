@@ -2,14 +2,13 @@
 //! into a pooled buffer and queued for the Zenoh side, or dropped and counted when the pool is
 //! empty. Never blocks, never allocates per sample.
 //!
-//! The services belong to several wake groups and one [`Inbox`] listens to one group, so (as
-//! the recorder does) the loop waits on the first group's inbox for at most [`POLL`] and then
-//! drains every subscriber.
+//! The services belong to several wake groups ([`InboxSet`]), so (as the recorder does) the
+//! loop waits on the first group's inbox for at most [`POLL`] and then drains every subscriber.
 
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use rcmot_ipc::{Inbox, IpcNode, OpenError, SeqTracker, ValueSubscriber, wake_service};
+use rcmot_ipc::{InboxSet, IpcNode, OpenError, SeqTracker, ValueSubscriber};
 use rcmot_net::Channel;
 use rcmot_net::health::{ChannelCounts, HEALTH_SCHEMA, RigHealth};
 use rcmot_net::wire::{self, Envelope, WireType};
@@ -130,7 +129,7 @@ pub struct ExportSide {
     rig: String,
     taps: Vec<Box<dyn Tap>>,
     counts: Vec<ChannelCounts>,
-    inboxes: Vec<Inbox>,
+    inboxes: InboxSet,
     pool: Pool,
     offset_ms: i64,
     health: bool,
@@ -158,21 +157,13 @@ impl ExportSide {
         offset_ms: i64,
     ) -> Result<Self, OpenError> {
         let mut taps = Vec::new();
-        let mut groups: Vec<(String, &'static str)> = Vec::new();
         for &ch in channels {
             let Some(t) = open_tap(node, ch)? else {
                 continue;
             };
             taps.push(t);
-            let g = wake_service(ch.name()).into_owned();
-            if !groups.iter().any(|(name, _)| *name == g) {
-                groups.push((g, ch.name()));
-            }
         }
-        let inboxes = groups
-            .iter()
-            .map(|(_, service)| Inbox::open(node, &[service]))
-            .collect::<Result<Vec<_>, _>>()?;
+        let inboxes = InboxSet::open(node, taps.iter().map(|t| t.channel().name()))?;
         let counts = taps
             .iter()
             .map(|t| ChannelCounts {
@@ -197,17 +188,7 @@ impl ExportSide {
 
     /// One wait (at most [`POLL`] or `timeout`) and a drain of every subscriber.
     pub fn step(&mut self, timeout: Duration) {
-        if let Some((first, rest)) = self.inboxes.split_first() {
-            if let Err(e) = first.wait(timeout.min(POLL)) {
-                tracing::debug!(error = %e, "inbox wait failed");
-                std::thread::sleep(POLL);
-            }
-            for i in rest {
-                let _ = i.try_wait();
-            }
-        } else {
-            std::thread::sleep(timeout.min(POLL));
-        }
+        self.inboxes.wait(timeout, POLL);
         self.drain();
     }
 

@@ -4,15 +4,15 @@
 //! upstream, which keep their ADC sequence number) are counted per channel in the file's
 //! `rcmot.recorder` metadata and the shutdown log, not as recorder drops.
 //!
-//! The recorded services belong to several wake groups ([`rcmot_ipc::wake_service`]), and one
-//! [`Inbox`] listens to one group: the loop waits on the first group's inbox for at most
+//! The recorded services belong to several wake groups ([`rcmot_ipc::wake_service`],
+//! [`InboxSet`]): the loop waits on the first group's inbox for at most
 //! [`POLL`] and then drains every subscriber, so a service of another group waits at most that
 //! long (its subscriber queue holds more than one poll period of samples at 30 fps).
 
 use std::time::Duration;
 
 use rcmot_ipc::{
-    Inbox, IpcNode, Pod, ProcessContext, SeqTracker, SliceSubscriber, ValueSubscriber, wake_service,
+    InboxSet, IpcNode, Pod, ProcessContext, SeqTracker, SliceSubscriber, ValueSubscriber,
 };
 use rcmot_mcap::RcmotChannel;
 use rcmot_mcap::channels::{slice_bytes, value_bytes};
@@ -212,7 +212,7 @@ fn open_tap(node: &IpcNode, ch: RcmotChannel) -> Result<Box<dyn Tap>, rcmot_ipc:
 /// The receive loop of a running recorder.
 pub struct RecorderNode {
     taps: Vec<Box<dyn Tap>>,
-    inboxes: Vec<Inbox>,
+    inboxes: InboxSet,
     offset: i64,
     missed: u64,
 }
@@ -236,18 +236,10 @@ impl RecorderNode {
         offset: i64,
     ) -> Result<Self, rcmot_ipc::OpenError> {
         let mut taps = Vec::new();
-        let mut groups: Vec<(String, &'static str)> = Vec::new();
         for &ch in channels {
             taps.push(open_tap(node, ch)?);
-            let g = wake_service(ch.service()).into_owned();
-            if !groups.iter().any(|(name, _)| *name == g) {
-                groups.push((g, ch.service()));
-            }
         }
-        let inboxes = groups
-            .iter()
-            .map(|(_, service)| Inbox::open(node, &[service]))
-            .collect::<Result<Vec<_>, _>>()?;
+        let inboxes = InboxSet::open(node, channels.iter().map(|ch| ch.service()))?;
         Ok(Self {
             taps,
             inboxes,
@@ -259,17 +251,7 @@ impl RecorderNode {
     /// One wait (at most [`POLL`] or `timeout`) and a drain of every subscriber; counts go
     /// into the telemetry counters.
     pub fn step(&mut self, ctx: &mut ProcessContext, rec: &mut Recorder, timeout: Duration) {
-        if let Some((first, rest)) = self.inboxes.split_first() {
-            if let Err(e) = first.wait(timeout.min(POLL)) {
-                tracing::debug!(error = %e, "inbox wait failed");
-                std::thread::sleep(POLL);
-            }
-            for i in rest {
-                let _ = i.try_wait();
-            }
-        } else {
-            std::thread::sleep(timeout.min(POLL));
-        }
+        self.inboxes.wait(timeout, POLL);
         self.drain(ctx, rec);
     }
 
