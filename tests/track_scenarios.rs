@@ -41,6 +41,7 @@ fn run(dir: &Path, initial: Option<shm_types::Calibration>) -> ReplayOutput {
         config: TrackConfig::default(),
         use_cfd: true,
         initial,
+        cfd_model: None,
     };
     replay(dir, setup, Default::default(), &mut |_, _| {}).unwrap()
 }

@@ -131,6 +131,11 @@ impl RadarDetections {
         &self.detections[..(self.count as usize).min(MAX_RADAR_DETECTIONS)]
     }
 
+    /// The valid detections, to change in place (e.g. to fill their features).
+    pub fn as_mut_slice(&mut self) -> &mut [RadarDetection] {
+        &mut self.detections[..(self.count as usize).min(MAX_RADAR_DETECTIONS)]
+    }
+
     /// Removes all detections (keeps the header).
     pub fn clear(&mut self) {
         self.count = 0;
@@ -260,6 +265,11 @@ impl CameraDetections {
     /// The valid detections.
     pub fn as_slice(&self) -> &[CameraDetection] {
         &self.detections[..(self.count as usize).min(MAX_CAMERA_DETECTIONS)]
+    }
+
+    /// The valid detections, to change in place (e.g. to fill their features).
+    pub fn as_mut_slice(&mut self) -> &mut [CameraDetection] {
+        &mut self.detections[..(self.count as usize).min(MAX_CAMERA_DETECTIONS)]
     }
 
     /// Removes all detections (keeps the header and image size).

@@ -72,6 +72,7 @@ pub fn run_scored(dir: &Path) -> Run {
         Event::Camera {
             detections,
             calibrations,
+            ..
         } => {
             frame.clear();
             truth.score_frame(detections, &mut frame);

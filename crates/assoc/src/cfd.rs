@@ -32,6 +32,28 @@ use shm_types::{
     CameraDetection, MAX_CAMERA_DETECTIONS, MAX_RADAR_DETECTIONS, ObjectClass, RadarDetection,
 };
 
+/// Which discriminator a process runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CfdKind {
+    /// [`BuiltinCfd`]: calibration-free physical cues (the default).
+    #[default]
+    Builtin,
+    /// The learned head (`rcmot_assoc::onnx_cfd::OnnxCfd`) on the detectors' embeddings.
+    Onnx,
+}
+
+impl std::str::FromStr for CfdKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "builtin" => Ok(Self::Builtin),
+            "onnx" => Ok(Self::Onnx),
+            other => Err(format!("unknown CFD `{other}`: expected builtin or onnx")),
+        }
+    }
+}
+
 /// One time-aligned radar frame and camera frame.
 #[derive(Debug, Clone, Copy)]
 pub struct FrameView<'a> {

@@ -25,4 +25,6 @@
 pub mod cfd;
 pub mod clutter;
 pub mod lsap;
+#[cfg(feature = "onnx")]
+pub mod onnx_cfd;
 pub mod pairing;

@@ -324,6 +324,59 @@ impl Model {
     }
 }
 
+impl Model {
+    /// Runs the model on two named f32 inputs `(name, shape, data)` read in place from the
+    /// caller's buffers (tensor views: nothing is copied, nothing of rcmot's allocated; ONNX
+    /// Runtime allocates its output) and copies output `output` into the front of `out`.
+    /// Returns the output's length (values beyond `out.len()` are dropped). For per-frame
+    /// batches such as the CFD branches' crops.
+    pub fn run2_f32_views(
+        &mut self,
+        a: (&str, &[usize], &[f32]),
+        b: (&str, &[usize], &[f32]),
+        output: &str,
+        out: &mut [f32],
+    ) -> Result<usize, ModelError> {
+        let Self { session, path, .. } = self;
+        let ort_err = |what: &'static str, e: ort::Error| ModelError::Ort {
+            model: path.clone(),
+            what,
+            reason: e.to_string(),
+        };
+        for (name, shape, data) in [a, b] {
+            let n: usize = shape.iter().product();
+            if n != data.len() {
+                return Err(ModelError::Signature {
+                    model: path.clone(),
+                    reason: format!(
+                        "input `{name}`: shape {shape:?} needs {n} values, got {}",
+                        data.len()
+                    ),
+                });
+            }
+        }
+        let ta = ort::value::TensorRef::from_array_view((a.1, a.2))
+            .map_err(|e| ort_err("creating an input view", e))?;
+        let tb = ort::value::TensorRef::from_array_view((b.1, b.2))
+            .map_err(|e| ort_err("creating an input view", e))?;
+        let res = session
+            .run(ort::inputs![a.0 => ta, b.0 => tb])
+            .map_err(|e| ort_err("run", e))?;
+        let Some(v) = res.get(output) else {
+            return Err(ModelError::Signature {
+                model: path.clone(),
+                reason: format!("run returned no output `{output}`"),
+            });
+        };
+        let (_, data) = v
+            .try_extract_tensor::<f32>()
+            .map_err(|e| ort_err("reading the output", e))?;
+        let n = data.len().min(out.len());
+        out[..n].copy_from_slice(&data[..n]);
+        Ok(data.len())
+    }
+}
+
 /// An image feature extractor: input `[1, 3, H, W]` (RGB in [0, 1]), output with 128 values.
 /// The crop of a detection box is resized (bilinear) into a reused input tensor.
 #[derive(Debug)]

@@ -81,12 +81,30 @@ impl CameraTruth {
     /// projected boxes, with the true position of the object they show.
     pub fn score_frame(&mut self, d: &CameraDetections, out: &mut Vec<ScoredDetection>) {
         let t = d.frame.t_capture_ns;
+        self.match_frame(d, |i, g, dt| {
+            if let Some(det) = d.as_slice().get(i) {
+                out.push(ScoredDetection {
+                    t_ns: t,
+                    u: det.ground_u,
+                    v: det.ground_v,
+                    x: g.x + g.vx * dt,
+                    y: g.y + g.vy * dt,
+                });
+            }
+        });
+    }
+
+    /// Calls `f(detection index, ground-truth row, dt s)` for each detection of this camera
+    /// frame matched (IoU ≥ 0.3, one-to-one, objects in `gt.csv` order) to the true projected
+    /// box of an object (`dt`: the camera frame's time after the row's radar frame).
+    pub fn match_frame(&mut self, d: &CameraDetections, mut f: impl FnMut(usize, &GtRow, f32)) {
+        let t = d.frame.t_capture_ns;
         let t_s = t as f64 * 1e-9;
         self.world.states_at(t_s, &mut self.states);
         let cam = crate::PinholeCamera::from_scenario(&self.scenario, t_s);
         let k = ((t as f64) / self.period_ns as f64).round() as u64;
         let Some(rows) = self.gt.get(&k) else { return };
-        let dt = (t as f64 - (k * self.period_ns) as f64) * 1e-9;
+        let dt = ((t as f64 - (k * self.period_ns) as f64) * 1e-9) as f32;
         let mut used = vec![false; d.as_slice().len()];
         for st in &self.states {
             let Some(b) = cam.object_box(st) else {
@@ -103,16 +121,15 @@ impl CameraTruth {
                     best = (o, i);
                 }
             }
-            if let Some(det) = d.as_slice().get(best.1) {
+            if best.1 < used.len() {
                 used[best.1] = true;
-                out.push(ScoredDetection {
-                    t_ns: t,
-                    u: det.ground_u,
-                    v: det.ground_v,
-                    x: g.x + g.vx * dt as f32,
-                    y: g.y + g.vy * dt as f32,
-                });
+                f(best.1, g, dt);
             }
         }
+    }
+
+    /// The ground-truth rows of radar frame `k` (`gt.csv`).
+    pub fn rows(&self, k: u64) -> &[GtRow] {
+        self.gt.get(&k).map_or(&[], Vec::as_slice)
     }
 }

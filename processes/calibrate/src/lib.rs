@@ -39,7 +39,7 @@ pub mod homography;
 pub mod node;
 pub mod online;
 #[cfg(feature = "onnx")]
-pub mod onnx_cfd;
+pub use rcmot_assoc::onnx_cfd;
 pub mod pairs;
 pub mod persist;
 pub mod sampling;

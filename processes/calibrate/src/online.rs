@@ -42,6 +42,13 @@ pub struct CalibConfig {
     pub cfd_threshold: f32,
     /// Built-in CFD settings.
     pub builtin_cfd: BuiltinCfdConfig,
+    /// The discriminator: `builtin` (default) or `onnx` (the learned head `cfd_model` on the
+    /// detectors' embeddings: run `radar_detect` with its `[cfd]` radar branch and
+    /// `camera_detect --cfd-image-model`).
+    pub cfd: rcmot_assoc::cfd::CfdKind,
+    /// The learned CFD head (`models/cfd_head.onnx`) for `cfd = "onnx"`; relative to the
+    /// config file.
+    pub cfd_model: Option<std::path::PathBuf>,
     /// A camera frame is paired with the nearest radar frame within this tolerance (ms).
     pub align_tolerance_ms: f64,
     /// Sliding window of pairs (s; paper: 5 minutes).
@@ -82,6 +89,8 @@ impl Default for CalibConfig {
             mode: TargetPlane::Cartesian,
             cfd_threshold: 0.8,
             builtin_cfd: BuiltinCfdConfig::default(),
+            cfd: rcmot_assoc::cfd::CfdKind::Builtin,
+            cfd_model: None,
             align_tolerance_ms: 20.0,
             window_s: 300.0,
             max_window_pairs: 40_000,
@@ -107,6 +116,9 @@ pub enum ConfigError {
     /// line and column), or a value out of range (it names the dotted field).
     #[error("{0}")]
     Parse(String),
+    /// The configured CFD cannot be loaded.
+    #[error("calibration config: cfd: {0}")]
+    Cfd(String),
     /// A field is out of range.
     #[error("calibration config: field `{field}`: {reason}")]
     Field {
@@ -132,7 +144,13 @@ impl CalibConfig {
 
     /// Reads and parses a calibration configuration file (errors name the file).
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        rcmot_config::load(path).map_err(ConfigError::from)
+        let mut cfg: Self = rcmot_config::load(path).map_err(ConfigError::from)?;
+        if let (Some(m), Some(dir)) = (cfg.cfd_model.as_mut(), path.parent())
+            && m.is_relative()
+        {
+            *m = dir.join(&*m);
+        }
+        Ok(cfg)
     }
 
     /// Checks ranges.
@@ -278,6 +296,8 @@ impl PairRing {
 /// ```
 pub struct OnlineCalibrator {
     cfg: CalibConfig,
+    /// Every accepted pair, when an evaluation asked for them ([`OnlineCalibrator::log_pairs`]).
+    pair_log: Option<Vec<PairSample>>,
     cfd: Box<dyn CommonFeatureDiscriminator + Send>,
     /// Recent radar frames (the shared pairer; a radar frame may pair several camera frames).
     radar: FrameRing<RadarDetections>,
@@ -367,10 +387,35 @@ pub enum FitError {
     },
 }
 
+#[cfg(feature = "onnx")]
+fn load_onnx_cfd(
+    model: Option<&std::path::Path>,
+) -> Result<Box<dyn CommonFeatureDiscriminator + Send>, ConfigError> {
+    let path = model.ok_or_else(|| {
+        ConfigError::Cfd("cfd = \"onnx\" needs cfd_model (e.g. models/cfd_head.onnx)".into())
+    })?;
+    Ok(Box::new(
+        rcmot_assoc::onnx_cfd::load_head(path).map_err(ConfigError::Cfd)?,
+    ))
+}
+
+#[cfg(not(feature = "onnx"))]
+fn load_onnx_cfd(
+    _model: Option<&std::path::Path>,
+) -> Result<Box<dyn CommonFeatureDiscriminator + Send>, ConfigError> {
+    Err(ConfigError::Cfd(
+        "cfd = \"onnx\" needs rcmot-calibrate built with its `onnx` feature".into(),
+    ))
+}
+
 impl OnlineCalibrator {
-    /// A calibrator with the built-in CFD.
+    /// A calibrator with the CFD the config names (`cfd`): the built-in one, or the learned
+    /// head `cfd_model` (loaded now; a missing or mismatched model is an error naming it).
     pub fn new(cfg: CalibConfig) -> Result<Self, ConfigError> {
-        let cfd = Box::new(BuiltinCfd::new(cfg.builtin_cfd));
+        let cfd: Box<dyn CommonFeatureDiscriminator + Send> = match cfg.cfd {
+            rcmot_assoc::cfd::CfdKind::Builtin => Box::new(BuiltinCfd::new(cfg.builtin_cfd)),
+            rcmot_assoc::cfd::CfdKind::Onnx => load_onnx_cfd(cfg.cfd_model.as_deref())?,
+        };
         Self::with_cfd(cfg, cfd)
     }
 
@@ -384,6 +429,7 @@ impl OnlineCalibrator {
         Ok(Self {
             ransac: Ransac::new(cfg.ransac),
             sampler: BlockSampler::new(cfg.sampling, 0, 0).with_capacity(n_window),
+            pair_log: None,
             cfd,
             radar: FrameRing::new(RADAR_RING, RadarDetections::EMPTY),
             camera: vec![CameraDetections::EMPTY; CAMERA_RING].into_boxed_slice(),
@@ -425,6 +471,20 @@ impl OnlineCalibrator {
     /// Counters.
     pub fn stats(&self) -> OnlineStats {
         self.stats
+    }
+
+    /// Starts keeping every pair the CFD accepts from now on (for evaluations: the log grows
+    /// without bound; the live process never turns it on).
+    pub fn log_pairs(&mut self) {
+        self.pair_log.get_or_insert_with(Vec::new);
+    }
+
+    /// The pairs logged since [`log_pairs`](Self::log_pairs), emptying the log.
+    pub fn take_pair_log(&mut self) -> Vec<PairSample> {
+        self.pair_log
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// The current calibration (latest estimate, or the one given to [`Self::set_initial`]).
@@ -581,6 +641,9 @@ impl OnlineCalibrator {
         for p in new.iter().take(n_new) {
             self.window.push(*p);
             self.check_fresh(p);
+        }
+        if let Some(log) = self.pair_log.as_mut() {
+            log.extend_from_slice(&new[..n_new]);
         }
         self.stats.pairs += n_new as u64;
         self.new_pairs += n_new;

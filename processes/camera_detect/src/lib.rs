@@ -20,6 +20,7 @@
 
 #![warn(missing_docs)]
 
+pub mod cfd_branch;
 pub mod crop;
 pub mod frames_node;
 pub mod node;

@@ -115,6 +115,10 @@ pub struct CameraArgs {
     /// frames: letterbox sampling (`bilinear`, `nearest`).
     #[arg(long, default_value = "bilinear")]
     pub resize: String,
+    /// frames: the learned CFD's image branch (e.g. models/cfd_image.onnx): each box's
+    /// feature becomes its 128-d embedding (for `cfd = "onnx"` in calibrate and track).
+    #[arg(long)]
+    pub cfd_image_model: Option<PathBuf>,
 }
 
 impl CameraArgs {
@@ -150,6 +154,7 @@ impl CameraArgs {
             execution_provider_fallback: self.execution_provider_fallback,
             conf_threshold: self.conf_threshold,
             resize,
+            cfd_model: self.cfd_image_model.clone(),
             ..crate::pixels::PixelDetectorConfig::for_model(model)
         };
         rcmot_config::Validate::validate(&cfg)

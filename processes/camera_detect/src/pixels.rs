@@ -63,6 +63,11 @@ pub struct PixelDetectorConfig {
     /// ONNX Runtime intra-op threads (0 = its default, all cores).
     #[serde(default = "default_threads")]
     pub intra_threads: usize,
+    /// The learned CFD's image branch (`models/cfd_image.onnx`, [`crate::cfd_branch`]): when
+    /// set, each box's feature is its 128-d embedding instead of the built-in feature; pair it
+    /// with the radar branch in `radar_detect` and `cfd = "onnx"` in `calibrate` and `track`.
+    #[serde(default)]
+    pub cfd_model: Option<PathBuf>,
 }
 
 fn default_conf() -> f32 {
@@ -93,6 +98,7 @@ impl PixelDetectorConfig {
             max_detections: default_max_detections(),
             resize: Resize::Bilinear,
             intra_threads: default_threads(),
+            cfd_model: None,
         }
     }
 
@@ -156,6 +162,7 @@ pub struct PixelDetector {
     classes: Vec<Option<ObjectClass>>,
     max_detections: usize,
     stats: PixelStats,
+    cfd: Option<crate::cfd_branch::ImageBranch>,
 }
 
 impl PixelDetector {
@@ -190,7 +197,7 @@ impl PixelDetector {
             rt,
             &cfg.model,
             YoloOptions {
-                model,
+                model: model.clone(),
                 layout: cfg.layout,
                 num_classes: names.as_ref().map(Vec::len),
                 conf_threshold: cfg.conf_threshold,
@@ -216,11 +223,16 @@ impl PixelDetector {
             provider = ?yolo.model().provider(),
             "pixel detector ready"
         );
+        let cfd = match &cfg.cfd_model {
+            Some(p) => Some(crate::cfd_branch::ImageBranch::load(rt, p, &model)?),
+            None => None,
+        };
         Ok(Self {
             yolo,
             classes,
             max_detections: cfg.max_detections,
             stats: PixelStats::default(),
+            cfd,
         })
     }
 
@@ -302,7 +314,9 @@ impl PixelDetector {
 
     /// Writes the boxes of the last run on `frame` into `out` (cleared first; `out.frame` is
     /// left to the caller): classes mapped, boxes clipped to the image, the built-in feature
-    /// with the crop descriptor of each box's pixels. Allocates nothing.
+    /// with the crop descriptor of each box's pixels — or, with `cfd_model`, each box's
+    /// embedding by the CFD image branch (one batched run). Allocates nothing of rcmot's (the
+    /// image branch's ONNX Runtime run allocates its output: `tests/cfd_alloc.rs`).
     pub fn fill(&mut self, frame: &FrameView<'_>, out: &mut CameraDetections) {
         let (width, height) = (frame.width() as u32, frame.height() as u32);
         out.clear();
@@ -332,6 +346,9 @@ impl PixelDetector {
         }
         self.stats.unknown_class += unknown;
         self.stats.overflow += u64::from(out.overflow);
+        if let Some(b) = self.cfd.as_mut() {
+            b.embed(frame, out);
+        }
     }
 
     /// Detects one frame: [`PixelDetector::view`], letterbox, the model, [`PixelDetector::fill`];

@@ -41,6 +41,7 @@
 pub mod node;
 
 pub mod cfar;
+pub mod cfd_branch;
 pub mod features;
 pub mod heatmap;
 pub mod stats;
@@ -159,6 +160,9 @@ pub struct DetectorConfig {
     pub grouping: GroupingConfig,
     /// RadarYOLO settings (required when `backend = "yolo"`).
     pub yolo: Option<yolo::RadarYoloConfig>,
+    /// The learned CFD's radar branch ([`cfd_branch`]): when set, each detection's feature is
+    /// its 128-d RAD-crop embedding instead of the hand-made one.
+    pub cfd: Option<cfd_branch::RadarBranchConfig>,
 }
 
 /// Errors of [`DetectorConfig::from_file`] / [`DetectorConfig::parse`] / validation.
@@ -197,6 +201,13 @@ impl DetectorConfig {
             }
             if let Some(p) = y.onnxruntime.as_mut() {
                 rebase(p);
+            }
+        }
+        if let (Some(c), Some(dir)) = (cfg.cfd.as_mut(), path.parent()) {
+            for p in std::iter::once(&mut c.model).chain(c.onnxruntime.as_mut()) {
+                if p.is_relative() {
+                    *p = dir.join(&*p);
+                }
             }
         }
         Ok(cfg)
@@ -292,6 +303,9 @@ pub enum DetectorInitError {
     /// The RadarYOLO model could not be loaded.
     #[error("RadarYOLO backend: {0}")]
     Yolo(#[from] yolo::RadarYoloError),
+    /// The CFD radar branch could not be loaded.
+    #[error("CFD radar branch: {0}")]
+    CfdBranch(#[from] cfd_branch::RadarBranchError),
 }
 
 /// Errors of [`RadarDetector::detect`].
@@ -355,6 +369,14 @@ pub enum DetectError {
         /// Cause.
         source: yolo::RadarYoloError,
     },
+    /// The CFD radar branch cannot run on this frame.
+    #[error("CFD radar branch on frame {seq}: {reason}")]
+    CfdBranch {
+        /// Frame sequence number.
+        seq: u64,
+        /// Cause.
+        reason: String,
+    },
 }
 
 /// Counters of the last frame.
@@ -413,6 +435,7 @@ pub struct RadarDetector {
     feature_scratch: features::FeatureScratch,
     stats: DetectStats,
     yolo: Option<yolo::RadarYolo>,
+    cfd: Option<cfd_branch::RadarBranch>,
 }
 
 impl RadarDetector {
@@ -429,6 +452,17 @@ impl RadarDetector {
         cfg: DetectorConfig,
         h: &RadCubeHeader,
         preloaded: Option<yolo::RadarYolo>,
+    ) -> Result<Self, DetectorInitError> {
+        Self::with_models(cfg, h, preloaded, None)
+    }
+
+    /// [`with_yolo`](Self::with_yolo) with the CFD radar branch loaded before too (`None`
+    /// loads it here when the config has a `[cfd]` table).
+    pub fn with_models(
+        cfg: DetectorConfig,
+        h: &RadCubeHeader,
+        preloaded: Option<yolo::RadarYolo>,
+        preloaded_cfd: Option<cfd_branch::RadarBranch>,
     ) -> Result<Self, DetectorInitError> {
         cfg.validate()?;
         let (rows, cols, dbins) = (
@@ -486,6 +520,20 @@ impl RadarDetector {
             (Backend::Yolo, Some(y), None) => Some(yolo::RadarYolo::new(y, rows, cols)?),
             _ => None,
         };
+        let cfd = match (&cfg.cfd, preloaded_cfd) {
+            (Some(_), Some(b)) => Some(b),
+            (Some(c), None) => Some(cfd_branch::RadarBranch::load(c)?),
+            (None, _) => None,
+        };
+        if let Some(b) = &cfd
+            && b.doppler_bins() != dbins
+        {
+            return Err(DetectorInitError::Header(format!(
+                "the CFD radar branch {} was trained on {} Doppler bins; the cubes have {dbins}",
+                b.path().display(),
+                b.doppler_bins()
+            )));
+        }
         let n = rows * cols;
         tracing::debug!(
             rows,
@@ -515,6 +563,7 @@ impl RadarDetector {
             feature_scratch: features::FeatureScratch::new(dbins),
             stats: DetectStats::default(),
             yolo,
+            cfd,
             cfg,
         })
     }
@@ -649,8 +698,27 @@ impl RadarDetector {
         Ok(())
     }
 
-    /// Everything after the RA power map: dB map, CFAR or YOLO, grouping, measurements.
+    /// Everything after the RA power map: dB map, CFAR or YOLO, grouping, measurements, then
+    /// the CFD radar branch's embeddings when one is loaded.
     fn detect_core(
+        &mut self,
+        h: &RadCubeHeader,
+        cube: &[C32],
+        power: &[f32],
+        out: &mut RadarDetections,
+    ) -> Result<(), DetectError> {
+        self.detect_measure(h, cube, power, out)?;
+        if let Some(b) = self.cfd.as_mut() {
+            b.embed(h, cube, out)
+                .map_err(|reason| DetectError::CfdBranch {
+                    seq: h.frame.seq,
+                    reason,
+                })?;
+        }
+        Ok(())
+    }
+
+    fn detect_measure(
         &mut self,
         h: &RadCubeHeader,
         cube: &[C32],

@@ -31,6 +31,7 @@ pub struct DetectStage {
     detector: Option<(RadarDetector, (u32, u32, u32))>,
     /// RadarYOLO loaded at start (`backend = "yolo"`), handed to the first detector.
     preloaded: Option<crate::yolo::RadarYolo>,
+    preloaded_cfd: Option<crate::cfd_branch::RadarBranch>,
     pending: Option<PowerSample>,
     fused: u64,
     from_cube: u64,
@@ -72,6 +73,10 @@ impl Stage for DetectStage {
             (crate::Backend::Yolo, Some(y)) => Some(crate::yolo::RadarYolo::new(y, 256, 256)?),
             _ => None,
         };
+        let preloaded_cfd = match &cfg.cfd {
+            Some(c) => Some(crate::cfd_branch::RadarBranch::load(c)?),
+            None => None,
+        };
         Ok(Self {
             cfg,
             input,
@@ -79,6 +84,7 @@ impl Stage for DetectStage {
             output,
             detector: None,
             preloaded,
+            preloaded_cfd,
             pending: None,
             fused: 0,
             from_cube: 0,
@@ -94,7 +100,12 @@ impl Stage for DetectStage {
         let h = *cube.header();
         let dims = (h.range_bins, h.azimuth_bins, h.doppler_bins);
         if self.detector.as_ref().is_none_or(|(_, d)| *d != dims) {
-            match RadarDetector::with_yolo(self.cfg.clone(), &h, self.preloaded.take()) {
+            match RadarDetector::with_models(
+                self.cfg.clone(),
+                &h,
+                self.preloaded.take(),
+                self.preloaded_cfd.take(),
+            ) {
                 Ok(d) => {
                     tracing::info!(?dims, "detector ready");
                     self.detector = Some((d, dims));

@@ -56,5 +56,23 @@ pub use config::{
 pub use fusion::{Fuser, NoCfd};
 pub use node::{TrackNode, TrackNodeStats};
 pub use rcmot_assoc::cfd::{BuiltinCfd, CommonFeatureDiscriminator, FrameView};
+
+/// The learned CFD head at `path` for fusion stage 1 ([`TrackNode::set_cfd`]); a missing or
+/// mismatched model is an error naming it.
+pub fn load_onnx_cfd(
+    path: &std::path::Path,
+) -> Result<Box<dyn CommonFeatureDiscriminator + Send>, String> {
+    #[cfg(feature = "onnx")]
+    {
+        Ok(Box::new(rcmot_assoc::onnx_cfd::load_head(path)?))
+    }
+    #[cfg(not(feature = "onnx"))]
+    {
+        Err(format!(
+            "{}: the learned CFD needs rcmot-track built with its `onnx` feature",
+            path.display()
+        ))
+    }
+}
 pub use tracker::{IDS_PER_GENERATION, MAX_MEASUREMENTS, Measurement, Tracker, id_base};
 pub use view::CameraView;

@@ -23,6 +23,11 @@ struct Args {
     /// Discard (and count as late) inputs older than this at arrival; 0 = keep everything.
     #[arg(long, default_value_t = 0)]
     max_age_ms: u64,
+    /// Fusion stage 1 with the learned CFD head (e.g. models/cfd_head.onnx) instead of the
+    /// built-in CFD; the detectors must then publish the CFD embeddings (radar_detect `[cfd]`,
+    /// camera_detect --cfd-image-model).
+    #[arg(long)]
+    cfd_model: Option<PathBuf>,
     #[command(flatten)]
     stage: StageArgs,
     #[command(flatten)]
@@ -47,7 +52,11 @@ fn main() -> Result<()> {
     }
     let max_age_ns = args.max_age_ms.saturating_mul(1_000_000);
     run_stage::<TrackStage>(
-        TrackStageConfig { track, max_age_ns },
+        TrackStageConfig {
+            track,
+            max_age_ns,
+            cfd_model: args.cfd_model,
+        },
         &args.common,
         &args.stage,
     )?;

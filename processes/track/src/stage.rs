@@ -31,6 +31,8 @@ pub struct TrackStageConfig {
     pub track: TrackConfig,
     /// Discard (and count as late) inputs older than this at arrival; 0 = keep everything.
     pub max_age_ns: u64,
+    /// Fusion stage 1 with the learned CFD head at this path instead of the built-in CFD.
+    pub cfd_model: Option<std::path::PathBuf>,
 }
 
 /// The `track` process.
@@ -160,7 +162,10 @@ impl Stage for TrackStage {
     ];
 
     fn new(cfg: TrackStageConfig, setup: &mut Setup<'_>) -> Result<Self, BoxError> {
-        let node = TrackNode::new(cfg.track)?;
+        let mut node = TrackNode::new(cfg.track)?;
+        if let Some(p) = &cfg.cfd_model {
+            node.set_cfd(crate::load_onnx_cfd(p)?);
+        }
         let h_e2e_r = setup.histogram("e2e.radar")?;
         let h_e2e_c = setup.histogram("e2e.camera")?;
         let h_age_c = setup.histogram("age.camera")?;

@@ -226,7 +226,7 @@ pub struct CalibrationReport {
 type Scored = rcmot_sim::truth_score::ScoredDetection;
 type Truth = rcmot_sim::truth_score::CameraTruth;
 
-fn median(v: &mut [f32]) -> f32 {
+pub(crate) fn median(v: &mut [f32]) -> f32 {
     if v.is_empty() {
         return f32::NAN;
     }
@@ -274,7 +274,7 @@ fn per_second(series: &[(u64, f32)]) -> Vec<(f64, f32)> {
 }
 
 /// Recovery after a decalibration at `t_e` (s).
-fn recovery(series: &[(u64, f32)], t_e: f64) -> Recovery {
+pub(crate) fn recovery(series: &[(u64, f32)], t_e: f64) -> Recovery {
     let secs = per_second(series);
     let mut pre: Vec<f32> = series
         .iter()
@@ -346,6 +346,7 @@ pub fn evaluate(
         Event::Camera {
             detections,
             calibrations,
+            ..
         } => {
             if let Some(t) = truth.as_mut() {
                 frame_scored.clear();

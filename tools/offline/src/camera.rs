@@ -5,6 +5,8 @@
 //! its recording time `t_ns` (live: `epoch + t_ns`).
 
 use crate::OfflineError;
+use crate::pixel_camera::PixelFrames;
+use rcmot_camera_detect::pixels::PixelDetectorConfig;
 use rcmot_camera_detect::{CameraSource, CsvSource, CsvStats, Pacing};
 use rcmot_recording::{Meta, Recording};
 use shm_types::CameraDetections;
@@ -14,7 +16,7 @@ use std::path::PathBuf;
 /// pipeline can merge camera and radar frames in time order.
 #[derive(Debug)]
 pub struct CameraStage {
-    source: CsvSource,
+    source: Source,
     path: PathBuf,
     out: Box<CameraDetections>,
     /// `out` holds a frame not yet taken.
@@ -23,7 +25,39 @@ pub struct CameraStage {
     seq: u64,
 }
 
+/// Where the frames come from.
+#[derive(Debug)]
+enum Source {
+    Csv(CsvSource),
+    Pixels(Box<PixelFrames>),
+}
+
 impl CameraStage {
+    /// The pixel camera instead of `camera.csv`: every frame rendered and detected with
+    /// `detector` ([`PixelFrames`]), its detections with the features `camera_detect --source
+    /// frames` publishes.
+    pub fn open_pixels(
+        rec: &Recording,
+        detector: &PixelDetectorConfig,
+    ) -> Result<Self, OfflineError> {
+        Ok(Self {
+            source: Source::Pixels(Box::new(PixelFrames::open(rec, detector)?)),
+            path: rec.dir.clone(),
+            out: Box::new(CameraDetections::EMPTY),
+            loaded: false,
+            finished: false,
+            seq: 0,
+        })
+    }
+
+    /// The pixels of the frame [`take`](Self::take) returned last (pixel camera only).
+    pub fn pixels(&self) -> Option<(&[u8], u32, u32)> {
+        match &self.source {
+            Source::Pixels(p) => Some(p.pixels()),
+            Source::Csv(_) => None,
+        }
+    }
+
     /// Opens `camera.csv` of `rec`; the image size comes from `meta`.
     pub fn open(rec: &Recording, meta: &Meta) -> Result<Self, OfflineError> {
         let source = CsvSource::from_csv(
@@ -37,7 +71,7 @@ impl CameraStage {
             source,
         })?;
         Ok(Self {
-            source,
+            source: Source::Csv(source),
             path: rec.camera_csv.clone(),
             out: Box::new(CameraDetections::EMPTY),
             loaded: false,
@@ -49,19 +83,25 @@ impl CameraStage {
     /// Recording time of the next frame, loading it; `None` at the end.
     pub fn peek_t_ns(&mut self) -> Result<Option<u64>, OfflineError> {
         if !self.loaded && !self.finished {
-            match self
-                .source
-                .next(&mut self.out)
-                .map_err(|source| OfflineError::Camera {
-                    path: self.path.clone(),
-                    source,
-                })? {
-                Some(info) => {
+            let t = match &mut self.source {
+                Source::Csv(src) => src
+                    .next(&mut self.out)
+                    .map_err(|source| OfflineError::Camera {
+                        path: self.path.clone(),
+                        source,
+                    })?
+                    .map(|info| info.t_sensor_ns),
+                Source::Pixels(p) => p
+                    .next(&self.path, &mut self.out)?
+                    .map(|_| self.out.frame.t_capture_ns),
+            };
+            match t {
+                Some(t) => {
                     // As `camera_detect` stamps what it publishes, on the recording clock.
                     let f = &mut self.out.frame;
                     f.seq = self.seq;
-                    f.t_capture_ns = info.t_sensor_ns;
-                    f.t_sensor_wall_ns = info.t_sensor_ns;
+                    f.t_capture_ns = t;
+                    f.t_sensor_wall_ns = t;
                     self.seq += 1;
                     self.loaded = true;
                 }
@@ -80,8 +120,16 @@ impl CameraStage {
         Some(&self.out)
     }
 
+    /// The frame [`take`](Self::take) returned last.
+    pub fn last(&self) -> &CameraDetections {
+        &self.out
+    }
+
     /// What the source did to the file's rows (sorted, duplicates, truncated).
     pub fn stats(&self) -> CsvStats {
-        self.source.stats()
+        match &self.source {
+            Source::Csv(s) => s.stats(),
+            Source::Pixels(_) => CsvStats::default(),
+        }
     }
 }

@@ -30,6 +30,7 @@
 
 pub mod calib_report;
 pub mod camera;
+pub mod cfd_eval;
 #[cfg(feature = "mcap")]
 pub mod mcap;
 pub mod pipeline;
@@ -119,6 +120,14 @@ pub enum OfflineError {
     PixelCamera {
         /// The recording directory.
         recording: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// The learned CFD head for the tracker could not be loaded.
+    #[error("CFD model {path}: {reason}")]
+    Cfd {
+        /// The model.
+        path: PathBuf,
         /// What failed.
         reason: String,
     },

@@ -37,6 +37,13 @@ pub struct PipelineConfig {
     /// Camera detections from this file instead of the recording's `camera.csv` (same format;
     /// e.g. the pixel camera's, [`crate::pixel_camera`]).
     pub camera_csv: Option<std::path::PathBuf>,
+    /// The pixel camera in place of any camera CSV: each frame rendered and detected with this
+    /// detector in the run ([`crate::pixel_camera::PixelFrames`]), so the detections carry
+    /// what the live `camera_detect --source frames` puts in their features (the crop
+    /// descriptor, or the CFD image branch's embedding).
+    pub pixel_camera: Option<rcmot_camera_detect::pixels::PixelDetectorConfig>,
+    /// Keep every pair each calibrator's CFD accepts ([`Summary::pair_logs`]; evaluations).
+    pub log_pairs: bool,
 }
 
 /// The tracking stage of a [`PipelineConfig`].
@@ -49,6 +56,9 @@ pub struct TrackerSetup {
     /// Calibration the tracker starts with (a persisted `calibration.json`); the calibrators
     /// still start cold and their first estimate replaces it.
     pub initial: Option<Calibration>,
+    /// Fusion stage 1 with the learned CFD head at this path (with `use_cfd`) instead of the
+    /// built-in CFD.
+    pub cfd_model: Option<std::path::PathBuf>,
 }
 
 /// What the pipeline reports while it goes.
@@ -62,6 +72,8 @@ pub enum Event<'a> {
         detections: &'a CameraDetections,
         /// Current calibration of each calibrator (same order as the configs).
         calibrations: &'a [Option<Calibration>],
+        /// The frame's RGB8 pixels, width and height (the pixel camera only).
+        pixels: Option<(&'a [u8], u32, u32)>,
     },
     /// Calibrator `index` produced a new estimate.
     Estimate {
@@ -91,6 +103,8 @@ pub struct Summary {
     pub final_calibrations: Vec<Option<Calibration>>,
     /// Counters of each calibrator.
     pub calibrator_stats: Vec<OnlineStats>,
+    /// Every pair each calibrator's CFD accepted (with [`PipelineConfig::log_pairs`]).
+    pub pair_logs: Vec<Vec<rcmot_calibrate::PairSample>>,
     /// Counters of the tracker, if one ran.
     pub tracker_stats: Option<TrackNodeStats>,
     /// Radar range resolution (m), for RA-bin errors.
@@ -136,10 +150,11 @@ impl<F: FnMut(Event<'_>)> Consumers<'_, F> {
         }
     }
 
-    fn camera(&mut self, d: &CameraDetections) {
+    fn camera(&mut self, d: &CameraDetections, pixels: Option<(&[u8], u32, u32)>) {
         (self.on_event)(Event::Camera {
             detections: d,
             calibrations: &self.current,
+            pixels,
         });
         let t = d.frame.t_capture_ns;
         if let Some(node) = self.node.as_mut() {
@@ -178,17 +193,30 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
         rec.camera_csv = p.clone();
     }
     let mut radar = RadarStage::open(&rec, &meta, &cfg.detector, cfg.fft)?;
-    let mut camera = CameraStage::open(&rec, &meta)?;
-    let cals = cfg
+    let mut camera = match &cfg.pixel_camera {
+        Some(det) => CameraStage::open_pixels(&rec, det)?,
+        None => CameraStage::open(&rec, &meta)?,
+    };
+    let mut cals = cfg
         .calibrators
         .iter()
         .map(|c| OnlineCalibrator::new(c.clone()))
         .collect::<Result<Vec<_>, _>>()?;
+    if cfg.log_pairs {
+        cals.iter_mut().for_each(OnlineCalibrator::log_pairs);
+    }
     let node = match &cfg.tracker {
         Some(t) => {
             let mut node = TrackNode::new(t.config)?;
             if !t.use_cfd {
                 node.set_cfd(Box::new(NoCfd));
+            } else if let Some(p) = &t.cfd_model {
+                node.set_cfd(rcmot_track::load_onnx_cfd(p).map_err(|reason| {
+                    OfflineError::Cfd {
+                        path: p.clone(),
+                        reason,
+                    }
+                })?);
             }
             if let Some(c) = &t.initial {
                 node.on_calibration(c);
@@ -214,9 +242,9 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
     };
     while let Some(f) = radar.next(&rec.adc, u64::MAX)? {
         while camera.peek_t_ns()?.is_some_and(|t| t <= f.t_ns) {
-            if let Some(d) = camera.take() {
+            if camera.take().is_some() {
                 summary.camera_frames += 1;
-                c.camera(d);
+                c.camera(camera.last(), camera.pixels());
             }
         }
         summary.radar_frames += 1;
@@ -224,9 +252,9 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
         c.radar(&f);
     }
     while camera.peek_t_ns()?.is_some() {
-        if let Some(d) = camera.take() {
+        if camera.take().is_some() {
             summary.camera_frames += 1;
-            c.camera(d);
+            c.camera(camera.last(), camera.pixels());
         }
     }
     for i in 0..c.cals.len() {
@@ -238,6 +266,7 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
     summary.camera_rows = camera.stats();
     summary.final_calibrations = c.cals.iter().map(|k| k.current().copied()).collect();
     summary.calibrator_stats = c.cals.iter().map(|k| k.stats()).collect();
+    summary.pair_logs = c.cals.iter_mut().map(|k| k.take_pair_log()).collect();
     summary.tracker_stats = c.node.as_ref().map(|n| n.stats());
     let rows = summary.camera_rows;
     if rows.rejected_rows() > 0 {
@@ -314,34 +343,48 @@ pub fn replay_with_camera(
     camera_csv: Option<&Path>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayOutput, OfflineError> {
-    let meta = Recording::open(dir)?.read_meta()?;
-    let period = meta.radar_period_ns.max(1);
-    let t0 = meta.t0_wall_ns;
-    let frame_of = |t: u64| -> u64 { (t.saturating_sub(t0) + period / 2) / period };
-    let initial = tracker.initial;
     let cfg = PipelineConfig {
         calibrators: vec![calib],
         tracker: Some(tracker),
         camera_csv: camera_csv.map(Path::to_path_buf),
         ..Default::default()
     };
+    replay_pipeline(dir, &cfg, progress, &mut |_| {})
+}
+
+/// [`replay`] of any pipeline `cfg` that has a tracker (its first calibrator feeds the
+/// tracker): `on_event` sees every step as well (e.g. to score the calibration against truth).
+pub fn replay_pipeline(
+    dir: &Path,
+    cfg: &PipelineConfig,
+    progress: &mut dyn FnMut(u64, u64),
+    on_event: &mut dyn FnMut(&Event<'_>),
+) -> Result<ReplayOutput, OfflineError> {
+    let meta = Recording::open(dir)?.read_meta()?;
+    let period = meta.radar_period_ns.max(1);
+    let t0 = meta.t0_wall_ns;
+    let frame_of = |t: u64| -> u64 { (t.saturating_sub(t0) + period / 2) / period };
+    let initial = cfg.tracker.as_ref().and_then(|t| t.initial);
     let mut collectors: [Collector; 3] = Default::default();
     let mut detections_csv = String::from(CSV_HEADER);
     detections_csv.push('\n');
     let mut done = 0;
-    let summary = run_recording(dir, &cfg, |ev| match ev {
-        Event::Radar(f) => {
-            write_csv_rows(f.index, f.t_ns, f.detections, &mut detections_csv);
-            done += 1;
-            progress(done, meta.radar_frames);
-        }
-        Event::Tracks(out) => {
-            let frame = frame_of(out[TrackerKind::Fusion as usize].t_update_ns);
-            for (c, t) in collectors.iter_mut().zip(out.iter()) {
-                c.push(frame, t);
+    let summary = run_recording(dir, cfg, |ev| {
+        on_event(&ev);
+        match ev {
+            Event::Radar(f) => {
+                write_csv_rows(f.index, f.t_ns, f.detections, &mut detections_csv);
+                done += 1;
+                progress(done, meta.radar_frames);
             }
+            Event::Tracks(out) => {
+                let frame = frame_of(out[TrackerKind::Fusion as usize].t_update_ns);
+                for (c, t) in collectors.iter_mut().zip(out.iter()) {
+                    c.push(frame, t);
+                }
+            }
+            Event::Camera { .. } | Event::Estimate { .. } => {}
         }
-        Event::Camera { .. } | Event::Estimate { .. } => {}
     })?;
     let calibration = summary
         .final_calibrations

@@ -62,6 +62,141 @@ pub fn recording_scenario(
     Ok(s)
 }
 
+/// The pixel camera as a frame source: renders frame `j` of the recording and detects it, one
+/// frame at a time (what [`detect_rendered`] writes to a file, and what the offline pipeline's
+/// camera stage runs in place of `camera.csv` when it is given a detector: then the
+/// detections carry the crop descriptor or the CFD image branch's embedding, which a CSV cannot).
+pub struct PixelFrames {
+    renderer: Renderer,
+    det: PixelDetector,
+    size: (u32, u32),
+    offset: i64,
+    period: f64,
+    rgb: Vec<u8>,
+    next: u64,
+    summary: PixelCameraSummary,
+}
+
+impl std::fmt::Debug for PixelFrames {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PixelFrames")
+            .field("size", &self.size)
+            .field("next", &self.next)
+            .field("summary", &self.summary)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PixelFrames {
+    /// Opens the renderer of the simulated recording `rec` and loads `detector`.
+    pub fn open(rec: &Recording, detector: &PixelDetectorConfig) -> Result<Self, OfflineError> {
+        let meta = rec.read_meta()?;
+        let pixel_err = |reason: String| OfflineError::PixelCamera {
+            recording: rec.dir.clone(),
+            reason,
+        };
+        let scenario = recording_scenario(rec, &meta).map_err(pixel_err)?;
+        let det = PixelDetector::load(detector).map_err(|source| OfflineError::Camera {
+            path: detector.model.clone(),
+            source,
+        })?;
+        let renderer = Renderer::new(&scenario, meta.seed, RenderOptions::default());
+        let (w, h) = renderer.image_size();
+        if (w, h) != (meta.image_width, meta.image_height) {
+            return Err(pixel_err(format!(
+                "the renderer draws {w}×{h} but meta.json says {}×{}",
+                meta.image_width, meta.image_height
+            )));
+        }
+        // Frame times as the box simulator stamps them (they do not depend on the duration).
+        let scenario_ref = if rec.scenario.is_file() {
+            rec.scenario.display().to_string()
+        } else {
+            meta.scenario.clone()
+        };
+        let times = rcmot_sim::live::LiveCamera::new(&scenario_ref, meta.seed)
+            .map_err(|e| pixel_err(format!("camera timing: {e}")))?;
+        Ok(Self {
+            renderer,
+            det,
+            size: (w, h),
+            offset: times.offset_ns(),
+            period: times.period_ns() as f64,
+            rgb: vec![0u8; 3 * w as usize * h as usize],
+            next: 0,
+            summary: PixelCameraSummary {
+                frames: meta.camera_frames,
+                ..PixelCameraSummary::default()
+            },
+        })
+    }
+
+    /// Renders and detects the next frame that is not in a camera outage into `out` (its
+    /// `frame.seq` is the frame index, `t_capture_ns` its recording time); `Ok(None)` after
+    /// the last frame.
+    pub fn next(
+        &mut self,
+        rec_dir: &Path,
+        out: &mut CameraDetections,
+    ) -> Result<Option<u64>, OfflineError> {
+        let pixel_err = |reason: String| OfflineError::PixelCamera {
+            recording: rec_dir.to_path_buf(),
+            reason,
+        };
+        let (w, h) = self.size;
+        while self.next < self.summary.frames {
+            let j = self.next;
+            self.next += 1;
+            if self.renderer.in_outage(j) {
+                self.summary.outage += 1;
+                continue;
+            }
+            let stride = 3 * w as usize;
+            self.renderer
+                .render(j, &mut self.rgb, stride)
+                .map_err(|e| pixel_err(format!("rendering camera frame {j}: {e}")))?;
+            let t_ns = (self.offset as f64 + j as f64 * self.period)
+                .max(0.0)
+                .round() as u64;
+            let hdr = CameraFrameHeader::packed(
+                FrameHeader {
+                    seq: j,
+                    t_capture_ns: t_ns,
+                    ..FrameHeader::default()
+                },
+                w,
+                h,
+                PixelFormat::Rgb8,
+            );
+            self.det
+                .detect(&hdr, &self.rgb, out)
+                .map_err(|e| pixel_err(format!("detecting camera frame {j}: {e}")))?;
+            self.summary.detected += 1;
+            self.summary.rows += out.as_slice().len() as u64;
+            return Ok(Some(j));
+        }
+        Ok(None)
+    }
+
+    /// The RGB8 pixels of the last rendered frame (`width × height × 3`, packed).
+    pub fn pixels(&self) -> (&[u8], u32, u32) {
+        (&self.rgb, self.size.0, self.size.1)
+    }
+
+    /// Frames of the recording.
+    pub fn frames(&self) -> u64 {
+        self.summary.frames
+    }
+
+    /// What it did so far.
+    pub fn summary(&self) -> PixelCameraSummary {
+        PixelCameraSummary {
+            unknown_class: self.det.stats().unknown_class,
+            ..self.summary
+        }
+    }
+}
+
 /// Renders and detects every camera frame of the simulated recording `rec` with `detector`
 /// (see the module docs) and writes the boxes to `out_csv` (`camera.csv` format).
 /// `progress(done, total)` is called after each frame.
@@ -71,63 +206,14 @@ pub fn detect_rendered(
     out_csv: &Path,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<PixelCameraSummary, OfflineError> {
-    let meta = rec.read_meta()?;
-    let pixel_err = |reason: String| OfflineError::PixelCamera {
-        recording: rec.dir.clone(),
-        reason,
-    };
-    let scenario = recording_scenario(rec, &meta).map_err(pixel_err)?;
-    let mut det = PixelDetector::load(detector).map_err(|source| OfflineError::Camera {
-        path: detector.model.clone(),
-        source,
-    })?;
-    let mut r = Renderer::new(&scenario, meta.seed, RenderOptions::default());
-    let (w, h) = r.image_size();
-    if (w, h) != (meta.image_width, meta.image_height) {
-        return Err(pixel_err(format!(
-            "the renderer draws {w}×{h} but meta.json says {}×{}",
-            meta.image_width, meta.image_height
-        )));
-    }
-    // Frame times as the box simulator stamps them (they do not depend on the duration).
-    let scenario_ref = if rec.scenario.is_file() {
-        rec.scenario.display().to_string()
-    } else {
-        meta.scenario.clone()
-    };
-    let times = rcmot_sim::live::LiveCamera::new(&scenario_ref, meta.seed)
-        .map_err(|e| pixel_err(format!("camera timing: {e}")))?;
-    let (offset, period) = (times.offset_ns(), times.period_ns());
-    let stride = 3 * w as usize;
-    let mut rgb = vec![0u8; stride * h as usize];
+    let mut frames = PixelFrames::open(rec, detector)?;
+    let total = frames.frames();
     let mut out = Box::new(CameraDetections::EMPTY);
     let mut rows: Vec<CameraRow> = Vec::new();
-    let mut s = PixelCameraSummary {
-        frames: meta.camera_frames,
-        ..PixelCameraSummary::default()
-    };
-    for j in 0..meta.camera_frames {
-        progress(j, meta.camera_frames);
-        if r.in_outage(j) {
-            s.outage += 1;
-            continue;
-        }
-        r.render(j, &mut rgb, stride)
-            .map_err(|e| pixel_err(format!("rendering camera frame {j}: {e}")))?;
-        let t_ns = (offset as f64 + j as f64 * period as f64).max(0.0).round() as u64;
-        let hdr = CameraFrameHeader::packed(
-            FrameHeader {
-                seq: j,
-                t_capture_ns: t_ns,
-                ..FrameHeader::default()
-            },
-            w,
-            h,
-            PixelFormat::Rgb8,
-        );
-        det.detect(&hdr, &rgb, &mut out)
-            .map_err(|e| pixel_err(format!("detecting camera frame {j}: {e}")))?;
-        s.detected += 1;
+    progress(0, total);
+    while let Some(j) = frames.next(&rec.dir, &mut out)? {
+        progress(j, total);
+        let t_ns = out.frame.t_capture_ns;
         for d in out.as_slice() {
             rows.push(CameraRow {
                 frame: j,
@@ -141,11 +227,9 @@ pub fn detect_rendered(
             });
         }
     }
-    progress(meta.camera_frames, meta.camera_frames);
-    s.rows = rows.len() as u64;
-    s.unknown_class = det.stats().unknown_class;
+    progress(total, total);
     rcmot_recording::write_camera_csv(out_csv, &rows)?;
-    Ok(s)
+    Ok(frames.summary())
 }
 
 #[cfg(test)]

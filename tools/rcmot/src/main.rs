@@ -36,6 +36,14 @@ enum Command {
     /// Export what the radar chain produces on a recording (RA dB maps, CFAR detections) for training.
     #[command(name = "export-dataset")]
     ExportDataset(cmd::export_dataset::Args),
+    /// Export RAD crops and image crops of paired radar and camera detections, with truth
+    /// labels, for training the learned CFD (tools/train/cfd.py).
+    #[command(name = "export-cfd")]
+    ExportCfd(cmd::export_cfd::Args),
+    /// Judge a CFD (built-in or learned) on a simulated recording: pair precision and recall,
+    /// calibration error after 30 s and 120 s, decalibration recovery, fusion MOTA.
+    #[command(name = "cfd-eval")]
+    CfdEval(cmd::cfd_eval::Args),
     /// Render RA heatmaps with detections (and ground truth) as PNG images.
     Render(cmd::render::Args),
     /// Render the simulator's camera images (PNG) and their ground-truth boxes for a recording.
@@ -70,6 +78,8 @@ fn main() -> std::process::ExitCode {
         Command::Detect(a) => cmd::detect::run(a),
         Command::Render(a) => cmd::render::run(a),
         Command::ExportDataset(a) => cmd::export_dataset::run(a),
+        Command::ExportCfd(a) => cmd::export_cfd::run(a),
+        Command::CfdEval(a) => cmd::cfd_eval::run(a),
         Command::RenderCamera(a) => cmd::render_camera::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Replay(a) => cmd::replay::run(a),

@@ -42,7 +42,13 @@ pub struct Args {
 }
 
 /// A `.npy` v1.0 header for a C-order little-endian f32 array of `shape`, padded to 64 bytes.
+#[cfg(test)]
 fn npy_header(shape: &[usize]) -> Vec<u8> {
+    npy_header_of("<f4", shape)
+}
+
+/// A `.npy` v1.0 header for a C-order array of numpy type `descr` (`<f4`, `|u1`) of `shape`.
+fn npy_header_of(descr: &str, shape: &[usize]) -> Vec<u8> {
     // numpy's spelling: `(3,)` for one dimension, `(3, 256, 128)` for more.
     let dims = match shape {
         [d] => format!("{d},"),
@@ -52,7 +58,7 @@ fn npy_header(shape: &[usize]) -> Vec<u8> {
             .collect::<Vec<_>>()
             .join(", "),
     };
-    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({dims}), }}");
+    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({dims}), }}");
     // Magic (6) + version (2) + length (2) + dict + '\n', a multiple of 64.
     while (10 + dict.len() + 1) % 64 != 0 {
         dict.push(' ');
@@ -62,6 +68,83 @@ fn npy_header(shape: &[usize]) -> Vec<u8> {
     h.extend_from_slice(&(dict.len() as u16).to_le_bytes());
     h.extend_from_slice(dict.as_bytes());
     h
+}
+
+/// A `.npy` file written row by row whose first dimension is known only at the end: the
+/// header is reserved first and rewritten by [`NpyWriter::finish`].
+pub(crate) struct NpyWriter {
+    path: PathBuf,
+    file: BufWriter<std::fs::File>,
+    descr: &'static str,
+    row_shape: Vec<usize>,
+    reserve: usize,
+    rows: usize,
+}
+
+impl NpyWriter {
+    /// Creates `path` for rows of shape `row_shape` of type `descr` (`<f4` or `|u1`).
+    pub(crate) fn create(path: PathBuf, descr: &'static str, row_shape: &[usize]) -> Result<Self> {
+        let mut file = create(&path)?;
+        let mut big = vec![usize::MAX >> 8];
+        big.extend(row_shape.iter().map(|_| 65536usize));
+        let reserve = npy_header_of(descr, &big).len();
+        file.write_all(&vec![b' '; reserve])
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(Self {
+            path,
+            file,
+            descr,
+            row_shape: row_shape.to_vec(),
+            reserve,
+            rows: 0,
+        })
+    }
+
+    /// Appends one row of f32 values (`<f4` files).
+    pub(crate) fn push_f32(&mut self, row: &[f32]) -> Result<()> {
+        let mut bytes = Vec::with_capacity(row.len() * 4);
+        for v in row {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        self.push_bytes(&bytes)
+    }
+
+    /// Appends one row of raw bytes.
+    pub(crate) fn push_bytes(&mut self, row: &[u8]) -> Result<()> {
+        self.file
+            .write_all(row)
+            .with_context(|| format!("writing {}", self.path.display()))?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Rows written.
+    pub(crate) fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Writes the real header (padded to the reserved size) and closes the file.
+    pub(crate) fn finish(self) -> Result<()> {
+        let path = self.path;
+        let mut file = self
+            .file
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("writing {}", path.display()))?;
+        let mut shape = vec![self.rows];
+        shape.extend_from_slice(&self.row_shape);
+        let mut header = npy_header_of(self.descr, &shape);
+        // Spaces before the final newline up to the reserved size.
+        header.pop();
+        header.resize(self.reserve - 1, b' ');
+        header.push(b'\n');
+        let dict_len = (header.len() - 10) as u16;
+        header[8..10].copy_from_slice(&dict_len.to_le_bytes());
+        file.seek(SeekFrom::Start(0))?;
+        file.write_all(&header)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    }
 }
 
 fn create(path: &Path) -> Result<BufWriter<std::fs::File>> {
@@ -82,11 +165,7 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let npy_path = args.out.join("ra_db.npy");
-    let mut npy = create(&npy_path)?;
-    // The header is rewritten with the real frame count at the end; reserve its size now
-    // (the shape's digits only grow the dict inside the same 128-byte header).
-    let reserve = npy_header(&[usize::MAX >> 8, 65536, 65536]).len();
-    npy.write_all(&vec![b' '; reserve])?;
+    let mut npy: Option<NpyWriter> = None;
     let mut frames_csv = String::from("row,frame,t_ns\n");
     let mut cfar = String::from(CSV_HEADER);
     cfar.push('\n');
@@ -108,11 +187,17 @@ pub fn run(args: Args) -> Result<()> {
                 "wavelength_m": h.wavelength_m,
             })
         });
-        let mut bytes = Vec::with_capacity(f.detector.heatmap().len() * 4);
-        for v in f.detector.heatmap() {
-            bytes.extend_from_slice(&v.to_le_bytes());
-        }
-        if let Err(e) = npy.write_all(&bytes) {
+        let w = match npy.as_mut() {
+            Some(w) => w,
+            None => match NpyWriter::create(npy_path.clone(), "<f4", &[dims.0, dims.1]) {
+                Ok(w) => npy.insert(w),
+                Err(e) => {
+                    write_err = Some(e);
+                    return false;
+                }
+            },
+        };
+        if let Err(e) = w.push_f32(f.detector.heatmap()) {
             write_err = Some(e);
             return false;
         }
@@ -123,22 +208,12 @@ pub fn run(args: Args) -> Result<()> {
     })
     .with_context(|| format!("exporting recording {}", args.recording.display()))?;
     if let Some(e) = write_err {
-        return Err(e).with_context(|| format!("writing {}", npy_path.display()));
+        return Err(e);
     }
-    let mut file = npy
-        .into_inner()
-        .map_err(|e| e.into_error())
-        .with_context(|| format!("writing {}", npy_path.display()))?;
-    let mut header = npy_header(&[rows, dims.0, dims.1]);
-    // Pad the real header to the reserved size (spaces before the final newline).
-    header.pop();
-    header.resize(reserve - 1, b' ');
-    header.push(b'\n');
-    let dict_len = (header.len() - 10) as u16;
-    header[8..10].copy_from_slice(&dict_len.to_le_bytes());
-    file.seek(SeekFrom::Start(0))?;
-    file.write_all(&header)
-        .with_context(|| format!("writing {}", npy_path.display()))?;
+    match npy {
+        Some(w) => w.finish()?,
+        None => NpyWriter::create(npy_path, "<f4", &[dims.0, dims.1])?.finish()?,
+    }
     for (name, text) in [
         ("frames.csv", frames_csv),
         ("cfar.csv", cfar),

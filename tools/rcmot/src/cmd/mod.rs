@@ -1,9 +1,11 @@
 //! One module per subcommand: each has `Args` and `run(Args) -> anyhow::Result<()>`.
 pub mod bench;
 pub mod calibrate;
+pub mod cfd_eval;
 pub mod dca1000_replay;
 pub mod detect;
 pub mod eval;
+pub mod export_cfd;
 pub mod export_dataset;
 #[cfg(feature = "mcap")]
 pub mod export_mcap;

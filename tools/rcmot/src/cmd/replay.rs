@@ -142,6 +142,7 @@ pub fn run(args: Args) -> Result<()> {
         config: track_cfg,
         use_cfd: !args.no_cfd,
         initial,
+        cfd_model: None,
     };
     let recording = input_dir(&args.recording, &args.out)?;
     let pixels = match &args.camera_model {

@@ -152,7 +152,7 @@ pub fn classify(path: &Path, text: &str) -> anyhow::Result<Kind> {
         Kind::Scenario
     } else if key(&["kind"]) {
         Kind::CameraSource
-    } else if key(&["backend"]) || table(&["cfar", "grouping", "yolo"]) {
+    } else if key(&["backend"]) || table(&["cfar", "grouping", "yolo", "cfd"]) {
         Kind::Detector
     } else if key(&[
         "azimuth_bins",
@@ -168,6 +168,8 @@ pub fn classify(path: &Path, text: &str) -> anyhow::Result<Kind> {
         "window_s",
         "max_window_pairs",
         "decal_error_px",
+        "cfd",
+        "cfd_model",
     ]) || table(&["sampling", "ransac", "builtin_cfd"])
     {
         Kind::CalibConfig
@@ -359,7 +361,7 @@ mod tests {
     #[test]
     fn every_shipped_file_is_recognised_and_valid() {
         let mut seen = Vec::new();
-        for dir in ["configs", "configs/radar", "scenarios"] {
+        for dir in ["configs", "configs/radar", "configs/cfd", "scenarios"] {
             for e in std::fs::read_dir(repo(dir)).unwrap() {
                 let p = e.unwrap().path();
                 if p.is_file() {
@@ -371,6 +373,9 @@ mod tests {
                         "configs" if name == "radar_yolo.toml" => Kind::Detector,
                         "configs" => Kind::Pipeline,
                         "configs/radar" => Kind::RadarCfg,
+                        // The learned CFD's parts (configs/learned.toml, configs/demo.toml).
+                        "configs/cfd" if name == "calibrate.toml" => Kind::CalibConfig,
+                        "configs/cfd" => Kind::Detector,
                         _ if name.ends_with(".site.toml") => Kind::Site,
                         _ => Kind::Scenario,
                     };

@@ -1,17 +1,18 @@
-//! The paper's learned Common Feature Discriminator as an ONNX model (feature `onnx`).
+//! The paper's learned Common Feature Discriminator head as an ONNX model (feature `onnx`),
+//! used by `calibrate` (`cfd = "onnx"`, `cfd_model`) and by `track` (`--cfd-model`).
 //!
 //! Model signature: inputs `radar_feature` `[N, 128]` and `camera_feature` `[N, 128]` (f32), output
 //! `score` `[N, 1]` in [0, 1] (concat → MLP → sigmoid). All pairs of a frame are scored in one
 //! batch. The features are the ones the detectors put into `RadarDetection::feature` and
-//! `CameraDetection::feature`.
+//! `CameraDetection::feature`: for the shipped `models/cfd_head.onnx`, the embeddings of the
+//! radar branch (`radar_detect`, `[cfd]` of its TOML) and the image branch (`camera_detect
+//! --cfd-image-model`), trained together by `tools/train/cfd.py`.
 //!
 //! ```no_run
-//! use rcmot_calibrate::onnx_cfd::OnnxCfd;
-//! use rcmot_calibrate::{CalibConfig, OnlineCalibrator};
+//! use rcmot_assoc::onnx_cfd::OnnxCfd;
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let rt = rcmot_onnx::init_default(None)?;
-//! let cfd = OnnxCfd::load(&rt, "fixtures/models/cfd_head.onnx".as_ref(), &Default::default())?;
-//! let cal = OnlineCalibrator::with_cfd(CalibConfig::default(), Box::new(cfd))?;
+//! let cfd = OnnxCfd::load(&rt, "models/cfd_head.onnx".as_ref(), &Default::default())?;
 //! # Ok(()) }
 //! ```
 
@@ -63,26 +64,24 @@ impl OnnxCfd {
             model,
             radar: Vec::with_capacity(n),
             camera: Vec::with_capacity(n),
-            out: Vec::with_capacity(MAX_CAMERA_DETECTIONS * MAX_RADAR_DETECTIONS),
+            out: vec![0.0; MAX_CAMERA_DETECTIONS * MAX_RADAR_DETECTIONS],
             failed_runs: 0,
         })
     }
 
     fn run(&mut self, n: usize) -> bool {
         let shape = [n, FEATURE_DIM];
-        let res = self.model.run_f32(
-            &[
-                (RADAR_INPUT, &shape, &self.radar),
-                (CAMERA_INPUT, &shape, &self.camera),
-            ],
+        let res = self.model.run2_f32_views(
+            (RADAR_INPUT, &shape, &self.radar[..n * FEATURE_DIM]),
+            (CAMERA_INPUT, &shape, &self.camera[..n * FEATURE_DIM]),
             SCORE_OUTPUT,
             &mut self.out,
         );
         match res {
-            Ok(_) if self.out.len() >= n => true,
-            Ok(s) => {
+            Ok(len) if len >= n => true,
+            Ok(len) => {
                 self.failed_runs += 1;
-                tracing::warn!(?s, n, "CFD head returned too few scores");
+                tracing::warn!(len, n, "CFD head returned too few scores");
                 false
             }
             Err(e) => {
@@ -92,6 +91,12 @@ impl OnnxCfd {
             }
         }
     }
+}
+
+/// Loads ONNX Runtime (the usual search: `ORT_DYLIB_PATH`, then `.venv`) and the head at `path`.
+pub fn load_head(path: &Path) -> Result<OnnxCfd, String> {
+    let rt = rcmot_onnx::init_default(None).map_err(|e| e.to_string())?;
+    OnnxCfd::load(&rt, path, &ModelOptions::default()).map_err(|e| e.to_string())
 }
 
 impl CommonFeatureDiscriminator for OnnxCfd {
