@@ -42,18 +42,32 @@ def run(cmd):
     return r.stdout
 
 
-def one(rcmot, work, preset, seed, cfd):
+def simulate(rcmot, work, preset, seed):
+    """The recording of (preset, seed), unless it is there (or both CFDs already ran on it)."""
     rec = work / f"{preset}-{seed}"
-    if not (rec / "meta.json").exists():
+    done = all((work / f"{preset}-{seed}.{c}.json").exists() for c in ("builtin", "onnx"))
+    if not done and not ((rec / "adc.bin").exists() and (rec / "meta.json").exists()):
         run([rcmot, "sim", "--scenario", preset, "--seed", str(seed), "--seconds", str(PRESETS[preset]),
              "--out", str(rec), "--quiet"])
+
+
+def one(rcmot, work, preset, seed, cfd):
+    rec = work / f"{preset}-{seed}"
     out = work / f"{preset}-{seed}.{cfd}.json"
+    if out.exists():
+        r = json.loads(out.read_text())
+        r.update(preset=preset, seed=seed)
+        return r
+    simulate(rcmot, work, preset, seed)
     if not out.exists():
         out.write_text(run([rcmot, "cfd-eval", "--recording", str(rec), "--cfd", cfd, "--json", "--quiet",
                             "--models", str(REPO / "models"),
                             "--camera-model", str(REPO / "models" / "camera_detector.onnx")]))
     r = json.loads(out.read_text())
     r.update(preset=preset, seed=seed)
+    # The ADC capture (~3 GB per 130 s) is not needed once both CFDs have run on it.
+    if all((work / f"{preset}-{seed}.{c}.json").exists() for c in ("builtin", "onnx")):
+        (rec / "adc.bin").unlink(missing_ok=True)
     return r
 
 
@@ -110,6 +124,8 @@ def main():
         return r
 
     with ThreadPoolExecutor(args.jobs) as ex:
+        # Every recording first, once each (both CFDs read the same one), then the evaluations.
+        list(ex.map(lambda ps: simulate(args.rcmot, args.work, *ps), sorted({(p, s) for p, s, _ in jobs})))
         results = list(ex.map(go, jobs))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"seeds": args.seeds, "results": results}, indent=1) + "\n")

@@ -29,13 +29,10 @@ struct Args {
 fn main() -> Result<()> {
     let args = Args::parse();
     rcmot_ipc::init_tracing(&args.common);
+    // `load` names the file in its errors and resolves `cfd_model` relative to it.
     let calib = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading calibration config {}", path.display()))?;
-            CalibConfig::from_toml(&text)
-                .with_context(|| format!("parsing calibration config {}", path.display()))?
-        }
+        Some(path) => CalibConfig::load(path)
+            .with_context(|| format!("calibration config {}", path.display()))?,
         None => CalibConfig::default(),
     };
     let cfg = CalibrateStageConfig {

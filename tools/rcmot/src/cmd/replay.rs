@@ -61,6 +61,13 @@ pub struct Args {
     /// Score threshold of `--camera-model` (configs/demo.toml passes 0.45 for the shipped model).
     #[arg(long, default_value_t = 0.45, requires = "camera_model")]
     pub camera_conf: f32,
+    /// The learned CFD (the demo's): the radar branch in the radar detector, the image branch
+    /// in the pixel camera, the head in calibrator and tracker — `cfd_radar.onnx`,
+    /// `cfd_image.onnx`, `cfd_head.onnx` from this directory (e.g. `models`). Needs
+    /// `--camera-model` (the image branch needs pixels); the camera then runs inside the replay
+    /// (no `camera_pixels.csv`).
+    #[arg(long, requires = "camera_model")]
+    pub cfd_models: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -145,6 +152,35 @@ pub fn run(args: Args) -> Result<()> {
         cfd_model: None,
     };
     let recording = input_dir(&args.recording, &args.out)?;
+    if let (Some(dir), Some(model)) = (&args.cfd_models, &args.camera_model) {
+        let learned = rcmot_offline::cfd_eval::LearnedCfd::in_dir(dir);
+        for p in [&learned.radar, &learned.image, &learned.head] {
+            anyhow::ensure!(p.is_file(), "--cfd-models: {} is missing", p.display());
+        }
+        let mut cfg = rcmot_offline::pipeline::PipelineConfig {
+            calibrators: vec![calib_cfg],
+            tracker: Some(setup),
+            pixel_camera: Some(rcmot_camera_detect::pixels::PixelDetectorConfig {
+                conf_threshold: args.camera_conf,
+                ..rcmot_camera_detect::pixels::PixelDetectorConfig::for_model(model.clone())
+            }),
+            ..Default::default()
+        };
+        learned.apply(&mut cfg);
+        bar.set_message("(learned CFD, camera on pixels)");
+        let r = rcmot_offline::pipeline::replay_pipeline(
+            &recording,
+            &cfg,
+            &mut |done, total| {
+                bar.set_length(total);
+                bar.set_position(done);
+            },
+            &mut |_| {},
+        )
+        .with_context(|| format!("replaying {}", args.recording.display()))?;
+        bar.finish_and_clear();
+        return write_outputs(&args, &r, None);
+    }
     let pixels = match &args.camera_model {
         Some(model) => {
             anyhow::ensure!(
@@ -183,6 +219,15 @@ pub fn run(args: Args) -> Result<()> {
     )
     .with_context(|| format!("replaying {}", args.recording.display()))?;
     bar.finish_and_clear();
+    write_outputs(&args, &r, pixels.as_ref().map(|(_, s)| s))
+}
+
+/// Writes the tracks, detections, calibration and `replay.json` of a replay into `--out`.
+fn write_outputs(
+    args: &Args,
+    r: &rcmot_offline::pipeline::ReplayOutput,
+    pixels: Option<&rcmot_offline::pixel_camera::PixelCameraSummary>,
+) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     for kind in TrackerKind::ALL {
@@ -228,8 +273,11 @@ pub fn run(args: Args) -> Result<()> {
         info["camera_rows_duplicate"] = rows.duplicate_rows.into();
         info["camera_rows_truncated"] = rows.truncated_rows.into();
     }
-    if let Some((_, px)) = &pixels {
+    if let Some(px) = pixels {
         info["pixel_camera"] = serde_json::to_value(px)?;
+    }
+    if let Some(d) = &args.cfd_models {
+        info["cfd"] = serde_json::json!({ "learned": d.display().to_string() });
     }
     let p = args.out.join("replay.json");
     std::fs::write(&p, serde_json::to_string_pretty(&info)? + "\n")
