@@ -80,12 +80,6 @@ def fmt(vals, digits=2):
     return f"{m:.{digits}f} ± {s:.{digits}f}"
 
 
-def recovery(r):
-    v = [d["reconverged_after_s"] for d in r["decalibration"]]
-    v = [x for x in v if x is not None]
-    return statistics.mean(v) if v and len(v) == len(r["decalibration"]) else None
-
-
 METRICS = [
     ("pair precision", lambda r: r["pair_precision"], 3),
     ("pair recall", lambda r: r["pair_recall"], 3),
@@ -93,7 +87,6 @@ METRICS = [
     ("first estimate (s)", lambda r: r["first_estimate_s"], 1),
     ("CamToRad 30 s (m)", lambda r: r["cam_to_rad_30s_m"], 2),
     ("CamToRad 120 s (m)", lambda r: r["cam_to_rad_120s_m"], 2),
-    ("decal. recovery (s)", recovery, 1),
     ("fusion MOTA (%)", lambda r: r["fusion_mota"], 1),
     ("fusion FPR (%)", lambda r: r["fusion_fpr"], 1),
 ]
@@ -139,6 +132,18 @@ def main():
             if all(v is None for v in b + o):
                 continue
             lines.append(f"| {p} | {name} | {fmt(b, d)} | {fmt(o, d)} | {fmt(diff, d)} |")
+    # Decalibration: per event (the camera is knocked at 15 s and at 28 s), how often and how fast
+    # the online error came back (calibration report's rule) before the recording ended.
+    lines += ["", "| decalibration recovery | built-in | learned |", "| --- | --- | --- |"]
+    for k, t in enumerate([15, 28]):
+        cells = []
+        for c in ["builtin", "onnx"]:
+            v = [by[(p, s, c)]["decalibration"][k]["reconverged_after_s"]
+                 for p in PRESETS for s in seeds(args.seeds)
+                 if (p, s, c) in by and len(by[(p, s, c)]["decalibration"]) > k]
+            got = sorted(x for x in v if x is not None)
+            cells.append(f"{len(got)} of {len(v)} recovered" + (f", after {', '.join(f'{x:.0f}' for x in got)} s" if got else ""))
+        lines.append(f"| knock at {t} s | {cells[0]} | {cells[1]} |")
     print("\n".join(lines))
 
 

@@ -281,6 +281,9 @@ impl rcmot_config::Validate for DetectorConfig {
                 "backend = \"yolo\" needs a [yolo] table (model path)",
             ));
         }
+        if let Some(c) = &self.cfd {
+            check::in_range("cfd.intra_threads", c.intra_threads as f64, 0.0, 1024.0)?;
+        }
         if let Some(y) = &self.yolo {
             check::in_range("yolo.conf_threshold", f64::from(y.conf_threshold), 0.0, 1.0)?;
             check::in_range("yolo.iou_threshold", f64::from(y.iou_threshold), 0.0, 1.0)?;

@@ -258,8 +258,20 @@ pub fn validate_file(
             }
         }
         Kind::CalibConfig => {
-            rcmot_calibrate::CalibConfig::from_toml(&text).with_context(|| origin.clone())?;
-            String::new()
+            let c = rcmot_calibrate::CalibConfig::load(path).with_context(|| origin.clone())?;
+            match (c.cfd, &c.cfd_model) {
+                (rcmot_assoc::cfd::CfdKind::Builtin, _) => "cfd builtin".to_string(),
+                (rcmot_assoc::cfd::CfdKind::Onnx, Some(m)) if m.is_file() => {
+                    format!("cfd onnx, head {}", m.display())
+                }
+                (rcmot_assoc::cfd::CfdKind::Onnx, Some(m)) => anyhow::bail!(
+                    "{origin}: cfd_model {} does not exist (relative paths are relative to the file)",
+                    m.display()
+                ),
+                (rcmot_assoc::cfd::CfdKind::Onnx, None) => {
+                    anyhow::bail!("{origin}: cfd = \"onnx\" needs cfd_model")
+                }
+            }
         }
         Kind::Track => {
             rcmot_track::TrackConfig::parse(&text).with_context(|| origin.clone())?;
