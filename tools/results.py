@@ -6,6 +6,7 @@ usage: tools/results.py [--seeds tune|eval|all] [--seconds 40] [--jobs 2] [--pre
                         [--out docs/results.md] [--max-dist 2.0] [--keep-recordings]
                         [--tag NAME] [--first N] [--report-only]
                         [--camera-model models/camera_detector.onnx | --no-pixels]
+                        [--cfd-models models | --no-learned]
 
 Evaluation discipline (docs/tracking.md): seeds 1–10 are the *tuning* set (choose parameters on
 these only), seeds 101–110 the *held-out* set (the headline numbers; never tune on them), 1000+
@@ -17,7 +18,8 @@ calibration starts from nothing), and for the sensor-failure presets a second re
 with the calibration the first pass estimated (`--initial-calibration`, as the calibrate process
 reloads its persisted calibration.json), a third replay with the camera on pixels (`--camera-model`: every
 camera frame rendered as camera_ingest renders it live and detected by the shipped detector, as in
-configs/demo.toml; cold start), then `rcmot eval --json --per-class` (CLEAR MOT, HOTA,
+configs/demo.toml; cold start), a fourth with the camera on pixels and the demo's learned CFD
+(`--cfd-models`, models/cfd.md), then `rcmot eval --json --per-class` (CLEAR MOT, HOTA,
 IDF1) for the radar, camera and fusion trackers of every pass. Writes docs/results.md (mean ± 95 % CI over
 seeds, Student t) and trajectory plots docs/results/<preset>.png (ground truth vs each tracker,
 first seed of the headline set) with a small built-in PNG writer (no matplotlib needed).
@@ -118,6 +120,8 @@ def passes(preset, args=None):
     p = ["cold", "warm"] if preset in FAILURE else ["cold"]
     if args is not None and args.camera_model:
         p.append("pixels")
+        if args.cfd_models:
+            p.append("learned")
     return p
 
 
@@ -125,7 +129,7 @@ def cached(args, preset, seed):
     """{pass: {tracker: eval json}} of the passes fully cached for (preset, seed)."""
     d = run_dir(args, preset, seed)
     res = {}
-    for p in ("cold", "warm", "pixels"):
+    for p in ("cold", "warm", "pixels", "learned"):
         files = [os.path.join(d, f"eval_{p}_{t}.json") for t in TRACKERS]
         if all(os.path.exists(f) for f in files):
             res[p] = {}
@@ -158,6 +162,8 @@ def one_run(args, preset, seed):
         extra = []
         if p == "pixels":
             extra = ["--camera-model", args.camera_model, "--camera-conf", "0.45"]
+        if p == "learned":
+            extra = ["--camera-model", args.camera_model, "--camera-conf", "0.45", "--cfd-models", args.cfd_models]
         if p == "warm":
             calib = os.path.join(d, "out_cold", "calibration.json")
             if not os.path.exists(calib):
@@ -318,11 +324,18 @@ def main():
     ap.add_argument("--camera-model", default="models/camera_detector.onnx",
                     help="camera detector of the pixel pass (rendered frames → YOLO, as configs/demo.toml)")
     ap.add_argument("--no-pixels", action="store_true", help="skip the pixel-camera pass")
+    ap.add_argument("--cfd-models", default="models",
+                    help="directory of the learned CFD for the fourth pass (pixels + learned CFD, the demo)")
+    ap.add_argument("--no-learned", action="store_true", help="skip the learned-CFD pass")
     args = ap.parse_args()
     if args.no_pixels:
         args.camera_model = None
     elif not os.path.exists(args.camera_model):
         ap.error(f"--camera-model {args.camera_model} missing (or pass --no-pixels)")
+    if args.no_learned or not args.camera_model:
+        args.cfd_models = None
+    elif not all(os.path.exists(os.path.join(args.cfd_models, f"cfd_{k}.onnx")) for k in ("radar", "image", "head")):
+        ap.error(f"--cfd-models {args.cfd_models}: cfd_radar/image/head.onnx missing (or pass --no-learned)")
     presets = [p for p in args.presets.split(",") if p]
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
@@ -389,14 +402,15 @@ PIXEL_COLUMNS = [("mota", "MOTA %"), ("hota", "HOTA %"), ("idf1", "IDF1 %"), ("f
                  ("class_accuracy", "class acc %")]
 
 
-def pixel_table(L, presets, table, s):
-    """Camera and fusion trackers with the box-simulator camera (cold) and the pixel camera:
-    box → pixels per metric, and the paired difference (pixels − box) with its 95 % CI."""
-    L.append("| preset | tracker | " + " | ".join(f"{h} box → pixels (Δ)" for _, h in PIXEL_COLUMNS)
+def pixel_table(L, presets, table, s, a="cold", b="pixels", names=("box", "pixels")):
+    """Camera and fusion trackers of pass `a` (default: the box-simulator camera, cold) and pass
+    `b` (default: the pixel camera): a → b per metric, and the paired difference (b − a) with
+    its 95 % CI."""
+    L.append("| preset | tracker | " + " | ".join(f"{h} {names[0]} → {names[1]} (Δ)" for _, h in PIXEL_COLUMNS)
              + " | seeds |")
     L.append("|---|---|" + "---|" * len(PIXEL_COLUMNS) + "---|")
     for preset in presets:
-        box, pix = table.get((s, preset, "cold")), table.get((s, preset, "pixels"))
+        box, pix = table.get((s, preset, a)), table.get((s, preset, b))
         if not box or not pix:
             continue
         for t in ("camera", "fusion"):
@@ -460,6 +474,17 @@ def write_md(args, presets, sets, table, plots_dir):
                  "in `configs/demo.toml` (`rcmot replay --camera-model`). Δ = pixels − box, mean ± "
                  "95 % CI of the per-seed differences. The radar tracker is the same in both.\n")
         pixel_table(L, presets, table, s)
+        L.append("")
+    for s in sets:
+        if not any(k[0] == s and k[2] == "learned" for k in table):
+            continue
+        L.append(f"## The learned CFD vs the built-in CFD, camera on pixels, {title(s)} (cold start)\n")
+        L.append("The pixel pass above (built-in CFD) against the same recordings replayed with the "
+                 "demo's learned CFD (`rcmot replay --camera-model … --cfd-models models`: radar "
+                 "branch in the radar detector, image branch in the pixel camera, head in calibrator "
+                 "and tracker; models/cfd.md). Δ = learned − built-in, mean ± 95 % CI of the per-seed "
+                 "differences.\n")
+        pixel_table(L, presets, table, s, "pixels", "learned", ("built-in", "learned"))
         L.append("")
     for s in sets:
         L.append(f"## Person vs car, {title(s)} (paper Table V layout; cold start)\n")
