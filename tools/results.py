@@ -371,7 +371,7 @@ def main_table(L, presets, table, s):
     L.append("| preset | start | tracker | " + " | ".join(h for _, h, _ in COLUMNS) + " | seeds |")
     L.append("|---|---|---|" + "---|" * len(COLUMNS) + "---|")
     for preset in presets:
-        for p in ("cold", "warm", "pixels"):
+        for p in ("cold", "warm", "pixels", "learned"):
             per = table.get((s, preset, p))
             if not per:
                 continue
@@ -402,15 +402,15 @@ PIXEL_COLUMNS = [("mota", "MOTA %"), ("hota", "HOTA %"), ("idf1", "IDF1 %"), ("f
                  ("class_accuracy", "class acc %")]
 
 
-def pixel_table(L, presets, table, s, a="cold", b="pixels", names=("box", "pixels")):
-    """Camera and fusion trackers of pass `a` (default: the box-simulator camera, cold) and pass
-    `b` (default: the pixel camera): a → b per metric, and the paired difference (b − a) with
-    its 95 % CI."""
+def pixel_table(L, presets, table, s, pass_a="cold", pass_b="pixels", names=("box", "pixels")):
+    """Camera and fusion trackers of `pass_a` (default: the box-simulator camera, cold) and
+    `pass_b` (default: the pixel camera): a → b per metric, and the paired difference (b − a)
+    with its 95 % CI."""
     L.append("| preset | tracker | " + " | ".join(f"{h} {names[0]} → {names[1]} (Δ)" for _, h in PIXEL_COLUMNS)
              + " | seeds |")
     L.append("|---|---|" + "---|" * len(PIXEL_COLUMNS) + "---|")
     for preset in presets:
-        box, pix = table.get((s, preset, a)), table.get((s, preset, b))
+        box, pix = table.get((s, preset, pass_a)), table.get((s, preset, pass_b))
         if not box or not pix:
             continue
         for t in ("camera", "fusion"):
