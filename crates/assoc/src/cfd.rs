@@ -7,8 +7,10 @@
 //!   consistency of image rows ↔ radar depth and image columns ↔ azimuth across the objects of a
 //!   frame, motion consistency of short tracklets (relative box-height rate ↔ −range-rate / range;
 //!   lateral image motion ↔ azimuth rate), and class plausibility of the radar return's extent.
-//! * `rcmot_calibrate::onnx_cfd::OnnxCfd` (feature `onnx` of `rcmot-calibrate`) — the paper's learned head (concat of 128-d
-//!   radar and 128-d image features → MLP → sigmoid) as an ONNX model.
+//! * `rcmot_assoc::onnx_cfd::OnnxCfd` (feature `onnx`; re-exported as
+//!   `rcmot_calibrate::onnx_cfd`) — the paper's learned head (concat of the 128-d radar and
+//!   image embeddings → MLP → sigmoid) as an ONNX model; the shipped one is
+//!   `models/cfd_head.onnx` (models/cfd.md), selected by [`CfdKind::Onnx`].
 //!
 //! Matching ([`match_unique`]) keeps a pair only when its score reaches the threshold (default 0.8)
 //! and no other candidate in its row or column does (one-to-one; ambiguous pairs are skipped).

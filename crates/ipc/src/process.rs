@@ -218,7 +218,20 @@ impl ProcessContext {
         let name = args.name.clone().unwrap_or_else(|| default_name.to_owned());
         let namespace = args.namespace();
         let node = IpcNode::new(&name, &namespace)?;
-        let (cleaned, failed) = node.cleanup_dead_nodes();
+        // A clean-up can fail while another process of the namespace touches the dead node's
+        // services at the same moment (seen when a predecessor was SIGKILLed right after its
+        // start): retried a few times, 10 ms apart, before the remainder is left to the
+        // supervisor's clean-up.
+        let (mut cleaned, mut failed) = node.cleanup_dead_nodes();
+        for _ in 0..5 {
+            if failed == 0 {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            let (c, f) = node.cleanup_dead_nodes();
+            cleaned += c;
+            failed = f;
+        }
         if cleaned + failed > 0 {
             tracing::info!(cleaned, failed, "cleaned up dead iceoryx2 nodes");
         }
@@ -258,6 +271,16 @@ impl ProcessContext {
     /// Sends the final telemetry sample; the node is dropped afterwards, removing its
     /// resources.
     pub fn finish(mut self) {
+        // Dead nodes of the namespace whose clean-up at start failed or raced (a predecessor
+        // killed while this one started) are tried once more, so a clean stop leaves nothing.
+        let (cleaned, failed) = self.node.cleanup_dead_nodes();
+        if cleaned + failed > 0 {
+            tracing::info!(
+                cleaned,
+                failed,
+                "cleaned up dead iceoryx2 nodes at shutdown"
+            );
+        }
         let now = shm_types::monotonic_ns();
         if let Err(e) = self.telemetry.publish(now, FLAG_FINAL) {
             tracing::warn!(error = %e, "final telemetry publish failed");
