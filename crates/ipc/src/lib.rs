@@ -54,6 +54,7 @@ pub mod process;
 pub mod runtime;
 pub mod service;
 pub mod sizing;
+pub mod stale;
 pub mod stats;
 pub mod telemetry;
 
@@ -76,5 +77,6 @@ pub use sizing::{
     MLOCKALL_ENV, SERVICE_SIZING_ENV, SizingEnvError, SizingOverrides, SizingPatch, lock_memory,
     mlockall_requested,
 };
+pub use stale::{CleanupReport, cleanup_dead_nodes, remove_stale_service_configs};
 pub use stats::{InputPort, SeqTracker, StageCounters};
 pub use telemetry::{TelemetryPublisher, TelemetryReport, TelemetrySubscriber, decode_telemetry};

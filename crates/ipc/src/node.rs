@@ -1,6 +1,7 @@
 //! The iceoryx2 node of a process: namespace, per-namespace iceoryx2 config, shutdown latch.
 
 use std::cell::Cell;
+use std::sync::atomic::{AtomicI32, AtomicUsize, Ordering};
 use std::time::Duration;
 
 use iceoryx2::config::Config;
@@ -319,12 +320,60 @@ pub unsafe fn remove_namespace_segment(namespace: &str) -> Result<bool, NodeErro
     })
 }
 
+/// SIGINT or SIGTERM received by this process since the first [`IpcNode`] (0: none).
+static TERMINATION_SIGNAL: AtomicI32 = AtomicI32::new(0);
+/// The handlers of SIGINT and SIGTERM installed before [`latch_signal`] (iceoryx2's).
+static PREVIOUS_HANDLERS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
+static LATCH: std::sync::Once = std::sync::Once::new();
+
+/// Signal handler: latches the signal for [`IpcNode::shutdown_requested`], then calls the
+/// handler it replaced (iceoryx2's, which records the signal for its own waits).
+extern "C" fn latch_signal(signal: libc::c_int) {
+    TERMINATION_SIGNAL.store(signal, Ordering::Relaxed);
+    let slot = usize::from(signal == libc::SIGTERM);
+    let prev = PREVIOUS_HANDLERS[slot].load(Ordering::Relaxed);
+    if prev != libc::SIG_DFL && prev != libc::SIG_IGN && prev != 0 {
+        // SAFETY: `prev` is a plain (not SA_SIGINFO) handler installed before us
+        // (`install_signal_latch` only stores those); calling it is what the kernel would do.
+        let f: extern "C" fn(libc::c_int) = unsafe { std::mem::transmute(prev) };
+        f(signal);
+    }
+}
+
+/// Installs [`latch_signal`] for SIGINT and SIGTERM once per process, after iceoryx2 installed
+/// its own handler (which it does once, on first use).
+///
+/// iceoryx2 keeps only the *last* signal in one global that several of its calls reset before
+/// they run (`SignalHandler::call_and_fetch`, around every interruptible system call): a SIGINT
+/// that arrives while a process opens its services (a timed wait on a service that hangs in
+/// creation, a file lock) was lost, and the process ran on until it was killed
+/// (`tools/kill-at-start.sh` found 2 in ~150 start-ups under load). The latch never forgets.
+fn install_signal_latch() {
+    LATCH.call_once(|| {
+        for (slot, signal) in [libc::SIGINT, libc::SIGTERM].into_iter().enumerate() {
+            // SAFETY: plain sigaction calls with zeroed, then filled, structs.
+            unsafe {
+                let mut new: libc::sigaction = std::mem::zeroed();
+                new.sa_sigaction = latch_signal as *const () as libc::sighandler_t;
+                libc::sigemptyset(&mut new.sa_mask);
+                let mut old: libc::sigaction = std::mem::zeroed();
+                if libc::sigaction(signal, &new, &mut old) != 0 {
+                    tracing::warn!(signal, "installing the termination-signal latch failed");
+                    continue;
+                }
+                if old.sa_flags & libc::SA_SIGINFO == 0 {
+                    PREVIOUS_HANDLERS[slot].store(old.sa_sigaction, Ordering::Relaxed);
+                }
+            }
+        }
+    });
+}
+
 /// One process's iceoryx2 node plus the rcmot conventions around it.
 ///
-/// Termination: iceoryx2 installs its own SIGINT/SIGTERM handler (and re-installs it lazily, e.g.
-/// when shared memory is created), so rcmot does not install one of its own; the signal is
-/// fetched with `Node::wait(0)` in [`IpcNode::shutdown_requested`] and latched, because iceoryx2
-/// consumes it on read.
+/// Termination: iceoryx2 installs its own SIGINT/SIGTERM handler on first use; rcmot chains a
+/// latch in front of it ([`install_signal_latch`]: iceoryx2 alone can lose a signal that arrives
+/// during start-up). [`IpcNode::shutdown_requested`] reads the latch and `Node::wait(0)`.
 #[derive(Debug)]
 pub struct IpcNode {
     node: Node<ipc::Service>,
@@ -376,8 +425,10 @@ impl IpcNode {
             shutdown: Cell::new(false),
             sizing,
         };
-        // Installs iceoryx2's signal handler now, before the first frame (it is lazy).
+        // Installs iceoryx2's signal handler now, before the first frame (it is lazy), and
+        // the latch in front of it.
         let _ = me.shutdown_requested();
+        install_signal_latch();
         Ok(me)
     }
 
@@ -418,6 +469,12 @@ impl IpcNode {
         if self.shutdown.get() {
             return true;
         }
+        let latched = TERMINATION_SIGNAL.load(Ordering::Relaxed);
+        if latched != 0 {
+            tracing::info!(node = %self.name, signal = latched, "termination requested");
+            self.shutdown.set(true);
+            return true;
+        }
         match self.node.wait(Duration::ZERO) {
             Ok(()) => false,
             Err(NodeWaitFailure::Interrupt | NodeWaitFailure::TerminationRequest) => {
@@ -433,11 +490,11 @@ impl IpcNode {
         self.shutdown.set(true);
     }
 
-    /// Removes the resources of dead nodes of this namespace (crashed processes). Returns
-    /// (cleaned up, failed).
+    /// Removes the resources of dead nodes of this namespace (crashed processes), including
+    /// those iceoryx2 cannot clean by itself ([`crate::stale`]). Returns (cleaned up, failed).
     pub fn cleanup_dead_nodes(&self) -> (u64, u64) {
-        let state = self.node.try_cleanup_dead_nodes();
-        (state.cleanups, state.failed_cleanups)
+        let r = crate::stale::cleanup_dead_nodes(self.node.config());
+        (r.cleaned, r.failed)
     }
 }
 

@@ -25,6 +25,10 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use shm_types::{ServiceSizing, service_names as names};
 
 use crate::node::IpcNode;
@@ -217,6 +221,50 @@ fn retry_open<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> 
     }
 }
 
+/// An `open_or_create` failure that says the service hangs in creation (its static config was
+/// never finalised).
+trait HangsInCreation {
+    fn hangs_in_creation(&self) -> bool;
+}
+
+impl HangsInCreation for PublishSubscribeOpenOrCreateError {
+    fn hangs_in_creation(&self) -> bool {
+        matches!(
+            self,
+            Self::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation)
+                | Self::PublishSubscribeCreateError(PublishSubscribeCreateError::HangsInCreation)
+        )
+    }
+}
+
+impl HangsInCreation for EventOpenOrCreateError {
+    fn hangs_in_creation(&self) -> bool {
+        matches!(self, Self::EventOpenError(EventOpenError::HangsInCreation))
+    }
+}
+
+/// [`retry_open`] for a service's `open_or_create`: a service that still hangs in creation
+/// after it (a process was killed while creating it, so it would hang for good) has its
+/// unfinalised static config removed ([`crate::stale::remove_stale_service_configs`], older
+/// than iceoryx2's creation timeout, which the open waited) and is opened once more.
+fn retry_open_service<T, E: Debug + HangsInCreation>(
+    node: &IpcNode,
+    mut f: impl FnMut() -> Result<T, E>,
+) -> Result<T, E> {
+    match retry_open(&mut f) {
+        Err(e) if e.hangs_in_creation() => {
+            let config = node.node().config();
+            let removed =
+                crate::stale::remove_stale_service_configs(config, config.global.creation_timeout);
+            if removed == 0 {
+                return Err(e);
+            }
+            retry_open(f)
+        }
+        r => r,
+    }
+}
+
 /// Opens (or creates) the pub/sub service `$service` with payload `$p`, header `$h` and every
 /// sizing field set explicitly (the caller's `$sizing` with the node's run overrides, see
 /// [`IpcNode::sizing`]); evaluates to `Result<(String, PortFactory, ServiceSizing), OpenError>`.
@@ -227,7 +275,7 @@ macro_rules! open_pubsub {
         let full = node.full_name($service);
         match service_name(&full) {
             Err(e) => Err(e),
-            Ok(name) => retry_open(|| {
+            Ok(name) => retry_open_service(node, || {
                 node.node()
                     .service_builder(&name)
                     .publish_subscribe::<$p>()
@@ -262,7 +310,7 @@ fn open_event(
 > {
     let full = node.full_name(wake);
     let name = service_name(&full)?;
-    let factory = retry_open(|| {
+    let factory = retry_open_service(node, || {
         node.node()
             .service_builder(&name)
             .event()

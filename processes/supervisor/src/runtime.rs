@@ -263,31 +263,20 @@ pub fn shm_files(ns: &str) -> Vec<(String, u64, u64)> {
         .collect()
 }
 
-/// Removes the resources of every dead iceoryx2 node of namespace `ns`; returns how many.
+/// Removes the resources of every dead iceoryx2 node of namespace `ns` (see
+/// [`rcmot_ipc::stale`]); returns how many.
 pub fn cleanup_dead_nodes(ns: &str) -> usize {
     let Ok(config) = rcmot_ipc::iceoryx_config(ns) else {
         return 0;
     };
-    let mut dead = Vec::new();
-    let _ = Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Dead(view) = state {
-            dead.push(view);
-        }
-        CallbackProgression::Continue
-    });
-    let mut n = 0;
-    for view in dead {
-        match view.try_remove_stale_resources() {
-            Ok(()) => n += 1,
-            Err(e) => tracing::debug!("removing stale node resources: {e:?}"),
-        }
-    }
-    n
+    rcmot_ipc::cleanup_dead_nodes(&config).cleaned as usize
 }
 
 /// When no node of namespace `ns` is alive or dead any more, removes iceoryx2's per-domain
 /// global management segment (`<prefix>…node.<version>.global_mgmt`), which iceoryx2 keeps on
-/// purpose; with it gone nothing of the run is left in /dev/shm. Returns whether it was removed.
+/// purpose; with it gone nothing of the run is left in /dev/shm. Also removes the service
+/// configs a process killed while creating a service left unfinalised (nobody is creating one
+/// now). Returns whether the segment was removed.
 pub fn remove_namespace_segment(ns: &str) -> bool {
     let Ok(config) = rcmot_ipc::iceoryx_config(ns) else {
         return false;
@@ -300,6 +289,7 @@ pub fn remove_namespace_segment(ns: &str) -> bool {
     if any {
         return false;
     }
+    rcmot_ipc::remove_stale_service_configs(&config, std::time::Duration::ZERO);
     // SAFETY: the node list of the namespace is empty, so no process of this namespace uses the
     // segment; namespaces are private to one run (`rcmot run` refuses a namespace in use).
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
