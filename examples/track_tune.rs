@@ -231,18 +231,6 @@ fn track(c: &Cache, cfg: TrackConfig, warm: bool) -> Result<[Vec<TrackRow>; 3]> 
     Ok(cols.map(|c| c.rows))
 }
 
-fn objects(rows: &[TrackRow]) -> Vec<Object> {
-    rows.iter()
-        .map(|r| Object {
-            frame: r.frame,
-            id: r.id,
-            class: r.class,
-            x: r.x as f64,
-            y: r.y as f64,
-        })
-        .collect()
-}
-
 fn run(args: &[String]) -> Result<()> {
     let mut cfg = TrackConfig::default();
     let mut warm = false;
@@ -265,13 +253,17 @@ fn run(args: &[String]) -> Result<()> {
     for d in dirs {
         let c = load(&d)?;
         let rows = track(&c, cfg, warm)?;
-        let gt = objects(&read_gt_csv(&d.join("gt.csv"))?);
+        let gt = Object::from_rows(&read_gt_csv(&d.join("gt.csv"))?);
         for (k, name) in names.iter().enumerate() {
             if let Some(o) = &tracks_out {
                 std::fs::create_dir_all(o)?;
                 write_tracks_csv(&o.join(format!("tracks_{name}.csv")), &rows[k])?;
             }
-            let m = evaluate(&gt, &objects(&rows[k]), &EvalConfig { max_dist_m: 2.0 })?;
+            let m = evaluate(
+                &gt,
+                &Object::from_rows(&rows[k]),
+                &EvalConfig { max_dist_m: 2.0 },
+            )?;
             let t = &m.total;
             println!(
                 "{}",

@@ -87,18 +87,6 @@ fn sequence(seed: u64) -> (Vec<GtRow>, Vec<GtRow>) {
     (gt, hyp)
 }
 
-fn objects(rows: &[GtRow]) -> Vec<Object> {
-    rows.iter()
-        .map(|r| Object {
-            frame: r.frame,
-            id: r.id,
-            class: r.class,
-            x: r.x as f64,
-            y: r.y as f64,
-        })
-        .collect()
-}
-
 #[test]
 fn clear_mot_matches_py_motmetrics() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -120,8 +108,8 @@ fn clear_mot_matches_py_motmetrics() {
         let gt = rcmot_recording::read_gt_csv(&gp).unwrap();
         let hyp = rcmot_recording::read_tracks_csv(&hp).unwrap();
         let m = evaluate(
-            &objects(&gt),
-            &objects(&hyp),
+            &Object::from_rows(&gt),
+            &Object::from_rows(&hyp),
             &EvalConfig { max_dist_m: 2.0 },
         )
         .unwrap();

@@ -9,7 +9,7 @@
 
 use rcmot_eval::{EvalConfig, Object, evaluate};
 use rcmot_offline::{ReplayOutput, TrackerSetup, replay};
-use rcmot_recording::{GtRow, read_gt_csv};
+use rcmot_recording::read_gt_csv;
 use rcmot_sim::{RecordOptions, Scenario, write_recording};
 use rcmot_track::TrackConfig;
 use std::collections::HashMap;
@@ -22,18 +22,6 @@ fn simulate(preset: &str, seconds: f64, seed: u64, dir: &Path) {
         seed: Some(seed),
     };
     write_recording(&s, dir, &opts, &mut |_, _| {}).unwrap();
-}
-
-fn objects(rows: &[GtRow]) -> Vec<Object> {
-    rows.iter()
-        .map(|r| Object {
-            frame: r.frame,
-            id: r.id,
-            class: r.class,
-            x: r.x as f64,
-            y: r.y as f64,
-        })
-        .collect()
 }
 
 fn run(dir: &Path, initial: Option<shm_types::Calibration>) -> ReplayOutput {
@@ -70,11 +58,15 @@ fn fusion_misses_less_than_radar_on_controlled_1() {
         simulate("controlled-1", 24.0, seed, d.path());
         let r = run(d.path(), None);
         assert!(r.calibration.is_some(), "the online calibration converged");
-        let gt = objects(&read_gt_csv(&d.path().join("gt.csv")).unwrap());
+        let gt = Object::from_rows(&read_gt_csv(&d.path().join("gt.csv")).unwrap());
         let eval = |k: usize| {
-            evaluate(&gt, &objects(&r.tracks[k]), &EvalConfig::default())
-                .unwrap()
-                .total
+            evaluate(
+                &gt,
+                &Object::from_rows(&r.tracks[k]),
+                &EvalConfig::default(),
+            )
+            .unwrap()
+            .total
         };
         let (rm, fm) = (eval(0), eval(2));
         eprintln!(

@@ -50,6 +50,26 @@ pub struct Object {
     pub y: f64,
 }
 
+impl From<&rcmot_recording::GtRow> for Object {
+    /// A `gt.csv` or `tracks.csv` row (`TrackRow` is the same type).
+    fn from(r: &rcmot_recording::GtRow) -> Self {
+        Self {
+            frame: r.frame,
+            id: r.id,
+            class: r.class,
+            x: f64::from(r.x),
+            y: f64::from(r.y),
+        }
+    }
+}
+
+impl Object {
+    /// The objects of `gt.csv` or `tracks.csv` rows, in order.
+    pub fn from_rows(rows: &[rcmot_recording::GtRow]) -> Vec<Self> {
+        rows.iter().map(Self::from).collect()
+    }
+}
+
 /// Evaluation parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalConfig {

@@ -247,17 +247,7 @@ pub fn evaluate(
     // Fusion MOTA against gt.csv.
     let rec = rcmot_recording::Recording::open(dir)?;
     let gt = rcmot_recording::read_gt_csv(&rec.gt_csv)?;
-    let obj = |rows: &[rcmot_recording::GtRow]| -> Vec<rcmot_eval::Object> {
-        rows.iter()
-            .map(|r| rcmot_eval::Object {
-                frame: r.frame,
-                id: r.id,
-                class: r.class,
-                x: r.x as f64,
-                y: r.y as f64,
-            })
-            .collect()
-    };
+    let obj = rcmot_eval::Object::from_rows;
     let m = rcmot_eval::evaluate(
         &obj(&gt),
         &obj(&out.tracks[TrackerKind::Fusion as usize]),

@@ -51,18 +51,6 @@ pub struct Args {
     pub tracker_name: Option<String>,
 }
 
-fn objects(rows: &[GtRow]) -> Vec<Object> {
-    rows.iter()
-        .map(|r| Object {
-            frame: r.frame,
-            id: r.id,
-            class: r.class,
-            x: r.x as f64,
-            y: r.y as f64,
-        })
-        .collect()
-}
-
 /// `rcmot_mcap::is_mcap` (here also without the `mcap` feature, to say it is needed).
 fn is_mcap(path: &Path) -> bool {
     path.extension()
@@ -81,7 +69,7 @@ fn read_files(gt: &Path, tracks: &Path, channel: &str) -> Result<(Vec<Object>, V
     } else {
         read_tracks_csv(tracks).with_context(|| format!("reading {}", tracks.display()))?
     };
-    Ok((objects(&gt_rows), objects(&tr_rows)))
+    Ok((Object::from_rows(&gt_rows), Object::from_rows(&tr_rows)))
 }
 
 #[cfg(feature = "mcap")]
