@@ -29,7 +29,7 @@ pub mod model;
 pub mod pixels;
 pub mod yolo;
 
-pub use model::{FeatureModel, Model, ModelError, ModelOptions, TensorInfo};
+pub use model::{FeatureModel, Model, ModelError, ModelOptions, TensorInfo, scatter_rows};
 pub use pixels::{FrameView, FrameViewError, Letterboxer, Resize};
 pub use yolo::{
     Detection, Letterbox, NamesError, YoloDecodeError, YoloLayout, YoloMetadata, YoloModel,

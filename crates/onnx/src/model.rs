@@ -375,6 +375,72 @@ impl Model {
         out[..n].copy_from_slice(&data[..n]);
         Ok(data.len())
     }
+
+    /// The declared shape of the f32 input `name`, checked against `[N, trailing…]`: the first
+    /// (batch) dimension is free, and so is each trailing one given as `None`. A missing input,
+    /// another element type or another shape is a [`ModelError::Signature`] naming the model,
+    /// the input and the expected layout.
+    pub fn f32_input_shape(
+        &self,
+        name: &str,
+        trailing: &[Option<i64>],
+    ) -> Result<Vec<i64>, ModelError> {
+        let Some(i) = self.inputs.iter().find(|i| i.name == name) else {
+            let names: Vec<&str> = self.inputs.iter().map(|i| i.name.as_str()).collect();
+            return Err(self.sig(format!(
+                "needs an input named `{name}` (inputs: {})",
+                names.join(", ")
+            )));
+        };
+        let fits = i.shape.len() == trailing.len() + 1
+            && i.shape[1..]
+                .iter()
+                .zip(trailing)
+                .all(|(&d, want)| want.map_or(d > 0, |w| d == w));
+        if !i.is_f32 || !fits {
+            let expected: Vec<String> = trailing
+                .iter()
+                .enumerate()
+                .map(|(k, d)| d.map_or_else(|| format!("D{k}"), |d| d.to_string()))
+                .collect();
+            return Err(self.sig(format!(
+                "input `{name}` has shape {:?}{}; expected f32 [N, {}]",
+                i.shape,
+                if i.is_f32 { "" } else { " (not f32)" },
+                expected.join(", ")
+            )));
+        }
+        Ok(i.shape.clone())
+    }
+
+    /// Checks that the model has an output `name` whose last dimension is `last`.
+    pub fn check_output_last_dim(&self, name: &str, last: i64) -> Result<(), ModelError> {
+        match self.outputs.iter().find(|o| o.name == name) {
+            Some(o) if o.shape.last() == Some(&last) => Ok(()),
+            Some(o) => Err(self.sig(format!(
+                "output `{name}` has shape {:?}; expected [N, {last}]",
+                o.shape
+            ))),
+            None => Err(self.sig(format!("needs an output named `{name}`"))),
+        }
+    }
+}
+
+/// Writes row `k` of a batched model output `out` (rows of `row.len()` values) into the `k`-th
+/// of `rows`, non-finite values as 0; every row is zeroed when `ok` is false (a failed run) or
+/// `out` is too short for it. For the per-detection embeddings of the CFD branches.
+pub fn scatter_rows<'a>(out: &[f32], ok: bool, rows: impl Iterator<Item = &'a mut [f32]>) {
+    for (k, row) in rows.enumerate() {
+        let len = row.len();
+        match out.get(k * len..(k + 1) * len) {
+            Some(src) if ok => {
+                for (d, x) in row.iter_mut().zip(src) {
+                    *d = if x.is_finite() { *x } else { 0.0 };
+                }
+            }
+            _ => row.fill(0.0),
+        }
+    }
 }
 
 /// An image feature extractor: input `[1, 3, H, W]` (RGB in [0, 1]), output with 128 values.

@@ -17,7 +17,7 @@
 //! Runtime as views: nothing of rcmot's is allocated or copied per frame (`tests/cfd_alloc.rs`);
 //! ONNX Runtime allocates its output per run.
 
-use rcmot_onnx::{FrameView, Model, ModelError, ModelOptions, Runtime};
+use rcmot_onnx::{FrameView, Model, ModelError, ModelOptions, Runtime, scatter_rows};
 use shm_types::{CameraDetection, CameraDetections, FEATURE_DIM, MAX_CAMERA_DETECTIONS};
 use std::path::Path;
 
@@ -95,15 +95,9 @@ impl ImageBranch {
     /// and the `embedding` output. A model of another layout is refused with the reason.
     pub fn load(rt: &Runtime, path: &Path, opts: &ModelOptions) -> Result<Self, ModelError> {
         let model = Model::load(rt, path, opts)?;
-        check_signature(
-            &model,
-            path,
-            &[
-                (CROP_INPUT, &[3, CROP as i64, CROP as i64]),
-                (GEOMETRY_INPUT, &[GEOMETRY_LEN as i64]),
-            ],
-            EMBEDDING_OUTPUT,
-        )?;
+        model.f32_input_shape(CROP_INPUT, &[Some(3), Some(CROP as i64), Some(CROP as i64)])?;
+        model.f32_input_shape(GEOMETRY_INPUT, &[Some(GEOMETRY_LEN as i64)])?;
+        model.check_output_last_dim(EMBEDDING_OUTPUT, FEATURE_DIM as i64)?;
         Ok(Self {
             model,
             crops: vec![0.0; MAX_CAMERA_DETECTIONS * CROP_LEN],
@@ -144,62 +138,14 @@ impl ImageBranch {
             self.failed_runs += 1;
             tracing::warn!(result = ?res.err(), n, "CFD image branch run failed");
         }
-        for (k, d) in dets.as_mut_slice().iter_mut().take(n).enumerate() {
-            match self.out.get(k * FEATURE_DIM..(k + 1) * FEATURE_DIM) {
-                Some(e) if ok => {
-                    for (f, x) in d.feature.iter_mut().zip(e) {
-                        *f = if x.is_finite() { *x } else { 0.0 };
-                    }
-                }
-                _ => d.feature = [0.0; FEATURE_DIM],
-            }
-        }
-    }
-}
-
-/// Checks that `model` has each named f32 input with the given trailing dimensions (the first,
-/// the batch, is free) and the named output.
-pub fn check_signature(
-    model: &Model,
-    path: &Path,
-    inputs: &[(&str, &[i64])],
-    output: &str,
-) -> Result<(), ModelError> {
-    let sig = |reason: String| ModelError::Signature {
-        model: path.to_path_buf(),
-        reason,
-    };
-    for (name, dims) in inputs {
-        let Some(i) = model.inputs().iter().find(|i| i.name == *name) else {
-            return Err(sig(format!(
-                "needs an input named `{name}` (inputs: {})",
-                model
-                    .inputs()
-                    .iter()
-                    .map(|i| i.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )));
-        };
-        if !i.is_f32 || i.shape.len() != dims.len() + 1 || i.shape[1..] != **dims {
-            return Err(sig(format!(
-                "input `{name}` has shape {:?}{}; expected f32 [N, {}]",
-                i.shape,
-                if i.is_f32 { "" } else { " (not f32)" },
-                dims.iter()
-                    .map(|d| d.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )));
-        }
-    }
-    match model.outputs().iter().find(|o| o.name == output) {
-        Some(o) if o.shape.last() == Some(&(FEATURE_DIM as i64)) => Ok(()),
-        Some(o) => Err(sig(format!(
-            "output `{output}` has shape {:?}; expected [N, {FEATURE_DIM}]",
-            o.shape
-        ))),
-        None => Err(sig(format!("needs an output named `{output}`"))),
+        scatter_rows(
+            &self.out,
+            ok,
+            dets.as_mut_slice()
+                .iter_mut()
+                .take(n)
+                .map(|d| &mut d.feature[..]),
+        );
     }
 }
 

@@ -180,53 +180,19 @@ impl RadarBranch {
             ..Default::default()
         };
         let model = rcmot_onnx::Model::load(&rt, &cfg.model, &opts)?;
-        let sig = |reason: String| rcmot_onnx::ModelError::Signature {
-            model: cfg.model.clone(),
-            reason,
-        };
-        let shape = |name: &str| {
-            model
-                .inputs()
-                .iter()
-                .find(|i| i.name == name && i.is_f32)
-                .map(|i| i.shape.clone())
-        };
-        let crop = shape(CROP_INPUT).ok_or_else(|| {
-            sig(format!(
-                "the CFD radar branch needs an f32 input named `{CROP_INPUT}`"
-            ))
-        })?;
-        let d = match crop.as_slice() {
-            [_, 2, r, a, d] if *r == CROP_RANGE as i64 && *a == CROP_AZIMUTH as i64 && *d > 0 => {
-                *d as usize
-            }
-            s => {
-                return Err(sig(format!(
-                    "input `{CROP_INPUT}` has shape {s:?}; expected [N, 2, {CROP_RANGE}, \
-                     {CROP_AZIMUTH}, D] (real/imaginary, range, azimuth, every Doppler bin)"
-                ))
-                .into());
-            }
-        };
-        match shape(GEOMETRY_INPUT).as_deref() {
-            Some([_, g]) if *g == GEOMETRY_LEN as i64 => {}
-            s => {
-                return Err(sig(format!(
-                    "input `{GEOMETRY_INPUT}` has shape {s:?}; expected f32 [N, {GEOMETRY_LEN}]"
-                ))
-                .into());
-            }
-        }
-        match model.outputs().iter().find(|o| o.name == EMBEDDING_OUTPUT) {
-            Some(o) if o.shape.last() == Some(&(FEATURE_DIM as i64)) => {}
-            o => {
-                return Err(sig(format!(
-                    "output `{EMBEDDING_OUTPUT}` has shape {:?}; expected [N, {FEATURE_DIM}]",
-                    o.map(|o| o.shape.clone())
-                ))
-                .into());
-            }
-        }
+        // [N, 2 (re/im), range, azimuth, D]: D (every Doppler bin) is read from the model.
+        let crop = model.f32_input_shape(
+            CROP_INPUT,
+            &[
+                Some(2),
+                Some(CROP_RANGE as i64),
+                Some(CROP_AZIMUTH as i64),
+                None,
+            ],
+        )?;
+        let d = crop[4] as usize;
+        model.f32_input_shape(GEOMETRY_INPUT, &[Some(GEOMETRY_LEN as i64)])?;
+        model.check_output_last_dim(EMBEDDING_OUTPUT, FEATURE_DIM as i64)?;
         let mut b = Self {
             model,
             doppler_bins: d,
@@ -305,16 +271,14 @@ impl RadarBranch {
             self.failed_runs += 1;
             tracing::warn!(result = ?res.err(), n, "CFD radar branch run failed");
         }
-        for (k, d) in dets.as_mut_slice().iter_mut().take(n).enumerate() {
-            match self.out.get(k * FEATURE_DIM..(k + 1) * FEATURE_DIM) {
-                Some(e) if ok => {
-                    for (f, x) in d.feature.iter_mut().zip(e) {
-                        *f = if x.is_finite() { *x } else { 0.0 };
-                    }
-                }
-                _ => d.feature = [0.0; FEATURE_DIM],
-            }
-        }
+        rcmot_onnx::scatter_rows(
+            &self.out,
+            ok,
+            dets.as_mut_slice()
+                .iter_mut()
+                .take(n)
+                .map(|d| &mut d.feature[..]),
+        );
         Ok(())
     }
 
