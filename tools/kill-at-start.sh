@@ -15,7 +15,16 @@ N=${1:-40}
 ns=killstart$$
 root=${RCMOT_IPC_ROOT:-/tmp/rcmot-$(id -u)}
 work=$(mktemp -d)
-trap 'rm -rf "$work"; rm -f /dev/shm/rcmot_${ns}_*' EXIT
+p=""
+finish() {
+  [ -n "$p" ] && kill -9 "$p" 2>/dev/null
+  rm -rf "$work" /dev/shm/rcmot_"${ns}"_*
+  find "$root" -name "rcmot_${ns}_*" -exec rm -rf {} + 2>/dev/null
+  find "$root/nodes" -mindepth 1 -type d -empty -delete 2>/dev/null
+}
+# Whatever stops the script, nothing of its namespace stays behind.
+trap finish EXIT
+trap 'exit 130' INT TERM
 state=$work/calibration.json
 left_files() {
   { ls /dev/shm; find "$root" -name "rcmot_${ns}_*" -printf '%p\n'; } 2>/dev/null |
