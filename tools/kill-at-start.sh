@@ -20,7 +20,6 @@ finish() {
   [ -n "$p" ] && kill -9 "$p" 2>/dev/null
   rm -rf "$work" /dev/shm/rcmot_"${ns}"_*
   find "$root" -name "rcmot_${ns}_*" -exec rm -rf {} + 2>/dev/null
-  find "$root/nodes" -mindepth 1 -type d -empty -delete 2>/dev/null
 }
 # Whatever stops the script, nothing of its namespace stays behind.
 trap finish EXIT
@@ -58,7 +57,6 @@ for i in $(seq 1 "$N"); do
     echo "$left" | while read -r f; do stat -c '  %A %s %n' "$f" "/dev/shm/$f" 2>/dev/null; done
     grep -v "^\s*$" "$work/err.log" | grep -iv "^ *[0-9]*:\|^ *at " | tail -4 | cut -c1-400 | sed 's/^/  | /'
     echo "$left" | while read -r f; do rm -rf "$f" "/dev/shm/$f"; done
-    find "$root/nodes" -mindepth 1 -type d -empty -delete 2>/dev/null
   fi
 done
 echo "runs leaving files behind: $bad of $N; SIGINTs lost: $lost"

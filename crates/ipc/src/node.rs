@@ -353,16 +353,27 @@ fn install_signal_latch() {
         for (slot, signal) in [libc::SIGINT, libc::SIGTERM].into_iter().enumerate() {
             // SAFETY: plain sigaction calls with zeroed, then filled, structs.
             unsafe {
-                let mut new: libc::sigaction = std::mem::zeroed();
-                new.sa_sigaction = latch_signal as *const () as libc::sighandler_t;
-                libc::sigemptyset(&mut new.sa_mask);
                 let mut old: libc::sigaction = std::mem::zeroed();
-                if libc::sigaction(signal, &new, &mut old) != 0 {
-                    tracing::warn!(signal, "installing the termination-signal latch failed");
+                if libc::sigaction(signal, std::ptr::null(), &mut old) != 0 {
+                    tracing::warn!(signal, "reading the termination-signal handler failed");
                     continue;
                 }
-                if old.sa_flags & libc::SA_SIGINFO == 0 {
-                    PREVIOUS_HANDLERS[slot].store(old.sa_sigaction, Ordering::Relaxed);
+                let prev = old.sa_sigaction;
+                if prev == libc::SIG_DFL
+                    || prev == libc::SIG_IGN
+                    || old.sa_flags & libc::SA_SIGINFO != 0
+                {
+                    // Not iceoryx2's plain handler: left as it is (an ignored SIGINT stays
+                    // ignored; iceoryx2's own reading still works).
+                    tracing::warn!(signal, "no plain termination-signal handler to chain to");
+                    continue;
+                }
+                // Stored before the latch is installed, so a signal right now still reaches it.
+                PREVIOUS_HANDLERS[slot].store(prev, Ordering::Relaxed);
+                let mut new = old;
+                new.sa_sigaction = latch_signal as *const () as libc::sighandler_t;
+                if libc::sigaction(signal, &new, std::ptr::null_mut()) != 0 {
+                    tracing::warn!(signal, "installing the termination-signal latch failed");
                 }
             }
         }

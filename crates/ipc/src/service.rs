@@ -245,17 +245,18 @@ impl HangsInCreation for EventOpenOrCreateError {
 
 /// [`retry_open`] for a service's `open_or_create`: a service that still hangs in creation
 /// after it (a process was killed while creating it, so it would hang for good) has its
-/// unfinalised static config removed ([`crate::stale::remove_stale_service_configs`], older
-/// than iceoryx2's creation timeout, which the open waited) and is opened once more.
+/// unfinalised static config removed when no other live node holds a tag of it
+/// ([`crate::stale::remove_stale_service_configs`]) and is opened once more.
 fn retry_open_service<T, E: Debug + HangsInCreation>(
     node: &IpcNode,
     mut f: impl FnMut() -> Result<T, E>,
 ) -> Result<T, E> {
     match retry_open(&mut f) {
         Err(e) if e.hangs_in_creation() => {
-            let config = node.node().config();
-            let removed =
-                crate::stale::remove_stale_service_configs(config, config.global.creation_timeout);
+            let removed = crate::stale::remove_stale_service_configs(
+                node.node().config(),
+                Some(node.node().id().value()),
+            );
             if removed == 0 {
                 return Err(e);
             }

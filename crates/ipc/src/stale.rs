@@ -20,10 +20,11 @@
 //!    (1 s) and fails with `HangsInCreation`, for good: the service can never be opened again
 //!    in that namespace (a restarted process fails at start, again and again).
 //!
-//! [`remove_stale_service_configs`] removes such a static config once it is older than the
-//! creation timeout (creation itself takes microseconds); the service openers of
-//! [`crate::service`] call it when an open hangs, [`cleanup_dead_nodes`] with a longer bound and
-//! the supervisor after its last process stopped.
+//! [`remove_stale_service_configs`] removes such a static config when no live node of the
+//! namespace holds a tag of that service (a creator writes its service tag before the static
+//! config, so a live, slow creator is never touched); the service openers of
+//! [`crate::service`] call it when an open hangs, [`cleanup_dead_nodes`] on every pass and the
+//! supervisor after its last process stopped.
 //!
 //! [`cleanup_dead_nodes`] removes the unfinalised tags of every dead node before iceoryx2
 //! cleans it (a tag is the first resource a port or service opening creates, so an unfinalised
@@ -33,7 +34,6 @@
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
@@ -55,11 +55,6 @@ pub struct CleanupReport {
     pub stale_services: u64,
 }
 
-/// Unfinalised service static configs are left alone by [`cleanup_dead_nodes`] until they are
-/// this old (a live process may be creating the service at this moment: creation takes
-/// microseconds, but the process may be descheduled on a loaded board).
-pub const STALE_SERVICE_AGE: Duration = Duration::from_secs(10);
-
 /// Removes the resources of every dead node of `config`'s namespace (see the module docs for
 /// what is repaired beyond iceoryx2's own clean-up).
 pub fn cleanup_dead_nodes(config: &Config) -> CleanupReport {
@@ -76,7 +71,7 @@ pub fn cleanup_dead_nodes(config: &Config) -> CleanupReport {
     let node_dir = PathBuf::from(config.global.node_dir().to_string());
     let prefix = config.global.prefix.to_string();
     let mut report = CleanupReport {
-        stale_services: remove_stale_service_configs(config, STALE_SERVICE_AGE),
+        stale_services: remove_stale_service_configs(config, None),
         ..CleanupReport::default()
     };
     for view in dead {
@@ -115,10 +110,11 @@ pub fn cleanup_dead_nodes(config: &Config) -> CleanupReport {
     report
 }
 
-/// True for a tag file iceoryx2 has not finalised (its owner-write bit is still set: iceoryx2
-/// creates static storages read/write and makes them read-only when complete).
+/// True for a static storage (tag or service config) iceoryx2 has not finalised: it creates
+/// them with exactly owner read/write (0600, whatever the umask or rcmot's group access) and
+/// makes them read-only (0400) when complete.
 fn is_unfinalised(meta: &std::fs::Metadata) -> bool {
-    meta.file_type().is_file() && meta.permissions().mode() & 0o200 != 0
+    meta.file_type().is_file() && meta.permissions().mode() & 0o777 == 0o600
 }
 
 /// Removes the unfinalised files of the namespace in a dead node's directory; returns how many.
@@ -146,19 +142,29 @@ fn remove_unfinalised(dir: &Path, prefix: &str) -> u64 {
 /// service registration, which only iceoryx2 can remove) and its monitor files
 /// `<prefix><id>.<monitor suffix>[_owner_lock|_context]`.
 fn remove_orphan(node_dir: &Path, dir: &Path, prefix: &str, id: &str) -> Result<(), String> {
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        let finalised: Vec<String> = entries
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .collect();
-        if !finalised.is_empty() {
-            return Err(format!(
-                "a dead iceoryx2 node without details still has tags {finalised:?}; left in \
-                 place (remove the namespace's files under the iceoryx2 root directory once \
-                 every process of it stopped)"
-            ));
+    match std::fs::read_dir(dir) {
+        Ok(entries) => {
+            let finalised: Vec<String> = entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            if !finalised.is_empty() {
+                return Err(format!(
+                    "a dead iceoryx2 node without details still has tags {finalised:?}; left \
+                     in place (remove the namespace's files under the iceoryx2 root directory \
+                     once every process of it stopped)"
+                ));
+            }
+            match std::fs::remove_dir(dir) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(format!("removing {}: {e}", dir.display())),
+            }
         }
-        std::fs::remove_dir(dir).map_err(|e| format!("removing {}: {e}", dir.display()))?;
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        // Unreadable: its tags may stand for data segments; the monitor stays so that a later
+        // pass sees the node again.
+        Err(e) => return Err(format!("reading {}: {e}", dir.display())),
     }
     let monitor = format!("{prefix}{id}.");
     let entries =
@@ -175,45 +181,79 @@ fn remove_orphan(node_dir: &Path, dir: &Path, prefix: &str, id: &str) -> Result<
     Ok(())
 }
 
-/// Removes the namespace's service static configs (`<root>/services/<prefix><hash>.service`)
-/// that are unfinalised and were last written at least `min_age` ago: left by a process killed
-/// while it created the service (see the module docs). Returns how many were removed.
-///
-/// A live creator slower than `min_age` would lose its half-made service and fail its own
-/// `open_or_create`, which rcmot's openers retry.
-pub fn remove_stale_service_configs(config: &Config, min_age: Duration) -> u64 {
+/// Removes the namespace's unfinalised service static configs
+/// (`<root>/services/<prefix><hash>.service`, left by a process killed while it created the
+/// service: see the module docs) that no live node of the namespace other than `except` (the
+/// caller's own node id) holds a service tag of (`<root>/nodes/<id>/<prefix><hash>.service_tag`,
+/// which a creator writes before the static config). Returns how many were removed; nothing
+/// when the nodes cannot be listed.
+pub fn remove_stale_service_configs(config: &Config, except: Option<u128>) -> u64 {
+    let mut alive = Vec::new();
+    let listed = Node::<ipc::Service>::list(config, |state| {
+        match &state {
+            NodeState::Alive(v) => alive.push(v.id().value()),
+            // Not known to be dead: treated as alive (it may be creating the service).
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => alive.push(id.value()),
+            NodeState::Dead(_) => {}
+        }
+        CallbackProgression::Continue
+    });
+    if listed.is_err() {
+        return 0;
+    }
     let dir = PathBuf::from(config.global.service_dir().to_string());
+    let node_dir = PathBuf::from(config.global.node_dir().to_string());
     let prefix = config.global.prefix.to_string();
     let suffix = config
         .global
         .service
         .static_config_storage_suffix
         .to_string();
+    let tag_suffix = config.global.node.service_tag_suffix.to_string();
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return 0;
     };
     let mut n = 0;
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if !name.starts_with(&prefix) || !name.ends_with(&suffix) {
-            continue;
-        }
-        let Ok(meta) = e.path().symlink_metadata() else {
+        // Exactly `<prefix><hash><suffix>`: the prefix of namespace `a` (`rcmot_a_`) also
+        // starts the files of namespace `a_b`, whose hashes are preceded by `b_`.
+        let Some(hash) = name
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(&suffix))
+            .filter(|h| is_service_hash(h))
+        else {
             continue;
         };
-        let age = meta
-            .modified()
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .unwrap_or_default();
-        if is_unfinalised(&meta) && age >= min_age && std::fs::remove_file(e.path()).is_ok() {
+        if !e
+            .path()
+            .symlink_metadata()
+            .is_ok_and(|m| is_unfinalised(&m))
+        {
+            continue;
+        }
+        let tag = format!("{prefix}{hash}{tag_suffix}");
+        let held = alive
+            .iter()
+            .filter(|id| Some(**id) != except)
+            .any(|id| node_dir.join(id.to_string()).join(&tag).exists());
+        if held {
+            continue; // a live node is creating it (or holds it): not ours to touch
+        }
+        if std::fs::remove_file(e.path()).is_ok() {
             tracing::warn!(
                 file = %e.path().display(),
-                age_ms = age.as_millis() as u64,
                 "removed a service that hung in creation (its creator was killed while creating it)"
             );
             n += 1;
         }
     }
     n
+}
+
+/// A service hash as iceoryx2 0.10 names files with it: 40 lowercase hex digits (SHA-1).
+fn is_service_hash(h: &str) -> bool {
+    h.len() == 40
+        && h.bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }

@@ -24,6 +24,16 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+fn node_dir(ns: &str) -> PathBuf {
+    PathBuf::from(
+        iceoryx_config(ns)
+            .expect("config")
+            .global
+            .node_dir()
+            .to_string(),
+    )
+}
+
 fn unique_ns(tag: &str) -> String {
     format!("ipct-{tag}-{}", std::process::id())
 }
@@ -154,6 +164,10 @@ fn a_node_killed_while_creating_a_port_is_cleaned() {
             "{r:?}"
         );
         assert!(!tag.exists());
+        assert!(
+            !node_dir(&ns).join(&id).exists(),
+            "the dead node's directory is gone"
+        );
     }
     let left = leftovers(&ns);
     assert!(left.is_empty(), "left behind: {left:?}");
@@ -192,6 +206,10 @@ fn a_dead_node_iceoryx2_half_cleaned_is_removed() {
 
         let r = rcmot_ipc::cleanup_dead_nodes(cleaner.node().config());
         assert_eq!((r.cleaned, r.failed, r.orphans), (1, 0, 1), "{r:?}");
+        assert!(
+            !node_dir.join(&id).exists(),
+            "the dead node's directory is gone"
+        );
         // Nothing of a dead node is left: a second pass finds none.
         assert_eq!(
             rcmot_ipc::cleanup_dead_nodes(cleaner.node().config()),
@@ -269,6 +287,60 @@ fn a_service_whose_creator_was_killed_is_opened_again() {
             let mode = std::fs::metadata(&path).expect("meta").permissions().mode();
             assert_eq!(mode & 0o200, 0, "{path:?} is finalised");
         }
+    }
+    let left = leftovers(&ns);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// Writes an unfinalised (0600) file.
+fn write_unfinalised(path: &std::path::Path) {
+    std::fs::write(path, b"half").expect("writing");
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+}
+
+#[test]
+fn live_creators_and_other_namespaces_are_left_alone() {
+    let _serial = serial();
+    let ns = unique_ns("stale-live");
+    // A namespace whose file prefix starts with `ns`'s (`rcmot_<ns>_` + `b_…`).
+    let other = format!("{ns}_b");
+    let _cleanup = Cleanup(ns.clone());
+    let _cleanup_other = Cleanup(other.clone());
+    let config = iceoryx_config(&ns).expect("config");
+    let services = PathBuf::from(config.global.service_dir().to_string());
+    let prefix = rcmot_ipc::file_prefix(&ns);
+    let hash = "0123456789abcdef0123456789abcdef01234567";
+    {
+        let holder = IpcNode::new("holder", &ns).expect("node");
+        std::fs::create_dir_all(&services).expect("services dir");
+        // A service `holder` is creating right now: its tag exists, the config is unfinished.
+        let half = services.join(format!("{prefix}{hash}.service"));
+        write_unfinalised(&half);
+        let tag = node_dir(&ns)
+            .join(holder.node().id().value().to_string())
+            .join(format!("{prefix}{hash}.service_tag"));
+        std::fs::write(&tag, b"").expect("tag");
+        // Another namespace's unfinished config, and one of a name that is not a hash.
+        let foreign = services.join(format!("{}{hash}.service", rcmot_ipc::file_prefix(&other)));
+        write_unfinalised(&foreign);
+        let odd = services.join(format!("{prefix}not-a-hash.service"));
+        write_unfinalised(&odd);
+
+        assert_eq!(rcmot_ipc::remove_stale_service_configs(&config, None), 0);
+        assert!(half.exists() && foreign.exists() && odd.exists());
+        // The caller's own tag does not protect a config (it is the one waiting on it).
+        assert_eq!(
+            rcmot_ipc::remove_stale_service_configs(&config, Some(holder.node().id().value())),
+            1
+        );
+        assert!(!half.exists() && foreign.exists() && odd.exists());
+        // Once no live node holds a tag, an unfinished config is stale.
+        write_unfinalised(&half);
+        std::fs::remove_file(&tag).expect("tag");
+        assert_eq!(rcmot_ipc::remove_stale_service_configs(&config, None), 1);
+        assert!(!half.exists() && foreign.exists() && odd.exists());
+        std::fs::remove_file(&foreign).expect("foreign");
+        std::fs::remove_file(&odd).expect("odd");
     }
     let left = leftovers(&ns);
     assert!(left.is_empty(), "left behind: {left:?}");

@@ -282,14 +282,15 @@ pub fn remove_namespace_segment(ns: &str) -> bool {
         return false;
     };
     let mut any = false;
-    let _ = Node::<ipc::Service>::list(&config, |_| {
+    let listed = Node::<ipc::Service>::list(&config, |_| {
         any = true;
         CallbackProgression::Stop
     });
-    if any {
+    // A listing that failed (e.g. interrupted) says nothing: keep everything.
+    if any || listed.is_err() {
         return false;
     }
-    rcmot_ipc::remove_stale_service_configs(&config, std::time::Duration::ZERO);
+    rcmot_ipc::remove_stale_service_configs(&config, None);
     // SAFETY: the node list of the namespace is empty, so no process of this namespace uses the
     // segment; namespaces are private to one run (`rcmot run` refuses a namespace in use).
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
