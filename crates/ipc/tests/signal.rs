@@ -6,12 +6,13 @@
 //!
 //! The child is this test binary again, running the ignored test `child_loops_on_iceoryx2_calls`.
 
-use std::io::BufRead;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::{spawn_child, wait_for_line};
 use iceoryx2_bb_posix::signal::SignalHandler;
 use rcmot_ipc::IpcNode;
+
+mod common;
 
 const CHILD_ENV: &str = "RCMOT_SIGNAL_TEST_CHILD_NS";
 
@@ -40,39 +41,8 @@ fn child_loops_on_iceoryx2_calls() {
 #[test]
 fn sigint_between_iceoryx2_calls_stops_the_process() {
     let ns = format!("ipct-signal-{}", std::process::id());
-    let mut child = Command::new(std::env::current_exe().expect("current_exe"))
-        .args([
-            "--exact",
-            "child_loops_on_iceoryx2_calls",
-            "--ignored",
-            "--nocapture",
-        ])
-        .env(CHILD_ENV, &ns)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("spawning the child");
-    let stdout = child.stdout.take().expect("child stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            let _ = tx.send(line);
-        }
-    });
-    let wait_for = |what: &str, limit: Duration| -> Result<(), String> {
-        let deadline = Instant::now() + limit;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match rx.recv_timeout(left) {
-                Ok(l) if l.contains(what) => return Ok(()),
-                Ok(l) if l.contains("TIMEOUT") => return Err(l),
-                Ok(_) => {}
-                Err(e) => return Err(format!("no {what} within {limit:?}: {e}")),
-            }
-        }
-    };
+    let (mut child, rx) = spawn_child("child_loops_on_iceoryx2_calls", CHILD_ENV, &ns);
+    let wait_for = |what: &str, limit: Duration| wait_for_line(&rx, what, Some("TIMEOUT"), limit);
     let ready = wait_for("READY", Duration::from_secs(20));
     let stopped = ready.and_then(|()| {
         // Let the loop run, then interrupt it (mostly during the first call's sleep).
@@ -85,18 +55,12 @@ fn sigint_between_iceoryx2_calls_stops_the_process() {
         let _ = child.kill();
     }
     let status = child.wait().expect("reaping the child");
-    // SAFETY: the child exited; nothing else uses the namespace.
-    let _ = unsafe { rcmot_ipc::remove_namespace_segment(&ns) };
     if let Err(e) = stopped {
         // The killed child's node files: removed, so that a failure leaves nothing behind.
-        let mut left = rcmot_ipc::namespace_leftovers(&ns);
-        left.sort_by_key(|p| std::cmp::Reverse(p.components().count()));
-        for p in left {
-            let _ = std::fs::remove_file(&p).or_else(|_| std::fs::remove_dir_all(&p));
-        }
+        common::remove_all(&ns);
         panic!("the child did not stop on SIGINT: {e}");
     }
     assert!(status.success(), "child exited with {status}");
-    let left = rcmot_ipc::namespace_leftovers(&ns);
+    let left = common::leftovers(&ns);
     assert!(left.is_empty(), "left behind: {left:?}");
 }

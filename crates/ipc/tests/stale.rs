@@ -5,14 +5,16 @@
 //!
 //! The child is this test binary again, running the ignored test `child_holds_a_node`.
 
-use std::io::BufRead;
 use std::os::unix::fs::PermissionsExt;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::Duration;
 
+use common::{Cleanup, leftovers, spawn_child, wait_for_line};
 use rcmot_ipc::{IpcNode, ValuePublisher, iceoryx_config};
 use shm_types::{Calibration, ServiceSizing, service_names as names};
+
+mod common;
 
 const CHILD_ENV: &str = "RCMOT_STALE_TEST_CHILD_NS";
 
@@ -36,31 +38,6 @@ fn node_dir(ns: &str) -> PathBuf {
 
 fn unique_ns(tag: &str) -> String {
     format!("ipct-{tag}-{}", std::process::id())
-}
-
-fn leftovers(ns: &str) -> Vec<PathBuf> {
-    // SAFETY: every process and node of this test's namespace is gone.
-    let _ = unsafe { rcmot_ipc::remove_namespace_segment(ns) };
-    rcmot_ipc::namespace_leftovers(ns)
-}
-
-/// Removes the namespace's files when dropped (declared before the child and the nodes, so it
-/// drops after them): a failing test leaves nothing behind either.
-struct Cleanup(String);
-
-impl Drop for Cleanup {
-    fn drop(&mut self) {
-        let mut left = leftovers(&self.0);
-        // Files before their directories.
-        left.sort_by_key(|p| std::cmp::Reverse(p.components().count()));
-        for p in left {
-            let _ = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else {
-                std::fs::remove_file(&p)
-            };
-        }
-    }
 }
 
 /// Kills the child when dropped.
@@ -92,28 +69,10 @@ fn child_holds_a_node() {
 /// Starts the child in `ns`, waits (at most 20 s) until its node and publisher exist, SIGKILLs
 /// it and returns the dead node's id (its directory name under the node directory).
 fn dead_child(ns: &str) -> String {
-    let mut child = Command::new(std::env::current_exe().expect("current_exe"))
-        .args(["--exact", "child_holds_a_node", "--ignored", "--nocapture"])
-        .env(CHILD_ENV, ns)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("spawning the child");
-    let stdout = child.stdout.take().expect("child stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if line.contains("READY") {
-                let _ = tx.send(());
-                return;
-            }
-        }
-    });
+    let (child, rx) = spawn_child("child_holds_a_node", CHILD_ENV, ns);
     let child = Killed(child);
-    rx.recv_timeout(Duration::from_secs(20))
-        .expect("the child did not open its node within 20 s");
+    wait_for_line(&rx, "READY", None, Duration::from_secs(20))
+        .unwrap_or_else(|e| panic!("the child did not open its node within 20 s: {e}"));
     drop(child); // SIGKILL and reap: no clean-up of its own
     let config = iceoryx_config(ns).expect("config");
     let node_dir = PathBuf::from(config.global.node_dir().to_string());
