@@ -313,6 +313,139 @@ fn a_full_queue_drops_and_counts_never_waits() {
     assert_no_leftovers(&ns_rig);
 }
 
+/// Peer mode, no router: the rig's export bridge listens as a Zenoh peer, the server's import
+/// bridge connects to it as a peer; every list arrives unchanged in the server's namespace.
+/// A peer that listens on a port already taken fails at start naming the endpoint.
+#[test]
+fn peer_mode_without_a_router() {
+    let (ns_rig, ns_srv) = (namespace("bpeer-rig"), namespace("bpeer-srv"));
+    let ns_clash = namespace("bpeer-clash");
+    let _c1 = CleanupOnDrop::new(&ns_rig);
+    let _c2 = CleanupOnDrop::new(&ns_srv);
+    let _c3 = CleanupOnDrop::new(&ns_clash);
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let peer = |listen: &str, connect: &str| {
+        format!(
+            "[zenoh]\nmode = \"peer\"\nlisten = [{listen}]\nconnect = [{connect}]\nconnect_timeout_ms = 10000\nreconnect_max_ms = 300\n"
+        )
+    };
+    let endpoint = format!("\"tcp/127.0.0.1:{port}\"");
+    let export_cfg = write(
+        dir.path(),
+        "export-peer.toml",
+        &format!(
+            "[bridge]\ndirection = \"export\"\nsite = \"sp\"\nrig = \"r1\"\nchannels = [\"tracks/fusion\"]\n{}",
+            peer(&endpoint, "")
+        ),
+    );
+    let import_cfg = write(
+        dir.path(),
+        "import-peer.toml",
+        &format!(
+            "[bridge]\ndirection = \"import\"\nsite = \"sp\"\nrig = \"r1\"\nchannels = [\"tracks/fusion\"]\n{}",
+            peer("", &endpoint)
+        ),
+    );
+    let mut export = Logged::spawn(
+        dir.path(),
+        "export",
+        "rcmot-bridge",
+        &[
+            "--config",
+            export_cfg.to_str().unwrap(),
+            "--namespace",
+            &ns_rig,
+        ],
+    );
+    let rig_node = IpcNode::new("test-tracker", &ns_rig).unwrap();
+    let tracker: ValuePublisher<Tracks> =
+        ValuePublisher::open(&rig_node, names::TRACKS_FUSION, &ServiceSizing::TRACKS).unwrap();
+    // The exporter listens once it has subscribed to the tracker's service.
+    wait_until(LIMIT, "the export peer to listen", || {
+        std::net::TcpStream::connect(("127.0.0.1", port))
+            .ok()
+            .map(drop)
+    });
+
+    // A second peer on the same listen port: refused at start, naming the endpoint.
+    let mut clash = Logged::spawn(
+        dir.path(),
+        "clash",
+        "rcmot-bridge",
+        &[
+            "--config",
+            export_cfg.to_str().unwrap(),
+            "--namespace",
+            &ns_clash,
+        ],
+    );
+    let status = wait_until(LIMIT, "the clashing peer to exit", || clash.exited());
+    assert!(
+        !status.success(),
+        "a second listener on the same port started"
+    );
+    let log = clash.log_text();
+    assert!(log.contains(&format!("127.0.0.1:{port}")), "{log}");
+
+    let mut import = Logged::spawn(
+        dir.path(),
+        "import",
+        "rcmot-bridge",
+        &[
+            "--config",
+            import_cfg.to_str().unwrap(),
+            "--namespace",
+            &ns_srv,
+        ],
+    );
+    let srv_node = IpcNode::new("test-consumer", &ns_srv).unwrap();
+    let consumer = wait_until(LIMIT, "the import bridge's tracks/fusion service", || {
+        ValueSubscriber::<Tracks>::open(&srv_node, names::TRACKS_FUSION, &ServiceSizing::TRACKS)
+            .ok()
+    });
+    let mut seq = 0u64;
+    wait_until(LIMIT, "the first list peer → peer", || {
+        tracker.publish_copy(&list(seq, 2)).unwrap();
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(30));
+        let mut got = false;
+        while let Ok(Some(_)) = consumer.receive() {
+            got = true;
+        }
+        got.then_some(())
+    });
+    let first = seq;
+    let mut sent = std::collections::BTreeMap::new();
+    let mut received = std::collections::BTreeMap::new();
+    for k in 0..100u64 {
+        let l = list(first + k, (k as usize * 11) % 65);
+        tracker.publish_copy(&l).unwrap();
+        sent.insert(first + k, l);
+        std::thread::sleep(Duration::from_millis(33));
+        while let Ok(Some(s)) = consumer.receive() {
+            received.insert(s.frame.seq, Box::new(*s));
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < deadline && received.range(first..).count() < sent.len() {
+        while let Ok(Some(s)) = consumer.receive() {
+            received.insert(s.frame.seq, Box::new(*s));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let arrived = received.range(first..).count();
+    assert!(arrived >= 97, "{arrived} of 100 lists arrived peer to peer");
+    for (s, got) in received.range(first..) {
+        assert_eq!(**got, *sent[s], "list {s} changed on the way");
+    }
+    stop_all(&mut [&mut import, &mut export]);
+    drop((tracker, consumer, rig_node, srv_node));
+    assert_no_leftovers(&ns_rig);
+    assert_no_leftovers(&ns_srv);
+    assert_no_leftovers(&ns_clash);
+}
+
 /// A CA and a server certificate for 127.0.0.1 / localhost, as PEM files in `dir`.
 fn certificates(
     dir: &std::path::Path,
