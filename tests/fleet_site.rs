@@ -634,6 +634,12 @@ fn site_survives_a_bridge_and_a_router_restart() {
                 continue;
             };
             if mb < 20 || ma < 20 || nb < mb * 8 / 10 || na < ma * 8 / 10 {
+                eprintln!(
+                    "object {gt_id} across the outage at {from} s: not tracked steadily \
+                     (before id {gb} {nb}/{mb} of {} frames, after id {ga} {na}/{ma} of {})",
+                    before.len(),
+                    after.len()
+                );
                 continue; // not tracked steadily on one side: nothing to compare
             }
             eprintln!("object {gt_id} across the outage at {from} s: id {gb} before, {ga} after");
