@@ -105,6 +105,9 @@ fn d_accel() -> f64 {
 fn d_nominal_latency() -> u64 {
     20
 }
+fn d_range_std() -> f64 {
+    0.03
+}
 
 /// The `[fleet]` section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -159,6 +162,12 @@ pub struct FleetSection {
     /// Latency assumed for a flagged rig, aligned by arrival time (ms).
     #[serde(default = "d_nominal_latency")]
     pub nominal_latency_ms: u64,
+    /// A rig track's positional standard deviation grows by this many metres per metre of range
+    /// from its rig's radar (the angular error: 0.03 ≈ 1.7°), added in quadrature to its
+    /// `pos_std_m`: far tracks weigh less in the fusion and get wider association gates. 0
+    /// turns it off. Chosen on tuning seeds 3–5 (docs/fleet.md).
+    #[serde(default = "d_range_std")]
+    pub range_std_per_m: f64,
 }
 
 impl Default for FleetSection {
@@ -179,6 +188,7 @@ impl Default for FleetSection {
             max_age_ms: d_max_age(),
             future_tolerance_ms: d_future(),
             nominal_latency_ms: d_nominal_latency(),
+            range_std_per_m: d_range_std(),
         }
     }
 }
@@ -273,6 +283,7 @@ impl Validate for FleetSection {
         ] {
             rcmot_config::check::positive(f, v)?;
         }
+        rcmot_config::check::in_range("range_std_per_m", self.range_std_per_m, 0.0, 0.5)?;
         if self.max_gate_m < self.min_gate_m {
             return Err(Invalid::new("max_gate_m", "smaller than min_gate_m"));
         }
@@ -552,7 +563,10 @@ impl FleetTracker {
                 t_ns: t,
                 p,
                 v,
-                var: std * std,
+                // The rig's angular error grows the cross-range error with range.
+                var: std * std
+                    + (self.cfg.range_std_per_m * f64::from(tr.x_m).hypot(f64::from(tr.y_m)))
+                        .powi(2),
                 class: tr.class,
             });
         }
