@@ -1081,5 +1081,44 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("rigs[0].yaw_deg"), "{e}");
+        let e = rcmot_config::parse::<FleetConfig>(
+            "[fleet]\nsite = \"s\"\nrange_std_per_m = 0.9\n[[rigs]]\nname = \"a\"\nx_m = 0.0\ny_m = 0.0\nyaw_deg = 0.0\n[zenoh]\nconnect = [\"tcp/127.0.0.1:1\"]\n",
+            "fleet.toml",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "fleet.toml: fleet.range_std_per_m: must be in [0, 0.5], got 0.9"
+        );
+    }
+
+    /// Two rigs see one object, one at 5 m and one at 40 m, 1 m apart: with the range term the
+    /// fused position lies near the close rig's track; without it, halfway.
+    #[test]
+    fn a_far_rig_track_weighs_less() {
+        let rigs = [
+            RigSection::at("near", 0.0, 0.0, 0.0),
+            RigSection::at("far", 0.0, -35.0, 0.0),
+        ];
+        for (k, lo, hi) in [(0.03, 5.0, 5.2), (0.0, 5.4, 5.6)] {
+            let mut f = FleetTracker::new(
+                FleetSection {
+                    range_std_per_m: k,
+                    ..cfg()
+                },
+                &rigs,
+            );
+            let mut out = Box::new(empty_site_tracks());
+            for i in 0..10u64 {
+                let t = i * S / 30;
+                f.on_tracks(0, &list(&[(1, 5.0, 0.0, 0.0, 0.0)]), t, t);
+                // The far rig sees the same object 1 m further right (site x 6).
+                f.on_tracks(1, &list(&[(2, 6.0, 35.0, 0.0, 0.0)]), t, t);
+                f.update(t, &mut out);
+            }
+            assert_eq!(out.count, 1, "{:?}", out.as_slice());
+            let x = f64::from(out.tracks[0].x_m);
+            assert!((lo..hi).contains(&x), "k = {k}: fused x {x}");
+        }
     }
 }
