@@ -624,10 +624,14 @@ fn site_survives_a_bridge_and_a_router_restart() {
                 .copied()
                 .filter(|(f, _)| (from - 1.0..from).contains(&secs(*f as i64 * period)))
                 .collect();
+            // From 1 s after the restart: the bridge or router reconnects, and a duplicate
+            // global track that a re-associated rig track may start is merged into the older
+            // id within `merge_updates` (on seed 3, object 9 is occluded by a passing car at
+            // 8.1 s and carries a transient second id until the merge at 8.9 s).
             let after: Vec<(u64, Option<u64>)> = frames
                 .iter()
                 .copied()
-                .filter(|(f, _)| (to + 0.5..to + 1.5).contains(&secs(*f as i64 * period)))
+                .filter(|(f, _)| (to + 1.0..to + 2.0).contains(&secs(*f as i64 * period)))
                 .collect();
             let (Some((gb, nb, mb)), Some((ga, na, ma))) = (dominant(&before), dominant(&after))
             else {
