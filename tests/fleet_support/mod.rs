@@ -8,6 +8,53 @@ use std::time::{Duration, Instant};
 
 use crate::common::bin;
 
+/// Newest modification time of the `.rs` files under `dir` (recursively).
+fn newest_source(dir: &Path) -> Option<(std::time::SystemTime, PathBuf)> {
+    let mut newest: Option<(std::time::SystemTime, PathBuf)> = None;
+    for e in std::fs::read_dir(dir).ok()?.flatten() {
+        let p = e.path();
+        let found = if p.is_dir() {
+            newest_source(&p)
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            e.metadata().ok()?.modified().ok().map(|t| (t, p))
+        } else {
+            None
+        };
+        if let Some(f) = found
+            && newest.as_ref().is_none_or(|n| f.0 > n.0)
+        {
+            newest = Some(f);
+        }
+    }
+    newest
+}
+
+/// `bin(binary)`, refusing a zenoh binary older than its own sources: `cargo test` does not
+/// rebuild another package's binaries, so a test run after an edit would otherwise measure the
+/// previous build (it happened: docs/fleet.md, "Known limits").
+pub fn fresh_bin(binary: &str) -> PathBuf {
+    let p = bin(binary);
+    let dirs: &[&str] = match binary {
+        "rcmot-bridge" => &["processes/bridge/src", "crates/net/src"],
+        "rcmot-fleet" => &["processes/fleet/src", "crates/net/src"],
+        _ => &[],
+    };
+    let built = std::fs::metadata(&p).and_then(|m| m.modified()).ok();
+    for d in dirs {
+        let root = crate::common::repo_root().join(d);
+        if let (Some(built), Some((src, file))) = (built, newest_source(&root)) {
+            assert!(
+                built >= src,
+                "{} is older than {}: rebuild it with `cargo build --release --workspace --bins \
+                 --features rcmot-camera-ingest/gstreamer,rcmot-workspace/zenoh`",
+                p.display(),
+                file.display()
+            );
+        }
+    }
+    p
+}
+
 /// A TCP port on 127.0.0.1 that was free a moment ago (bound, read, released).
 pub fn free_port() -> u16 {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
@@ -39,7 +86,7 @@ impl Logged {
             .append(true)
             .open(&log)
             .expect("log file");
-        let child = Command::new(bin(binary))
+        let child = Command::new(fresh_bin(binary))
             .args(args)
             .env(
                 "RUST_LOG",
