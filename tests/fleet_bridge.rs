@@ -50,6 +50,62 @@ fn list(seq: u64, n: usize) -> Box<Tracks> {
     t
 }
 
+/// Publishes lists of `tracks` tracks (seq 0, 1, ...) until one reaches `consumer`, the path
+/// being up; returns the next seq.
+fn path_up(
+    tracker: &ValuePublisher<Tracks>,
+    consumer: &ValueSubscriber<Tracks>,
+    what: &str,
+    tracks: usize,
+) -> u64 {
+    let mut seq = 0u64;
+    wait_until(LIMIT, what, || {
+        tracker.publish_copy(&list(seq, tracks)).unwrap();
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(30));
+        let mut got = false;
+        while let Ok(Some(_)) = consumer.receive() {
+            got = true;
+        }
+        got.then_some(())
+    });
+    seq
+}
+
+/// Publishes `n` lists at 30 Hz from seq `first` (list k with (k · `stride`) mod 65 tracks),
+/// waits up to 3 s for the stragglers, asserts that every list that arrived equals what was
+/// sent and returns how many arrived.
+fn send_and_compare(
+    tracker: &ValuePublisher<Tracks>,
+    consumer: &ValueSubscriber<Tracks>,
+    first: u64,
+    n: u64,
+    stride: usize,
+) -> usize {
+    let mut sent = std::collections::BTreeMap::new();
+    let mut received = std::collections::BTreeMap::new();
+    for k in 0..n {
+        let l = list(first + k, (k as usize * stride) % 65);
+        tracker.publish_copy(&l).unwrap();
+        sent.insert(first + k, l);
+        std::thread::sleep(Duration::from_millis(33));
+        while let Ok(Some(s)) = consumer.receive() {
+            received.insert(s.frame.seq, Box::new(*s));
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < deadline && received.range(first..).count() < sent.len() {
+        while let Ok(Some(s)) = consumer.receive() {
+            received.insert(s.frame.seq, Box::new(*s));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for (s, got) in received.range(first..) {
+        assert_eq!(**got, *sent[s], "list {s} changed on the way");
+    }
+    received.range(first..).count()
+}
+
 fn stop_all(procs: &mut [&mut Logged]) {
     for p in procs.iter_mut() {
         let s = p.stop(Duration::from_secs(10));
@@ -123,47 +179,16 @@ fn export_import_round_trip_refuses_other_versions() {
     });
 
     // Until the path is up (bridges connect to the router), lists are published and lost.
-    let mut seq = 0u64;
-    wait_until(
-        LIMIT,
+    let mut seq = path_up(
+        &tracker,
+        &consumer,
         "the first list through rig → router → server",
-        || {
-            tracker.publish_copy(&list(seq, 3)).unwrap();
-            seq += 1;
-            std::thread::sleep(Duration::from_millis(30));
-            let mut got = false;
-            while let Ok(Some(_)) = consumer.receive() {
-                got = true;
-            }
-            got.then_some(())
-        },
+        3,
     );
 
     // 200 lists at 30 Hz with 0..=64 tracks each: every one arrives equal to what was sent.
-    let first = seq;
-    let mut sent = std::collections::BTreeMap::new();
-    let mut received = std::collections::BTreeMap::new();
-    for k in 0..200u64 {
-        let l = list(first + k, (k as usize * 7) % 65);
-        tracker.publish_copy(&l).unwrap();
-        sent.insert(first + k, l);
-        std::thread::sleep(Duration::from_millis(33));
-        while let Ok(Some(s)) = consumer.receive() {
-            received.insert(s.frame.seq, Box::new(*s));
-        }
-    }
-    let deadline = Instant::now() + Duration::from_secs(3);
-    while Instant::now() < deadline && received.range(first..).count() < sent.len() {
-        while let Ok(Some(s)) = consumer.receive() {
-            received.insert(s.frame.seq, Box::new(*s));
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let arrived = received.range(first..).count();
+    let arrived = send_and_compare(&tracker, &consumer, seq, 200, 7);
     assert!(arrived >= 195, "{arrived} of 200 lists arrived");
-    for (s, got) in received.range(first..) {
-        assert_eq!(**got, *sent[s], "list {s} changed on the way");
-    }
 
     // Forged messages on the rig's key: type version 2, and a truncated v1.
     let session = rcmot_net::session::open(&rcmot_net::ZenohSection::client(&format!(
@@ -404,41 +429,9 @@ fn peer_mode_without_a_router() {
         ValueSubscriber::<Tracks>::open(&srv_node, names::TRACKS_FUSION, &ServiceSizing::TRACKS)
             .ok()
     });
-    let mut seq = 0u64;
-    wait_until(LIMIT, "the first list peer → peer", || {
-        tracker.publish_copy(&list(seq, 2)).unwrap();
-        seq += 1;
-        std::thread::sleep(Duration::from_millis(30));
-        let mut got = false;
-        while let Ok(Some(_)) = consumer.receive() {
-            got = true;
-        }
-        got.then_some(())
-    });
-    let first = seq;
-    let mut sent = std::collections::BTreeMap::new();
-    let mut received = std::collections::BTreeMap::new();
-    for k in 0..100u64 {
-        let l = list(first + k, (k as usize * 11) % 65);
-        tracker.publish_copy(&l).unwrap();
-        sent.insert(first + k, l);
-        std::thread::sleep(Duration::from_millis(33));
-        while let Ok(Some(s)) = consumer.receive() {
-            received.insert(s.frame.seq, Box::new(*s));
-        }
-    }
-    let deadline = Instant::now() + Duration::from_secs(3);
-    while Instant::now() < deadline && received.range(first..).count() < sent.len() {
-        while let Ok(Some(s)) = consumer.receive() {
-            received.insert(s.frame.seq, Box::new(*s));
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let arrived = received.range(first..).count();
+    let first = path_up(&tracker, &consumer, "the first list peer → peer", 2);
+    let arrived = send_and_compare(&tracker, &consumer, first, 100, 11);
     assert!(arrived >= 97, "{arrived} of 100 lists arrived peer to peer");
-    for (s, got) in received.range(first..) {
-        assert_eq!(**got, *sent[s], "list {s} changed on the way");
-    }
     stop_all(&mut [&mut import, &mut export]);
     drop((tracker, consumer, rig_node, srv_node));
     assert_no_leftovers(&ns_rig);
