@@ -389,6 +389,16 @@ pub struct StaticTracksConfig {
     /// See `static_tracks.hide`: radar hits above `static_tracks.moving_min_radial_mps` needed (one noisy
     /// Doppler estimate, or a passer-by associated once, does not make a reflector an object).
     pub moving_min_hits: u32,
+    /// With `static_tracks.hide`: a track is not output while its last `still_hits` hits were
+    /// radar-only with |radial velocity| ≤ `static_tracks.moving_min_radial_mps` and its speed
+    /// is below `static_tracks.still_max_speed_mps` — a track that slid from an object onto a
+    /// reflector the clutter map does not hold (a weak one, detected now and then), at any time
+    /// after start. A camera hit or a moving radar hit ends the streak; the track keeps its id.
+    /// A walker crossing the line of sight shows zero Doppler too, but a speed from its
+    /// positions. 0 = off.
+    pub still_hits: u32,
+    /// See `static_tracks.still_hits`, m/s.
+    pub still_max_speed_mps: f32,
 }
 
 impl Default for StaticTracksConfig {
@@ -398,6 +408,8 @@ impl Default for StaticTracksConfig {
             moving_min_radial_mps: 0.3,
             moving_min_displacement_m: 0.0,
             moving_min_hits: 3,
+            still_hits: 8,
+            still_max_speed_mps: 0.6,
         }
     }
 }
@@ -498,6 +510,11 @@ pub struct FusionConfig {
     pub hide_radar_only_after: u32,
     /// See `fusion.hide_radar_only_after`.
     pub min_camera_ratio: f32,
+    /// The `fusion.min_camera_ratio` rule spares a track the radar last measured and whose
+    /// speed is above this, m/s: a reflector stands still, and a moving object the radar keeps
+    /// measuring is not one (a car at the image edge, whose clipped boxes miss the pairing
+    /// gate, was hidden for its last seconds in view). 0 = the rule applies to every track.
+    pub min_camera_ratio_max_speed_mps: f32,
     /// Fusion: a track the camera has never matched is not output once a usable camera could
     /// have seen it (its position inside the image) this many times — a radar ghost until the
     /// camera confirms it. Tracks outside the camera's view, or while it is down or
@@ -524,6 +541,7 @@ impl Default for FusionConfig {
             gate_m: 3.0,
             hide_radar_only_after: 30,
             min_camera_ratio: 0.1,
+            min_camera_ratio_max_speed_mps: 0.5,
             first_camera_within: 3,
             first_radar_within: 5,
             combine_positions: false,
@@ -688,6 +706,7 @@ impl Validate for StaticTracksConfig {
         non_negative(&[
             ("moving_min_radial_mps", self.moving_min_radial_mps),
             ("moving_min_displacement_m", self.moving_min_displacement_m),
+            ("still_max_speed_mps", self.still_max_speed_mps),
         ])
     }
 }
@@ -737,7 +756,11 @@ impl Validate for FusionConfig {
     fn validate(&self) -> Result<(), Invalid> {
         check::in_range("cfd_threshold", self.cfd_threshold as f64, 0.0, 1.0)?;
         check::positive("gate_m", self.gate_m as f64)?;
-        check::in_range("min_camera_ratio", self.min_camera_ratio as f64, 0.0, 1.0)
+        check::in_range("min_camera_ratio", self.min_camera_ratio as f64, 0.0, 1.0)?;
+        check::non_negative(
+            "min_camera_ratio_max_speed_mps",
+            self.min_camera_ratio_max_speed_mps as f64,
+        )
     }
 }
 

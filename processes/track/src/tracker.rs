@@ -130,6 +130,9 @@ pub(crate) struct Slot {
     pub(crate) radar_chances: u32,
     /// Consecutive updates spent next to an older confirmed track moving the same way.
     pub(crate) shadow: u32,
+    /// Consecutive radar-only hits with a static Doppler (|v_r| ≤
+    /// `static_tracks.moving_min_radial_mps`); a camera hit or a moving radar hit resets it.
+    pub(crate) still_hits: u32,
     /// `Track::SRC_*` bits and covariance of the last measurement it was updated with.
     pub(crate) last_sources: u8,
     pub(crate) last_r: Matrix2<f64>,
@@ -165,6 +168,12 @@ impl Slot {
             if s.moving_hits >= cfg.static_tracks.moving_min_hits {
                 s.moving = true;
             }
+        }
+        let moving_hit = m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64;
+        if m.sources & Track::SRC_CAMERA != 0 || moving_hit {
+            s.still_hits = 0;
+        } else if m.sources & Track::SRC_RADAR != 0 && m.vr_mps.is_finite() {
+            s.still_hits = s.still_hits.saturating_add(1);
         }
         s.extent_m = 0.8 * s.extent_m + 0.2 * m.extent_m;
         s.history |= 1;
@@ -326,6 +335,7 @@ impl Slot {
             radar_hits: u32::from(m.sources & Track::SRC_RADAR != 0),
             radar_chances: 0,
             shadow: 0,
+            still_hits: 0,
             last_sources: m.sources,
             last_r: m.r,
         };
@@ -664,11 +674,27 @@ impl Tracker {
                 let n = s.cam_n.min(32);
                 let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
                 let recent_hits = (s.cam_hist & mask).count_ones();
+                // ... unless the radar is measuring it moving: a reflector stands still (a car
+                // at the image edge, whose clipped boxes miss the pairing gate, is not one).
+                let max_v = cfg.fusion.min_camera_ratio_max_speed_mps as f64;
+                let radar_moving = max_v > 0.0
+                    && s.last_sources & Track::SRC_RADAR != 0
+                    && s.kf.velocity().norm() > max_v;
                 if n >= self.hide_radar_only_after.min(32)
                     && (recent_hits as f32) < cfg.fusion.min_camera_ratio * n as f32
+                    && !radar_moving
                 {
                     continue;
                 }
+            }
+            // Standing still on static radar hits alone: a track that slid onto a reflector
+            // the clutter map does not hold (a weak one, seen now and then), whenever born.
+            if cfg.static_tracks.hide
+                && cfg.static_tracks.still_hits > 0
+                && s.still_hits >= cfg.static_tracks.still_hits
+                && s.kf.velocity().norm() < cfg.static_tracks.still_max_speed_mps as f64
+            {
+                continue;
             }
             let (p, v) = (s.kf.position(), s.kf.velocity());
             let pc = s.kf.position_cov();
@@ -1016,6 +1042,127 @@ mod tests {
     /// A static reflector tracked from the start, before the clutter map has learned it
     /// (`clutter.min_presence_s` + 1 s), stays hidden after learning ends (the start-up leak:
     /// it was published from then on); a walker born in the same seconds is output.
+    /// A walker the radar tracks stops on a spot the clutter map does not know: once its last
+    /// `static_tracks.still_hits` radar hits were static and its speed fell below
+    /// `still_max_speed_mps` it is hidden (its id kept); a moving hit brings it back.
+    #[test]
+    fn a_track_that_stops_on_static_radar_hits_is_hidden_until_it_moves() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        let mut y = 6.0;
+        // 5 s walking away at 1 m/s (past the clutter map's learning time).
+        for i in 0..150u64 {
+            y += 1.0 / 30.0;
+            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, 1.0)], &cfg);
+        }
+        t.write(&mut out, &cfg);
+        assert_eq!(out.as_slice().len(), 1, "the walker is output");
+        let id = out.as_slice()[0].id;
+        // It stops: static hits at one spot.
+        let mut hidden_at = None;
+        for k in 0..60u64 {
+            t.update((150 + k) * DT, &[radar_doppler(0.0, y, 0.0, 0.0)], &cfg);
+            t.write(&mut out, &cfg);
+            if out.as_slice().is_empty() {
+                hidden_at.get_or_insert(k + 1);
+            } else {
+                assert!(
+                    hidden_at.is_none(),
+                    "hidden for good once hidden (hit {})",
+                    k + 1
+                );
+            }
+        }
+        let n = hidden_at.expect("hidden once it stood still on static hits");
+        assert!(
+            n >= u64::from(cfg.static_tracks.still_hits) && n <= 45,
+            "hidden after {n} static hits"
+        );
+        // It walks on: the first moving hit ends the streak, same id.
+        t.update(210 * DT, &[radar_doppler(0.0, y + 0.03, 0.0, 1.0)], &cfg);
+        t.write(&mut out, &cfg);
+        assert_eq!(
+            out.as_slice().iter().map(|tr| tr.id).collect::<Vec<_>>(),
+            [id]
+        );
+        // Off: the stopped track stays output.
+        let mut off = cfg;
+        off.static_tracks.still_hits = 0;
+        let mut t = Tracker::new(TrackerKind::Radar, &off);
+        let mut y = 6.0;
+        for i in 0..150u64 {
+            y += 1.0 / 30.0;
+            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, 1.0)], &off);
+        }
+        for k in 0..60u64 {
+            t.update((150 + k) * DT, &[radar_doppler(0.0, y, 0.0, 0.0)], &off);
+        }
+        t.write(&mut out, &off);
+        assert_eq!(out.as_slice().len(), 1);
+    }
+
+    /// A walker crossing the radar's line of sight shows a Doppler near zero for seconds, but
+    /// a speed from its positions: it stays output all the way across.
+    #[test]
+    fn a_walker_crossing_the_line_of_sight_stays_output() {
+        let cfg = TrackConfig::default();
+        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let mut out = Tracks::EMPTY;
+        // Moving away first (latches `moving`), then across at 1.4 m/s, 10 m out.
+        for i in 0..60u64 {
+            let y = 8.0 + i as f64 / 30.0;
+            t.update(i * DT, &[radar_doppler(-6.0, y, 0.0, 1.0)], &cfg);
+        }
+        let mut static_hits = 0;
+        for k in 0..257u64 {
+            let x = -6.0 + 1.4 * k as f64 / 30.0;
+            let m = radar_doppler(x, 10.0, 1.4, 0.0);
+            if m.vr_mps.abs() <= f64::from(cfg.static_tracks.moving_min_radial_mps) {
+                static_hits += 1;
+            }
+            t.update((60 + k) * DT, &[m], &cfg);
+            t.write(&mut out, &cfg);
+            assert_eq!(out.as_slice().len(), 1, "x = {x:.1}: output");
+        }
+        assert!(
+            static_hits > 2 * cfg.static_tracks.still_hits,
+            "the test crosses a zero-Doppler stretch: {static_hits} hits"
+        );
+    }
+
+    /// The camera-ratio rule hides a track the camera stopped confirming only while it stands
+    /// still: a car the radar measures moving (at the image edge, its boxes clipped) stays.
+    #[test]
+    fn the_camera_ratio_rule_spares_a_track_the_radar_measures_moving() {
+        let mut cfg = TrackConfig::default();
+        cfg.lifecycle.radar_only_min_hits = 0;
+        for (max_v, expect_output) in [(0.5, true), (0.0, false)] {
+            cfg.fusion.min_camera_ratio_max_speed_mps = max_v;
+            let mut t = Tracker::new(TrackerKind::Fusion, &cfg);
+            t.set_hide_radar_only_after(cfg.fusion.hide_radar_only_after);
+            t.set_camera_view(Some(identity_view()));
+            let mut out = Tracks::EMPTY;
+            // Radar and camera together for 1 s, then the radar alone for 3 s, inside the
+            // camera's view, moving at 2 m/s along x.
+            for i in 0..120u64 {
+                let x = 5.0 + 2.0 * i as f64 / 30.0;
+                let mut m = radar_doppler(x, 12.0, 2.0, 0.0);
+                if i < 30 {
+                    m.sources |= Track::SRC_CAMERA;
+                    m.class = ObjectClass::Car;
+                }
+                t.update(i * DT, &[m], &cfg);
+            }
+            t.write(&mut out, &cfg);
+            assert_eq!(
+                !out.as_slice().is_empty(),
+                expect_output,
+                "max speed {max_v}"
+            );
+        }
+    }
+
     #[test]
     fn a_static_track_born_while_learning_stays_hidden_after_it() {
         let cfg = TrackConfig::default();
