@@ -205,6 +205,12 @@ pub struct GateConfig {
     /// Association cost per m/s of radial-velocity difference, m (of two tracks at similar
     /// distances, the one moving the way the radar measured gets the detection). 0 = distance only.
     pub doppler_cost_m_per_mps: f32,
+    /// A radar measurement whose |radial velocity| is above this never matches a track of class
+    /// person, m/s: a walker cannot close at car speed, and a person track that took a passing
+    /// car's detection (the radar cannot tell them apart at 20 m when they meet) followed the
+    /// car off. The simulator's walkers reach 1.6 m/s; raise it where people run (a jogger
+    /// shows 3–4 m/s). 0 = off.
+    pub person_max_radial_mps: f32,
 }
 
 impl Default for GateConfig {
@@ -216,6 +222,7 @@ impl Default for GateConfig {
             doppler_sigma: 3.0,
             doppler_exempt_chi2: 4.0,
             doppler_cost_m_per_mps: 0.2,
+            person_max_radial_mps: 2.5,
         }
     }
 }
@@ -641,6 +648,7 @@ impl Validate for GateConfig {
             ("doppler_sigma", self.doppler_sigma),
             ("doppler_exempt_chi2", self.doppler_exempt_chi2),
             ("doppler_cost_m_per_mps", self.doppler_cost_m_per_mps),
+            ("person_max_radial_mps", self.person_max_radial_mps),
         ])
     }
 }

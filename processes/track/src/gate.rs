@@ -31,6 +31,11 @@ pub(crate) fn pair_cost(s: &Slot, m: &Measurement, cfg: &TrackConfig) -> Option<
     if !ok {
         return None;
     }
+    // A walker does not close at car speed (`gate.person_max_radial_mps`).
+    let person_max = cfg.gate.person_max_radial_mps as f64;
+    if person_max > 0.0 && s.class == ObjectClass::Person && m.vr_mps.abs() > person_max {
+        return None;
+    }
     let chi2 = position_chi2(s, m, cfg);
     if !(cfg.gate.chi2 <= 0.0 || !m.vr_mps.is_finite() || chi2 <= cfg.gate.chi2 as f64) {
         return None;

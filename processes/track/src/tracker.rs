@@ -1325,6 +1325,58 @@ mod tests {
         );
     }
 
+    /// Max distance (m) of the walker's track from the walker while a car drives through it
+    /// head-on (its Doppler −8 m/s), the walker unseen meanwhile; position-only association,
+    /// so only `gate.person_max_radial_mps` keeps the car's detections off the person track.
+    fn person_track_stray_with_oncoming_car(cfg: &TrackConfig) -> f64 {
+        let mut plain = *cfg;
+        plain.motion.doppler_std_mps = 0.0;
+        plain.gate.chi2 = 0.0;
+        let cfg = &plain;
+        let mut t = Tracker::new(TrackerKind::Radar, cfg);
+        let mut out = Tracks::EMPTY;
+        let person = |x: f64, y: f64, vy: f64| Measurement {
+            class: ObjectClass::Person,
+            ..radar_doppler(x, y, 0.0, vy)
+        };
+        let mut id = None;
+        let mut stray = 0.0f64;
+        for i in 0..120u64 {
+            let s = i as f64 / 30.0;
+            let wy = 10.0 + s;
+            let m = if (2.0..2.5).contains(&s) {
+                // Walker occluded; the car's detection closes through its position.
+                radar_doppler(0.3, 14.5 - 8.0 * (s - 2.0), 0.0, -8.0)
+            } else {
+                person(0.0, wy, 1.0)
+            };
+            t.update(i * DT, &[m], cfg);
+            t.write(&mut out, cfg);
+            let near = |tr: &&Track| (tr.x_m as f64).hypot(tr.y_m as f64 - wy) < 1.0;
+            if i == 50 {
+                id = out.as_slice().iter().find(near).map(|tr| tr.id);
+            } else if let Some(tr) = out.as_slice().iter().find(|tr| Some(tr.id) == id) {
+                stray = stray.max((tr.x_m as f64).hypot(tr.y_m as f64 - wy));
+            }
+        }
+        assert!(id.is_some(), "the walker is tracked before the car comes");
+        stray
+    }
+
+    #[test]
+    fn a_person_track_does_not_take_an_oncoming_cars_detections() {
+        let cfg = TrackConfig::default();
+        let stray = person_track_stray_with_oncoming_car(&cfg);
+        assert!(stray < 0.6, "the person track strayed {stray} m");
+        let mut off = cfg;
+        off.gate.person_max_radial_mps = 0.0;
+        let stray = person_track_stray_with_oncoming_car(&off);
+        assert!(
+            stray > 1.0,
+            "without the limit the car drags it ({stray} m)"
+        );
+    }
+
     #[test]
     fn a_walker_turning_round_keeps_its_track() {
         // Away at 1 m/s for 2 s, then straight back: the Doppler flips from +1 to −1 at once.
