@@ -458,7 +458,9 @@ def write_md(args, presets, sets, table, plots_dir):
              "`crates/eval/src/hota.rs` (agrees with TrackEval 1.3). "
              "*cold*: the online calibration starts from nothing, so the camera and the fused camera "
              "positions are unavailable until its first estimate; *warm*: the tracker starts with the "
-             "calibration a previous session persisted.\n")
+             "calibration a previous session persisted. The Stone Soup peer baseline on the same "
+             "radar detections is in [results-peer.md](results-peer.md) (hand-written, not "
+             "regenerated here).\n")
     for s in sets:
         L.append(f"## Per preset and tracker, {title(s)} (paper Table IV layout)\n")
         main_table(L, presets, table, s)
