@@ -198,13 +198,27 @@ fn fusion_keeps_ids_through_a_radar_outage() {
 /// Seeds 1–5 of both outage presets (35 object–outage pairs): every car keeps its id, and at
 /// most one object in all loses it (on camera-failure seed 5 the third walker turns round 0.6 m
 /// from the passing car and the radar merges the two; docs/tracking.md).
+///
+/// `RCMOT_OUTAGE_SEEDS=A-B` runs seeds A..=B instead, with the same assertions — a measurement
+/// on other seeds (the held-out 101–110 fail it: docs/tracking.md, session 12). The lost
+/// objects are printed either way.
 #[test]
 #[ignore = "slow: whole chain; run with --release -- --ignored"]
 fn ids_through_outages_over_five_seeds() {
+    let seeds = match std::env::var("RCMOT_OUTAGE_SEEDS") {
+        Ok(v) => {
+            let (a, b) = v
+                .split_once('-')
+                .and_then(|(a, b)| Some((a.trim().parse::<u64>().ok()?, b.trim().parse().ok()?)))
+                .unwrap_or_else(|| panic!("RCMOT_OUTAGE_SEEDS={v:?}: expected A-B, e.g. 101-110"));
+            a..=b
+        }
+        Err(_) => 1..=5,
+    };
     let mut lost = Vec::new();
     let mut pairs = 0;
     for preset in ["camera-failure", "radar-failure"] {
-        for seed in 1..=5 {
+        for seed in seeds.clone() {
             for (obj, class, kept) in outage_ids(preset, 10.0, 20.0, seed).objects {
                 pairs += 1;
                 if !kept {
@@ -213,6 +227,10 @@ fn ids_through_outages_over_five_seeds() {
             }
         }
     }
+    eprintln!(
+        "{} of {pairs} object-outage pairs lost their id: {lost:?}",
+        lost.len()
+    );
     let cars: Vec<_> = lost
         .iter()
         .filter(|l| l.3 == shm_types::ObjectClass::Car)
