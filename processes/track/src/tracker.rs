@@ -163,13 +163,13 @@ impl Slot {
         if m.vr_mps.is_finite() {
             s.doppler_hits = s.doppler_hits.saturating_add(1);
         }
-        if m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64 {
+        let moving_hit = m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64;
+        if moving_hit {
             s.moving_hits = s.moving_hits.saturating_add(1);
             if s.moving_hits >= cfg.static_tracks.moving_min_hits {
                 s.moving = true;
             }
         }
-        let moving_hit = m.vr_mps.abs() > cfg.static_tracks.moving_min_radial_mps as f64;
         if m.sources & Track::SRC_CAMERA != 0 || moving_hit {
             s.still_hits = 0;
         } else if m.sources & Track::SRC_RADAR != 0 && m.vr_mps.is_finite() {
@@ -1039,23 +1039,26 @@ mod tests {
         assert_eq!(xs, vec![5.0], "only the Doppler-moving one: {xs:?}");
     }
 
-    /// A static reflector tracked from the start, before the clutter map has learned it
-    /// (`clutter.min_presence_s` + 1 s), stays hidden after learning ends (the start-up leak:
-    /// it was published from then on); a walker born in the same seconds is output.
     /// A walker the radar tracks stops on a spot the clutter map does not know: once its last
     /// `static_tracks.still_hits` radar hits were static and its speed fell below
     /// `still_max_speed_mps` it is hidden (its id kept); a moving hit brings it back.
+    /// A radar tracker that followed a walker 5 s away from it at 1 m/s (past the clutter
+    /// map's learning time), and where the walker is now.
+    fn tracker_after_walking_away(cfg: &TrackConfig) -> (Tracker, f64) {
+        let mut t = Tracker::new(TrackerKind::Radar, cfg);
+        let mut y = 6.0;
+        for i in 0..150u64 {
+            y += 1.0 / 30.0;
+            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, 1.0)], cfg);
+        }
+        (t, y)
+    }
+
     #[test]
     fn a_track_that_stops_on_static_radar_hits_is_hidden_until_it_moves() {
         let cfg = TrackConfig::default();
-        let mut t = Tracker::new(TrackerKind::Radar, &cfg);
+        let (mut t, y) = tracker_after_walking_away(&cfg);
         let mut out = Tracks::EMPTY;
-        let mut y = 6.0;
-        // 5 s walking away at 1 m/s (past the clutter map's learning time).
-        for i in 0..150u64 {
-            y += 1.0 / 30.0;
-            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, 1.0)], &cfg);
-        }
         t.write(&mut out, &cfg);
         assert_eq!(out.as_slice().len(), 1, "the walker is output");
         let id = out.as_slice()[0].id;
@@ -1089,12 +1092,7 @@ mod tests {
         // Off: the stopped track stays output.
         let mut off = cfg;
         off.static_tracks.still_hits = 0;
-        let mut t = Tracker::new(TrackerKind::Radar, &off);
-        let mut y = 6.0;
-        for i in 0..150u64 {
-            y += 1.0 / 30.0;
-            t.update(i * DT, &[radar_doppler(0.0, y, 0.0, 1.0)], &off);
-        }
+        let (mut t, y) = tracker_after_walking_away(&off);
         for k in 0..60u64 {
             t.update((150 + k) * DT, &[radar_doppler(0.0, y, 0.0, 0.0)], &off);
         }
@@ -1163,6 +1161,9 @@ mod tests {
         }
     }
 
+    /// A static reflector tracked from the start, before the clutter map has learned it
+    /// (`clutter.min_presence_s` + 1 s), stays hidden after learning ends (the start-up leak:
+    /// it was published from then on); a walker born in the same seconds is output.
     #[test]
     fn a_static_track_born_while_learning_stays_hidden_after_it() {
         let cfg = TrackConfig::default();
