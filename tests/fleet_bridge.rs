@@ -308,10 +308,13 @@ fn a_full_queue_drops_and_counts_never_waits() {
     });
     let mut sent = 0u64;
     for burst in 0..20u64 {
-        for k in 0..8u64 {
-            // Eight lists back to back (the subscriber queue holds 8): the pool of one buffer
-            // cannot take them all before the Zenoh thread frees it.
-            tracker.publish_copy(&list(burst * 8 + k, 64)).unwrap();
+        for k in 0..6u64 {
+            // Six lists back to back: the pool of one buffer cannot take them all before the
+            // Zenoh thread frees it. Fewer than the bridge's iceoryx2 subscriber queue holds (8),
+            // so a bridge slowed down by a loaded machine still receives every one: a burst of
+            // 8 left no slack, and one list still queued from the burst before was overwritten
+            // there (iceoryx2's safe overflow), so `received` never reached `sent`.
+            tracker.publish_copy(&list(burst * 6 + k, 64)).unwrap();
             sent += 1;
         }
         std::thread::sleep(Duration::from_millis(50));
