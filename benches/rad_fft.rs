@@ -95,6 +95,18 @@ fn bench(c: &mut Criterion) {
             .process(black_box(&input), black_box(&mut out))
             .expect("sizes match");
     });
+    let mut comp = RadFft::new(
+        &cfg,
+        FftOptions {
+            doppler_compensation: true,
+            ..FftOptions::default()
+        },
+    )
+    .expect("compensated options");
+    let (comp_p50, _) = timing_loop("rad_fft (doppler_compensation)", 300, || {
+        comp.process(black_box(&input), black_box(&mut out))
+            .expect("sizes match");
+    });
     let (memset_p50, _) = timing_loop("memset 32 MiB", 300, || {
         black_box(&mut floor).fill(black_box(1));
     });
@@ -103,6 +115,10 @@ fn bench(c: &mut Criterion) {
         "ratio portable / {}: {:.2}",
         fft.kernel_name(),
         port_p50 / fft_p50
+    );
+    println!(
+        "ratio doppler_compensation / default: {:.3}",
+        comp_p50 / fft_p50
     );
     if let Some(np) = numpy_reference_ms() {
         println!(

@@ -39,7 +39,7 @@ pub use detections::{
     RadarDetection, RadarDetections,
 };
 pub use header::{FrameHeader, MAX_STAGES, Stage};
-pub use rad::{C32, RadCubeHeader};
+pub use rad::{C32, RadCubeHeader, TdmLayout};
 pub use services::{ServiceSizing, service_names};
 pub use telemetry::{TELEMETRY_MAX_BYTES, TelemetryHeader};
 pub use tracks::{

@@ -54,8 +54,21 @@ pub struct RadCubeHeader {
     pub velocity_resolution_mps: f32,
     /// Radar carrier wavelength in metres.
     pub wavelength_m: f32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// TDM-MIMO layout of the azimuth virtual array, for consumers that undo the Doppler–angle
+    /// coupling per detection (see [`RadCubeHeader::tdm_layout`]); 0 = unknown (older producers
+    /// wrote zero here).
+    pub tdm_layout: u32,
+}
+
+/// The TDM-MIMO layout a RAD cube was computed with ([`RadCubeHeader::tdm_layout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TdmLayout {
+    /// Azimuth virtual antennas (the `a` of the azimuth FFT), at most 8.
+    pub antennas: usize,
+    /// TX slot within the loop of each antenna's chirps (first `antennas` valid).
+    pub slots: [u8; 8],
+    /// TX slots per loop (chirps sent back to back, equal slot times).
+    pub slots_per_loop: u8,
 }
 
 const _: () = assert!(core::mem::size_of::<RadCubeHeader>() == 128);
@@ -64,6 +77,9 @@ const _: () = assert!(core::mem::align_of::<RadCubeHeader>() == 8);
 impl RadCubeHeader {
     /// Static clutter removal was applied.
     pub const FLAG_CLUTTER_REMOVED: u32 = 1 << 0;
+    /// TDM-MIMO Doppler compensation was applied before the azimuth FFT (each virtual
+    /// antenna turned back by its TX slot's Doppler phase).
+    pub const FLAG_DOPPLER_COMPENSATED: u32 = 1 << 1;
 
     /// Number of `C32` elements of the payload.
     pub fn len(&self) -> usize {
@@ -95,6 +111,54 @@ impl RadCubeHeader {
     pub fn velocity_mps(&self, d: f32) -> f32 {
         (d - self.doppler_bins as f32 / 2.0) * self.velocity_resolution_mps
     }
+
+    /// Velocity interval after which the Doppler spectrum repeats, `D·Δv` (= 2·v_max).
+    pub fn velocity_period_mps(&self) -> f32 {
+        self.doppler_bins as f32 * self.velocity_resolution_mps
+    }
+
+    /// Packs `layout` into `tdm_layout`: bits 0–23 the TX slot of antennas 0–7 (3 bits each),
+    /// bits 24–27 the slots per loop, bits 28–31 the antenna count. False (field left 0) when it
+    /// does not fit: more than 8 antennas, a slot ≥ 8, more than 15 slots per loop.
+    pub fn set_tdm_layout(&mut self, slots: &[usize], slots_per_loop: usize) -> bool {
+        self.tdm_layout = 0;
+        if slots.is_empty()
+            || slots.len() > 8
+            || slots_per_loop == 0
+            || slots_per_loop > 15
+            || slots.iter().any(|&s| s >= 8 || s >= slots_per_loop)
+        {
+            return false;
+        }
+        let mut v = 0u32;
+        for (i, &s) in slots.iter().enumerate() {
+            v |= (s as u32) << (3 * i);
+        }
+        self.tdm_layout = v | (slots_per_loop as u32) << 24 | (slots.len() as u32) << 28;
+        true
+    }
+
+    /// The TDM-MIMO layout of `tdm_layout`, `None` when unknown (0) or inconsistent.
+    pub fn tdm_layout(&self) -> Option<TdmLayout> {
+        let v = self.tdm_layout;
+        let antennas = (v >> 28) as usize;
+        let per = ((v >> 24) & 0xF) as u8;
+        if antennas == 0 || antennas > 8 || per == 0 {
+            return None;
+        }
+        let mut slots = [0u8; 8];
+        for (i, s) in slots.iter_mut().enumerate().take(antennas) {
+            *s = ((v >> (3 * i)) & 7) as u8;
+            if *s >= per {
+                return None;
+            }
+        }
+        Some(TdmLayout {
+            antennas,
+            slots,
+            slots_per_loop: per,
+        })
+    }
 }
 
 #[cfg(test)]
@@ -114,11 +178,38 @@ mod tests {
         assert_eq!(offset_of!(RadCubeHeader, range_resolution_m), 112);
         assert_eq!(offset_of!(RadCubeHeader, velocity_resolution_mps), 116);
         assert_eq!(offset_of!(RadCubeHeader, wavelength_m), 120);
+        assert_eq!(offset_of!(RadCubeHeader, tdm_layout), 124);
         // SAFETY: type_name only reads a static string.
         unsafe {
             assert_eq!(C32::type_name(), "rcmot.C32.v1");
             assert_eq!(RadCubeHeader::type_name(), "rcmot.RadCubeHeader.v1");
         }
+    }
+
+    #[test]
+    fn tdm_layout_round_trips_and_rejects_what_does_not_fit() {
+        let mut h = RadCubeHeader::default();
+        assert_eq!(h.tdm_layout(), None, "zero is unknown");
+        assert!(h.set_tdm_layout(&[0, 0, 0, 0, 2, 2, 2, 2], 3));
+        let l = h.tdm_layout().unwrap();
+        assert_eq!(l.antennas, 8);
+        assert_eq!(l.slots, [0, 0, 0, 0, 2, 2, 2, 2]);
+        assert_eq!(l.slots_per_loop, 3);
+        assert!(h.set_tdm_layout(&[1, 0], 2));
+        assert_eq!(h.tdm_layout().unwrap().slots[..2], [1, 0]);
+        for (slots, per) in [
+            (&[0usize; 9][..], 3),
+            (&[3][..], 3),
+            (&[0][..], 0),
+            (&[0][..], 16),
+        ] {
+            assert!(!h.set_tdm_layout(slots, per), "{slots:?} / {per}");
+            assert_eq!(h.tdm_layout, 0);
+        }
+        h.tdm_layout = 0x1F00_0007; // slot 7 of 15 is fine, but count 1 and slot ≥ per is not
+        assert!(h.tdm_layout().is_some());
+        h.tdm_layout = 0x1100_0007;
+        assert_eq!(h.tdm_layout(), None);
     }
 
     #[test]

@@ -84,6 +84,15 @@ pub struct FftOptions {
     pub doppler_window: Window,
     /// Subtract the mean over loops (static clutter) before the Doppler FFT.
     pub clutter_removal: bool,
+    /// TDM-MIMO Doppler compensation before the azimuth FFT: each virtual antenna's spectrum is
+    /// turned back by the phase a target of Doppler bin `d` gains in its TX slot's time offset,
+    /// `e^(−j2π·(d − L/2)/L · t_slot/T_loop)`. Without it (DESIGN.md's definition, the default) a
+    /// moving target's two TX halves of the array disagree by `(2π/3)·v/v_max` for the default
+    /// profile (120° at the maximum velocity), and its azimuth peak shifts and splits: measured
+    /// on the simulator, a car's azimuth error grows from 1.6° below 1 m/s to 6–13° above
+    /// 6 m/s. Targets beyond ±v_max alias and are compensated for the aliased velocity, which
+    /// is still wrong. Sets [`RadCubeHeader::FLAG_DOPPLER_COMPENSATED`].
+    pub doppler_compensation: bool,
 }
 
 impl Default for FftOptions {
@@ -93,6 +102,7 @@ impl Default for FftOptions {
             range_window: Window::Hann,
             doppler_window: Window::Hann,
             clutter_removal: false,
+            doppler_compensation: false,
         }
     }
 }
@@ -184,6 +194,9 @@ pub struct RadFft {
     a: usize,
     /// Per virtual antenna: (tx slot, rx index).
     ant: Vec<(usize, usize)>,
+    /// `doppler_compensation`: phasor `(cos, sin)` per `[antenna][shifted Doppler bin]`; empty
+    /// when off.
+    doppler_comp: Vec<(f32, f32)>,
     tx_slots: usize,
     rx: usize,
     w_range: Vec<f32>,
@@ -295,12 +308,21 @@ impl RadFft {
                 .collect()
         };
         let l_pad = l.div_ceil(LANES) * LANES;
-        let header = RadCubeHeader {
+        let doppler_comp = if opts.doppler_compensation {
+            doppler_compensation_table(&ant, l, cfg.chirp_slot_s / cfg.loop_period_s)
+        } else {
+            Vec::new()
+        };
+        let mut header = RadCubeHeader {
             range_bins: n as u32,
             azimuth_bins: a as u32,
             doppler_bins: l as u32,
             flags: if opts.clutter_removal {
                 RadCubeHeader::FLAG_CLUTTER_REMOVED
+            } else {
+                0
+            } | if opts.doppler_compensation {
+                RadCubeHeader::FLAG_DOPPLER_COMPENSATED
             } else {
                 0
             },
@@ -309,6 +331,9 @@ impl RadFft {
             wavelength_m: cfg.wavelength_m as f32,
             ..RadCubeHeader::default()
         };
+        // For per-detection Doppler–angle work downstream (left 0 when it does not fit).
+        let slots: Vec<usize> = ant.iter().map(|&(slot, _)| slot).collect();
+        header.set_tdm_layout(&slots, cfg.num_tx_slots());
         Ok(Self {
             header,
             n,
@@ -335,6 +360,7 @@ impl RadFft {
             fast,
             kernel: detect_kernel(),
             ant,
+            doppler_comp,
             opts,
         })
     }
@@ -571,6 +597,15 @@ impl RadFft {
                     re[d] = s.re;
                     im[d] = s.im;
                 }
+                if !self.doppler_comp.is_empty() {
+                    let w = &self.doppler_comp[ai * l..(ai + 1) * l];
+                    for d in 0..l {
+                        let (c, sn) = w[d];
+                        let (x, y) = (re[d], im[d]);
+                        re[d] = x * c - y * sn;
+                        im[d] = x * sn + y * c;
+                    }
+                }
             }
         }
     }
@@ -640,6 +675,27 @@ struct Geometry {
     l: usize,
     l_pad: usize,
     m: usize,
+}
+
+/// Phasors of `FftOptions::doppler_compensation`, `[antenna][d]` for the fftshifted Doppler
+/// bins `d` (velocity `(d − L/2)·Δv`): `e^(−j2π·(d − L/2)/L · slot·slot_fraction)`, with `slot`
+/// the antenna's TX slot in the loop and `slot_fraction` = one chirp slot over the loop period.
+/// The Doppler FFT puts a target whose phase advances by `2π(d − L/2)/L` per loop in bin `d`;
+/// the chirps of TX slot `s` are sent `s` slots later, so they carry that fraction of it more.
+fn doppler_compensation_table(
+    ant: &[(usize, usize)],
+    l: usize,
+    slot_fraction: f64,
+) -> Vec<(f32, f32)> {
+    let half = (l / 2) as f64;
+    ant.iter()
+        .flat_map(|&(slot, _)| {
+            (0..l).map(move |d| {
+                let ph = -2.0 * PI * (d as f64 - half) / l as f64 * slot as f64 * slot_fraction;
+                (ph.cos() as f32, ph.sin() as f32)
+            })
+        })
+        .collect()
 }
 
 /// Scratch of the azimuth kernels: 8 complex rows of `l_pad` (split re/im).

@@ -104,6 +104,12 @@ fn reference(cfg: &RadarConfig, opts: &FftOptions, adc: &[CI16]) -> Vec<(f64, f6
                     re += wl[c] * (xr * ph.cos() - xi * ph.sin());
                     im += wl[c] * (xr * ph.sin() + xi * ph.cos());
                 }
+                if opts.doppler_compensation {
+                    // Antenna ai's chirps leave tx_slot slots into each loop of t slots.
+                    let slot = cfg.virtual_azimuth[ai].tx_slot as f64;
+                    let ph = -2.0 * PI * f / l as f64 * slot / t as f64;
+                    (re, im) = (re * ph.cos() - im * ph.sin(), re * ph.sin() + im * ph.cos());
+                }
                 x2[(d * m + ai) * n + k] = (re, im);
             }
         }
@@ -166,8 +172,18 @@ fn matches_direct_dft_fast_path() {
             range_window: Window::None,
             doppler_window: Window::None,
             clutter_removal: true,
+            doppler_compensation: false,
         },
         7,
+    );
+    compare(
+        &cfg,
+        FftOptions {
+            azimuth_bins: 16,
+            doppler_compensation: true,
+            ..Default::default()
+        },
+        11,
     );
     compare(
         &cfg,
