@@ -13,6 +13,8 @@
 //! and a simulated `urban-intersection` ADC frame through the real FFT (FFT cost with and
 //! without the fused map, and FFT + detection per frame, old vs new).
 //!
+//! The same frame with `[tdm] refine` on and off (the refiner's per-detection cost).
+//!
 //! `taskset -c 1 cargo bench --bench radar_detect`
 
 #[path = "../tests/detect_common/mod.rs"]
@@ -231,6 +233,31 @@ fn bench(c: &mut Criterion) {
                 sdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut sout)
             } else {
                 sdet.detect(&fh, black_box(&sim_cube), &mut sout)
+            }
+            .unwrap()
+        },
+    );
+
+    // `[tdm] refine` (per-detection TDM azimuth compensation and velocity de-aliasing) on the
+    // same frame: its cost is per detection, so this frame's count is printed with it.
+    let mut tcfg = DetectorConfig::default();
+    tcfg.tdm.refine = true;
+    let mut tdet = RadarDetector::new(tcfg, &fh).unwrap();
+    let mut tout = Box::new(RadarDetections::EMPTY);
+    tdet.detect_with_power(&fh, &sim_cube, &sim_power, &mut tout)
+        .unwrap();
+    println!(
+        "urban-intersection frame 45 with [tdm] refine: {} detections",
+        tout.count
+    );
+    paired(
+        ("sim_detect_with_power", "sim_detect_with_power_tdm_refine"),
+        200,
+        |refine| {
+            if refine {
+                tdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut tout)
+            } else {
+                sdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut sout)
             }
             .unwrap()
         },

@@ -20,8 +20,12 @@ struct Rig {
 
 impl Rig {
     fn new() -> Self {
+        Self::with(FftOptions::default())
+    }
+
+    fn with(opts: FftOptions) -> Self {
         let cfg = RadarConfig::parse(DEFAULT_RADAR_CFG, "default").unwrap();
-        let fft = RadFft::new(&cfg, FftOptions::default()).unwrap();
+        let fft = RadFft::new(&cfg, opts).unwrap();
         let hdr = fft.header_template();
         let adc = vec![CI16::default(); cfg.adc_frame_len()];
         let rad = vec![C32::default(); fft.output_len()];
@@ -143,6 +147,109 @@ fn moving_point_target_doppler_sign_and_tdm_coupling() {
             (want_m - m).abs() >= 1.0,
             "coupling too small to test at v = {v}"
         );
+    }
+}
+
+/// `doppler_compensation` undoes the coupling: a moving target peaks where a static one at
+/// its azimuth does, for both signs of velocity and up to the maximum unambiguous velocity, and
+/// the cube says it was applied.
+#[test]
+fn doppler_compensation_puts_moving_targets_at_their_azimuth() {
+    let opts = FftOptions {
+        doppler_compensation: true,
+        ..FftOptions::default()
+    };
+    let mut rig = Rig::with(opts);
+    assert_ne!(
+        rig.hdr.flags & RadCubeHeader::FLAG_DOPPLER_COMPENSATED,
+        0,
+        "flag set"
+    );
+    let dv = rig.hdr.velocity_resolution_mps as f64;
+    let half_d = rig.hdr.doppler_bins as f64 / 2.0;
+    let a_bins = rig.hdr.azimuth_bins as usize;
+    let mut plain = Rig::new();
+    assert_eq!(plain.hdr.flags & RadCubeHeader::FLAG_DOPPLER_COMPENSATED, 0);
+    for (k, dbins, m) in [
+        (40.0, 10.0, 128.0),
+        (80.0, -12.0, 150.0),
+        (60.0, 25.0, 100.0),
+        (70.0, -30.0, 170.0),
+        (50.0, 31.0, 90.0),
+    ] {
+        let v = dbins * dv;
+        let az = az_for_bin(m, a_bins as f64);
+        let target = [Scatterer::point(rig.range_of_bin(k), az, v, 1.0)];
+        rig.run(&target, 200.0);
+        let (pk, pm, pd, _) = rig.peak();
+        assert!(near(pk, k, 1.0), "range bin {pk}, want {k}");
+        assert!(near(pd, half_d + dbins, 1.0), "Doppler bin {pd}");
+        assert!(
+            near(pm, m, 1.0),
+            "azimuth bin {pm}, want {m} (compensated) at v = {v:.2} m/s"
+        );
+        // Without the option the same target peaks elsewhere (the test sees the difference).
+        plain.run(&target, 200.0);
+        let (_, pm_plain, _, _) = plain.peak();
+        assert!(
+            !near(pm_plain, m, 1.0),
+            "uncompensated peak {pm_plain} already at {m} for v = {v:.2}"
+        );
+    }
+}
+
+/// The detector's TDM refiner (`[tdm] refine`) recovers what the Doppler bin cannot: targets
+/// beyond ±v_max get their true velocity (the alias whose slot phases line the two array halves
+/// up) and their true azimuth, from cubes with and without `doppler_compensation`; slow targets
+/// keep alias 0.
+#[test]
+fn tdm_refiner_recovers_velocity_beyond_vmax_and_azimuth() {
+    use rcmot_radar_detect::tdm::{TdmConfig, TdmRefiner};
+    for compensated in [false, true] {
+        let mut rig = Rig::with(FftOptions {
+            doppler_compensation: compensated,
+            ..FftOptions::default()
+        });
+        let h = rig.hdr;
+        let cfg = TdmConfig {
+            refine: true,
+            ..TdmConfig::default()
+        };
+        let mut refiner = TdmRefiner::new(&h, &cfg).expect("the FFT writes a TDM layout");
+        let period = h.velocity_period_mps() as f64;
+        let dv = h.velocity_resolution_mps as f64;
+        let a_bins = h.azimuth_bins as f64;
+        assert!(
+            (period - 2.0 * 7.68).abs() < 0.05,
+            "default profile: v_max 7.68 m/s"
+        );
+        for (k, v, m, alias) in [
+            (40.0, 9.1, 128.0, 1),
+            (80.0, -10.3, 150.0, -1),
+            (60.0, 12.6, 100.0, 1),
+            (70.0, -14.0, 170.0, -1),
+            (50.0, 3.1, 140.0, 0),
+            (90.0, -6.2, 110.0, 0),
+        ] {
+            let az = az_for_bin(m, a_bins);
+            rig.run(&[Scatterer::point(rig.range_of_bin(k), az, v, 1.0)], 200.0);
+            let (pk, _, pd, _) = rig.peak();
+            let v0 = h.velocity_mps(pd as f32);
+            assert!(
+                ((v0 as f64 - v) - alias as f64 * -period).abs() < dv,
+                "bin velocity {v0} is {v} aliased {alias} times"
+            );
+            let r = refiner
+                .refine(&h, &rig.rad, pk, pd, v0)
+                .expect("a target gives samples");
+            let ctx = format!("v = {v}, compensated = {compensated}: {r:?}");
+            assert_eq!(r.alias, alias, "{ctx}");
+            assert!((r.velocity_mps as f64 - v).abs() < dv, "{ctx}");
+            assert!(
+                (r.azimuth_bin as f64 - m).abs() <= 1.0,
+                "azimuth bin, want {m}: {ctx}"
+            );
+        }
     }
 }
 

@@ -45,6 +45,7 @@ pub mod cfd_branch;
 pub mod features;
 pub mod heatmap;
 pub mod stats;
+pub mod tdm;
 pub mod yolo;
 
 pub use cfar::CfarKind;
@@ -163,6 +164,8 @@ pub struct DetectorConfig {
     /// The learned CFD's radar branch ([`cfd_branch`]): when set, each detection's feature is
     /// its 128-d RAD-crop embedding instead of the hand-made one.
     pub cfd: Option<cfd_branch::RadarBranchConfig>,
+    /// TDM-MIMO azimuth compensation and velocity disambiguation per detection ([`tdm`]).
+    pub tdm: tdm::TdmConfig,
 }
 
 /// Errors of [`DetectorConfig::from_file`] / [`DetectorConfig::parse`] / validation.
@@ -244,6 +247,24 @@ impl rcmot_config::Validate for DetectorConfig {
             return Err(Invalid::new(
                 "cfar.training_range_cells",
                 "training range and azimuth cells are both 0",
+            ));
+        }
+        check::int_in_range(
+            "tdm.max_alias",
+            self.tdm.max_alias as u64,
+            0,
+            tdm::MAX_ALIAS as u64,
+        )?;
+        if !(self.tdm.margin.is_finite() && self.tdm.margin >= 1.0) {
+            return Err(Invalid::new(
+                "tdm.margin",
+                format!("{} is not a factor ≥ 1", self.tdm.margin),
+            ));
+        }
+        if !(self.tdm.min_alias_speed_mps.is_finite() && self.tdm.min_alias_speed_mps >= 0.0) {
+            return Err(Invalid::new(
+                "tdm.min_alias_speed_mps",
+                format!("{} is not a speed ≥ 0", self.tdm.min_alias_speed_mps),
             ));
         }
         let g = &self.grouping;
@@ -439,6 +460,7 @@ pub struct RadarDetector {
     stats: DetectStats,
     yolo: Option<yolo::RadarYolo>,
     cfd: Option<cfd_branch::RadarBranch>,
+    tdm: Option<tdm::TdmRefiner>,
 }
 
 impl RadarDetector {
@@ -567,6 +589,7 @@ impl RadarDetector {
             stats: DetectStats::default(),
             yolo,
             cfd,
+            tdm: tdm::TdmRefiner::new(h, &cfg.tdm),
             cfg,
         })
     }
@@ -970,7 +993,18 @@ impl RadarDetector {
         } else {
             0.0
         };
-        let velocity_mps = h.velocity_mps(d0 as f32 + dd);
+        let mut velocity_mps = h.velocity_mps(d0 as f32 + dd);
+        let (mut sin_t, mut theta, mut cos_t) = (sin_t, theta, cos_t);
+        if let Some(rf) = self
+            .tdm
+            .as_mut()
+            .and_then(|t| t.refine(h, cube, r, d0, velocity_mps))
+        {
+            velocity_mps = rf.velocity_mps;
+            sin_t = h.sin_azimuth(rf.azimuth_bin).clamp(-1.0, 1.0);
+            theta = sin_t.asin();
+            cos_t = (1.0 - sin_t * sin_t).max(0.0).sqrt();
+        }
         let pmax = prof[d0].norm_sqr();
         let (mut sw, mut sv, mut svv) = (0f32, 0f32, 0f32);
         for (d, v) in prof.iter().enumerate() {
@@ -1263,6 +1297,50 @@ mod tests {
         );
         let e = DetectorConfig::parse("[cfar]\nmin_snr_db = nan\n", "t.toml").unwrap_err();
         assert!(e.to_string().contains("cfar.min_snr_db"), "{e}");
+        for (text, field) in [
+            ("[tdm]\nmax_alias = 5\n", "tdm.max_alias"),
+            ("[tdm]\nmargin = 0.5\n", "tdm.margin"),
+            ("[tdm]\nmargin = nan\n", "tdm.margin"),
+            (
+                "[tdm]\nmin_alias_speed_mps = -1\n",
+                "tdm.min_alias_speed_mps",
+            ),
+        ] {
+            let e = DetectorConfig::parse(text, "t.toml").unwrap_err();
+            assert!(e.to_string().contains(field), "{text}: {e}");
+        }
+        let c = DetectorConfig::parse("[tdm]\nrefine = true\n", "t.toml").unwrap();
+        assert!(c.tdm.refine && c.tdm.max_alias == 1);
+    }
+
+    /// A cube without a TDM layout (older producers) or `refine = false` builds no refiner;
+    /// the FFT's header gets one.
+    #[test]
+    fn tdm_refiner_needs_refine_and_a_layout() {
+        let on = tdm::TdmConfig {
+            refine: true,
+            ..tdm::TdmConfig::default()
+        };
+        let mut h = RadCubeHeader {
+            range_bins: 16,
+            azimuth_bins: 64,
+            doppler_bins: 16,
+            velocity_resolution_mps: 0.25,
+            ..RadCubeHeader::default()
+        };
+        assert!(tdm::TdmRefiner::new(&h, &on).is_none(), "no layout");
+        assert!(h.set_tdm_layout(&[0, 0, 0, 0, 2, 2, 2, 2], 3));
+        assert!(tdm::TdmRefiner::new(&h, &on).is_some());
+        assert!(
+            tdm::TdmRefiner::new(&h, &tdm::TdmConfig::default()).is_none(),
+            "off"
+        );
+        // An all-zero cell gives nothing to refine.
+        let cube = vec![shm_types::C32::default(); h.len()];
+        let mut r = tdm::TdmRefiner::new(&h, &on).unwrap();
+        assert_eq!(r.refine(&h, &cube, 3, 5, 0.0), None);
+        // Out of range indices are None, not a panic.
+        assert_eq!(r.refine(&h, &cube, 99, 5, 0.0), None);
     }
 
     proptest::proptest! {
