@@ -74,9 +74,18 @@ fn cache(rec: &Path, dir: &Path) -> Result<()> {
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&meta.t0_wall_ns.to_le_bytes());
     out.extend_from_slice(&meta.radar_period_ns.max(1).to_le_bytes());
+    // `RCMOT_TUNE_FFT=<fft options TOML>`: cache what the chain gives with other FFT options
+    // (e.g. `doppler_compensation = true`).
+    let fft_path = std::env::var_os("RCMOT_TUNE_FFT").map(PathBuf::from);
     let cfg = PipelineConfig {
         calibrators: vec![CalibConfig::default()],
         tracker: None,
+        fft: rcmot_radar_fft::FftOptions::load_or_default(fft_path.as_deref())?,
+        // `RCMOT_TUNE_DETECT=<detector TOML>` likewise.
+        detector: match std::env::var_os("RCMOT_TUNE_DETECT") {
+            Some(p) => rcmot_radar_detect::DetectorConfig::from_file(PathBuf::from(p))?,
+            None => Default::default(),
+        },
         ..Default::default()
     };
     let mut last = None;

@@ -78,6 +78,8 @@ pub const SETUPS: [(TargetPlane, bool, &str); 4] = [
 pub struct ReportOptions {
     /// Base calibration config; each setup overrides the target plane and Up/Down.
     pub base: CalibConfig,
+    /// The radar detector whose detections the calibrators see (default: built-in CFAR).
+    pub detector: rcmot_radar_detect::DetectorConfig,
 }
 
 /// A calibration as the report shows it.
@@ -340,6 +342,7 @@ pub fn evaluate(
     let (mut rres, mut abins) = (0.195f32, 256u32);
     let cfg = PipelineConfig {
         calibrators,
+        detector: opts.detector.clone(),
         ..Default::default()
     };
     let summary = run_recording(dir, &cfg, |ev| match ev {

@@ -43,6 +43,10 @@ pub struct Args {
     /// Calibration config TOML (`CalibConfig`); command-line flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// With `--recording`: radar detector TOML (`radar_detect --config`, e.g.
+    /// `configs/radar_detect_tdm.toml`; default: built-in CFAR settings).
+    #[arg(long)]
+    pub detector_config: Option<PathBuf>,
     /// RANSAC threshold in pixels (overrides the config).
     #[arg(long)]
     pub threshold_px: Option<f64>,
@@ -155,7 +159,11 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
         d.push('\n');
         d
     });
-    let report = evaluate(dir, &ReportOptions { base }, |f| {
+    let detector = match &args.detector_config {
+        Some(p) => rcmot_radar_detect::DetectorConfig::from_file(p)?,
+        None => rcmot_radar_detect::DetectorConfig::default(),
+    };
+    let report = evaluate(dir, &ReportOptions { base, detector }, |f| {
         if let Some(d) = dump.as_mut() {
             rcmot_offline::write_csv_rows(f.index, f.t_ns, f.detections, d);
         }

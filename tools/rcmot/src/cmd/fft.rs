@@ -38,6 +38,10 @@ pub struct Args {
     /// Subtract the mean over loops (static clutter) before the Doppler FFT.
     #[arg(long)]
     pub clutter_removal: bool,
+    /// TDM-MIMO Doppler compensation before the azimuth FFT (moving targets at their true
+    /// azimuth; see `FftOptions::doppler_compensation`).
+    #[arg(long)]
+    pub doppler_compensation: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -97,6 +101,7 @@ pub fn run(args: Args) -> Result<()> {
         range_window: args.range_window.into(),
         doppler_window: args.doppler_window.into(),
         clutter_removal: args.clutter_removal,
+        doppler_compensation: args.doppler_compensation,
     };
     let mut fft = RadFft::new(&cfg, opts).context("fft options")?;
     let mut reader = BinReader::open(&args.adc, cfg.adc_frame_bytes).with_context(|| {

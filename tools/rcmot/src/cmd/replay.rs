@@ -23,7 +23,7 @@
 
 use anyhow::{Context, Result};
 use rcmot_calibrate::CalibConfig;
-use rcmot_offline::{TrackerSetup, replay_with_camera};
+use rcmot_offline::TrackerSetup;
 use rcmot_recording::write_tracks_csv;
 use rcmot_track::TrackConfig;
 use shm_types::TrackerKind;
@@ -44,6 +44,14 @@ pub struct Args {
     /// Calibration configuration TOML (`CalibConfig` fields; default: built-in defaults).
     #[arg(long)]
     pub calib_config: Option<PathBuf>,
+    /// RAD FFT options TOML (`radar_fft --fft-config`: `azimuth_bins`, windows,
+    /// `clutter_removal`, `doppler_compensation`; default: DESIGN.md's definition).
+    #[arg(long)]
+    pub fft_config: Option<PathBuf>,
+    /// Radar detector TOML (`radar_detect --config`: `[cfar]`, `[grouping]`, `[tdm]`, ...;
+    /// default: built-in CFAR settings). A `[yolo]` or `[cfd]` table is used as given.
+    #[arg(long)]
+    pub detector_config: Option<PathBuf>,
     /// Start the tracker with this calibration (a `calibration.json` persisted by an earlier
     /// session, as the `calibrate` process reloads at start); the online calibrator still starts
     /// cold and its first estimate replaces it.
@@ -128,6 +136,11 @@ pub fn run(args: Args) -> Result<()> {
         })?,
         None => CalibConfig::default(),
     };
+    let fft = rcmot_radar_fft::FftOptions::load_or_default(args.fft_config.as_deref())?;
+    let detector = match &args.detector_config {
+        Some(p) => rcmot_radar_detect::DetectorConfig::from_file(p)?,
+        None => rcmot_radar_detect::DetectorConfig::default(),
+    };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -160,6 +173,8 @@ pub fn run(args: Args) -> Result<()> {
         let mut cfg = rcmot_offline::pipeline::PipelineConfig {
             calibrators: vec![calib_cfg],
             tracker: Some(setup),
+            fft,
+            detector: detector.clone(),
             pixel_camera: Some(rcmot_camera_detect::pixels::PixelDetectorConfig {
                 conf_threshold: args.camera_conf,
                 ..rcmot_camera_detect::pixels::PixelDetectorConfig::for_model(model.clone())
@@ -207,15 +222,22 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => None,
     };
-    let r = replay_with_camera(
+    let cfg = rcmot_offline::pipeline::PipelineConfig {
+        calibrators: vec![calib_cfg],
+        tracker: Some(setup),
+        camera_csv: pixels.as_ref().map(|(p, _)| p.clone()),
+        fft,
+        detector,
+        ..Default::default()
+    };
+    let r = rcmot_offline::pipeline::replay_pipeline(
         &recording,
-        setup,
-        calib_cfg,
-        pixels.as_ref().map(|(p, _)| p.as_path()),
+        &cfg,
         &mut |done, total| {
             bar.set_length(total);
             bar.set_position(done);
         },
+        &mut |_| {},
     )
     .with_context(|| format!("replaying {}", args.recording.display()))?;
     bar.finish_and_clear();
