@@ -1309,8 +1309,9 @@ mod tests {
             let e = DetectorConfig::parse(text, "t.toml").unwrap_err();
             assert!(e.to_string().contains(field), "{text}: {e}");
         }
-        let c = DetectorConfig::parse("[tdm]\nrefine = true\n", "t.toml").unwrap();
-        assert!(c.tdm.refine && c.tdm.max_alias == 1);
+        let c = DetectorConfig::parse("[tdm]\nrefine = false\n", "t.toml").unwrap();
+        assert!(!c.tdm.refine && c.tdm.max_alias == 1);
+        assert!(!DetectorConfig::default().tdm.refine, "off by default");
     }
 
     /// A cube without a TDM layout (older producers) or `refine = false` builds no refiner;
@@ -1331,10 +1332,11 @@ mod tests {
         assert!(tdm::TdmRefiner::new(&h, &on).is_none(), "no layout");
         assert!(h.set_tdm_layout(&[0, 0, 0, 0, 2, 2, 2, 2], 3));
         assert!(tdm::TdmRefiner::new(&h, &on).is_some());
-        assert!(
-            tdm::TdmRefiner::new(&h, &tdm::TdmConfig::default()).is_none(),
-            "off"
-        );
+        let off = tdm::TdmConfig {
+            refine: false,
+            ..tdm::TdmConfig::default()
+        };
+        assert!(tdm::TdmRefiner::new(&h, &off).is_none(), "off");
         // An all-zero cell gives nothing to refine.
         let cube = vec![shm_types::C32::default(); h.len()];
         let mut r = tdm::TdmRefiner::new(&h, &on).unwrap();

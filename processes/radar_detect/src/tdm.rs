@@ -31,8 +31,8 @@ use std::f64::consts::PI;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TdmConfig {
-    /// Refine each detection's azimuth and velocity (off: the heatmap peak and the Doppler bin,
-    /// as before).
+    /// Refine each detection's azimuth and velocity (off, the default: the heatmap peak and the
+    /// Doppler bin, as DESIGN.md defines them; why it is not on yet: docs/tracking.md).
     pub refine: bool,
     /// Aliases tried on each side (1: velocities up to 3·v_max; 0: azimuth compensation only).
     pub max_alias: u32,
