@@ -467,8 +467,13 @@ fn site_tracks_keep_ids_through_hand_offs_and_beat_the_best_rig() {
             "object {gt_id}: {} frames, site coverage {coverage:.2}, best rig {best_rig:.2}",
             frames.len()
         );
-        // Site tracks exist for the object wherever a rig tracks it.
-        if coverage + 0.1 >= best_rig {
+        // Site tracks exist for the object wherever a rig tracks it: 10 points of slack, plus
+        // the frames a new global track waits before it is published (`min_updates` site
+        // updates, one per radar frame), which weigh on a short object (tuning seed 4's object
+        // 5, a fast car seen for 64 frames: site 0.31 against the rig's 0.42, 8 of its frames
+        // being that wait).
+        let wait = f64::from(rcmot_fleet::FleetSection::default().min_updates);
+        if coverage + 0.1 + wait / frames.len() as f64 >= best_rig {
             covered += 1;
         }
     }

@@ -242,6 +242,15 @@ pub fn fleet_status(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&t).ok()
 }
 
+/// The rigs' radar detector config: the shipped `configs/radar_detect_tdm.toml`, or
+/// `FLEET_DETECT_CFG=<detector TOML>` (e.g. `[tdm] refine = false`, to measure against).
+pub fn detect_args() -> Vec<String> {
+    let p = std::env::var("FLEET_DETECT_CFG").unwrap_or_else(|_| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/radar_detect_tdm.toml").to_string()
+    });
+    vec!["--config".to_string(), p]
+}
+
 /// The processes of one rig's pipeline on a recording (configs/recording.toml's set), started
 /// directly with a shared scenario epoch so that every rig's frame k is at the same instant.
 pub fn rig_pipeline(dir: &Path, rig: &str, ns: &str, rec: &Path, epoch_ns: u64) -> Vec<Logged> {
@@ -250,10 +259,16 @@ pub fn rig_pipeline(dir: &Path, rig: &str, ns: &str, rec: &Path, epoch_ns: u64) 
     let cfg = rec.join("radar.cfg").display().to_string();
     let csv = rec.join("camera.csv").display().to_string();
     let state = dir.join(format!("calib-{rig}.json")).display().to_string();
+    let det_args = detect_args();
     let spec: Vec<(&str, Vec<&str>)> = vec![
         ("rcmot-track", vec![]),
         ("rcmot-calibrate", vec!["--state-file", &state]),
-        ("rcmot-radar-detect", vec![]),
+        // The site's cars drive faster than the default profile's v_max: the detector's TDM
+        // refinement (docs/detection.md) de-aliases them and puts them at their azimuth.
+        (
+            "rcmot-radar-detect",
+            det_args.iter().map(String::as_str).collect(),
+        ),
         ("rcmot-radar-fft", vec!["--cfg", &cfg]),
         (
             "rcmot-camera-detect",
