@@ -11,8 +11,8 @@
 //! | `meta` | `meta.json` / `*.json` with `"producer"` |
 //! | `pipeline` | `[run]`, `[[process]]` or `[services.*]` |
 //! | `scenario` | top-level `duration_s`, or `[[objects]]` / `[camera]` / `[noise]` / `[clutter]` |
-//! | `detector` | `backend`, `[cfar]`, `[grouping]` or `[yolo]` |
-//! | `fft` | `azimuth_bins`, `range_window`, `doppler_window` or `clutter_removal` |
+//! | `detector` | `backend`, `[cfar]`, `[grouping]`, `[yolo]`, `[cfd]` or `[tdm]` |
+//! | `fft` | `azimuth_bins`, `range_window`, `doppler_window`, `clutter_removal` or `doppler_compensation` |
 //! | `camera-source` | top-level `kind` (`csv`, `sim-boxes` (alias `sim`), `images`, `frames`) |
 //! | `calib-config` | `cfd_threshold`, `align_tolerance_ms`, `min_pairs`, `[sampling]`, `[ransac]`, `[builtin_cfd]` |
 //! | `track` | `gate_m`, `[association]`, `[lifecycle]`, `[kalman]`, `[motion]`, `[fusion]`, `[category]` |
@@ -152,13 +152,14 @@ pub fn classify(path: &Path, text: &str) -> anyhow::Result<Kind> {
         Kind::Scenario
     } else if key(&["kind"]) {
         Kind::CameraSource
-    } else if key(&["backend"]) || table(&["cfar", "grouping", "yolo", "cfd"]) {
+    } else if key(&["backend"]) || table(&["cfar", "grouping", "yolo", "cfd", "tdm"]) {
         Kind::Detector
     } else if key(&[
         "azimuth_bins",
         "range_window",
         "doppler_window",
         "clutter_removal",
+        "doppler_compensation",
     ]) {
         Kind::Fft
     } else if key(&[
@@ -382,7 +383,11 @@ mod tests {
                     let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
                     let want = match dir {
                         // The one radar detector config next to the pipelines that use it.
-                        "configs" if name == "radar_yolo.toml" => Kind::Detector,
+                        "configs"
+                            if name == "radar_yolo.toml" || name == "radar_detect_tdm.toml" =>
+                        {
+                            Kind::Detector
+                        }
                         "configs" => Kind::Pipeline,
                         "configs/radar" => Kind::RadarCfg,
                         // The learned CFD's parts (configs/learned.toml, configs/demo.toml).
@@ -413,6 +418,8 @@ mod tests {
                 "[grouping]\npeak_range_cells = 3\n",
                 Kind::Detector,
             ),
+            ("det3.toml", "[tdm]\nrefine = true\n", Kind::Detector),
+            ("fft2.toml", "doppler_compensation = true\n", Kind::Fft),
             (
                 "fft.toml",
                 "azimuth_bins = 64\nclutter_removal = true\n",
