@@ -215,7 +215,7 @@ fn tdm_refiner_recovers_velocity_beyond_vmax_and_azimuth() {
             refine: true,
             ..TdmConfig::default()
         };
-        let mut refiner = TdmRefiner::new(&h, &cfg).expect("the FFT writes a TDM layout");
+        let refiner = TdmRefiner::new(&h, &cfg).expect("the FFT writes a TDM layout");
         let period = h.velocity_period_mps() as f64;
         let dv = h.velocity_resolution_mps as f64;
         let a_bins = h.azimuth_bins as f64;

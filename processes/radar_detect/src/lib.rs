@@ -979,9 +979,7 @@ impl RadarDetector {
         let (al, ar) = ((a + cols - k) % cols, (a + k) % cols);
         let da = k as f32 * parabolic(pw(r, al), pw(r, a), pw(r, ar));
         let range_m = ((r as f32 + dr) * self.range_res_m).max(0.0);
-        let sin_t = h.sin_azimuth(a as f32 + da).clamp(-1.0, 1.0);
-        let theta = sin_t.asin();
-        let cos_t = (1.0 - sin_t * sin_t).max(0.0).sqrt();
+        let mut azimuth_bin = a as f32 + da;
 
         // Doppler profile of the peak cell.
         let base = h.index(r, a, 0);
@@ -994,17 +992,17 @@ impl RadarDetector {
             0.0
         };
         let mut velocity_mps = h.velocity_mps(d0 as f32 + dd);
-        let (mut sin_t, mut theta, mut cos_t) = (sin_t, theta, cos_t);
         if let Some(rf) = self
             .tdm
-            .as_mut()
+            .as_ref()
             .and_then(|t| t.refine(h, cube, r, d0, velocity_mps))
         {
             velocity_mps = rf.velocity_mps;
-            sin_t = h.sin_azimuth(rf.azimuth_bin).clamp(-1.0, 1.0);
-            theta = sin_t.asin();
-            cos_t = (1.0 - sin_t * sin_t).max(0.0).sqrt();
+            azimuth_bin = rf.azimuth_bin;
         }
+        let sin_t = h.sin_azimuth(azimuth_bin).clamp(-1.0, 1.0);
+        let theta = sin_t.asin();
+        let cos_t = (1.0 - sin_t * sin_t).max(0.0).sqrt();
         let pmax = prof[d0].norm_sqr();
         let (mut sw, mut sv, mut svv) = (0f32, 0f32, 0f32);
         for (d, v) in prof.iter().enumerate() {
@@ -1339,7 +1337,7 @@ mod tests {
         assert!(tdm::TdmRefiner::new(&h, &off).is_none(), "off");
         // An all-zero cell gives nothing to refine.
         let cube = vec![shm_types::C32::default(); h.len()];
-        let mut r = tdm::TdmRefiner::new(&h, &on).unwrap();
+        let r = tdm::TdmRefiner::new(&h, &on).unwrap();
         assert_eq!(r.refine(&h, &cube, 3, 5, 0.0), None);
         // Out of range indices are None, not a panic.
         assert_eq!(r.refine(&h, &cube, 99, 5, 0.0), None);

@@ -81,8 +81,6 @@ pub struct TdmRefiner {
     azimuth_bins: usize,
     /// `e^(−j2π·a·(m − A/2)/A)` as `[m][a]` (re, im), the azimuth FFT's kernel.
     kernel: Vec<(f32, f32)>,
-    /// Spectrum of the current hypothesis, `A` bins.
-    spectrum: Vec<f32>,
     max_alias: i32,
     margin: f32,
     min_alias_speed: f32,
@@ -111,7 +109,6 @@ impl TdmRefiner {
             layout,
             azimuth_bins: a_bins,
             kernel,
-            spectrum: vec![0.0; a_bins],
             max_alias: cfg.max_alias.min(MAX_ALIAS) as i32,
             margin: cfg.margin.max(1.0),
             min_alias_speed: cfg.min_alias_speed_mps.max(0.0),
@@ -122,7 +119,7 @@ impl TdmRefiner {
     /// of `cube` (shape `h`, the one this refiner was built for). `None` when the samples are
     /// all zero or not finite.
     pub fn refine(
-        &mut self,
+        &self,
         h: &RadCubeHeader,
         cube: &[C32],
         r: usize,
@@ -130,12 +127,11 @@ impl TdmRefiner {
         v0: f32,
     ) -> Option<Refined> {
         let (a_bins, n) = (self.azimuth_bins, self.layout.antennas);
-        let d_bins = h.doppler_bins as usize;
         // Antenna samples: the inverse of the zero-padded azimuth DFT (the 1/A scale is common
         // to every hypothesis and dropped).
         let mut x = [(0f32, 0f32); 8];
         for m in 0..a_bins {
-            let v = *cube.get((r * a_bins + m) * d_bins + d0)?;
+            let v = *cube.get(h.index(r, m, d0))?;
             let w = &self.kernel[m * n..(m + 1) * n];
             for (xa, &(c, s)) in x.iter_mut().zip(w) {
                 // v · conj(kernel)
@@ -155,41 +151,35 @@ impl TdmRefiner {
         } else {
             0.0
         };
-        let mut best: Option<(i32, f32)> = None;
-        let mut zero_peak = 0f32;
         let max_alias = if v0.abs() < self.min_alias_speed {
             0
         } else {
             self.max_alias
         };
+        // (alias, peak bin, peak power) of the best hypothesis and of alias 0.
+        let mut best = (0i32, 0usize, -1f32);
+        let mut zero = (0usize, 0f32);
         for k in -max_alias..=max_alias {
             let y = self.turned_back(&x, v0 as f64 + k as f64 * period, done, period);
-            let (_, p) = self.fill_spectrum(&y[..n]);
+            let (m, p) = self.peak(&y[..n]);
             if k == 0 {
-                zero_peak = p;
+                zero = (m, p);
             }
-            if best.is_none_or(|b| p > b.1) {
-                best = Some((k, p));
+            if p > best.2 {
+                best = (k, m, p);
             }
         }
-        let (mut k, p) = best?;
-        if k != 0 && p < self.margin * zero_peak {
-            k = 0;
+        let (mut k, mut m, p) = best;
+        if k != 0 && p < self.margin * zero.1 {
+            (k, m) = (0, zero.0);
         }
-        // The chosen hypothesis' spectrum again (the last one filled may be another).
+        // Parabolic interpolation on ln P over ±A/64 bins (the main lobe is ~A/8 wide), on the
+        // chosen hypothesis' spectrum.
         let v = v0 as f64 + k as f64 * period;
         let y = self.turned_back(&x, v, done, period);
-        let (m, _) = self.fill_spectrum(&y[..n]);
-        // Parabolic interpolation on ln P over ±A/64 bins (the main lobe is ~A/8 wide).
         let off = (a_bins / 64).max(1);
-        let q = |i: usize| self.spectrum[i % a_bins].max(1e-30).ln();
-        let (l, c, rr) = (q(m + a_bins - off), q(m), q(m + off));
-        let den = l - 2.0 * c + rr;
-        let frac = if den.abs() > 1e-12 {
-            (0.5 * (l - rr) / den).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        };
+        let q = |i: usize| self.power_at(&y[..n], i % a_bins).max(1e-30).ln();
+        let frac = super::parabolic(q(m + a_bins - off), q(m), q(m + off));
         Some(Refined {
             azimuth_bin: m as f32 + off as f32 * frac,
             velocity_mps: v as f32,
@@ -210,23 +200,22 @@ impl TdmRefiner {
         y
     }
 
-    /// Fills `spectrum` with `|Σ_a y_a·kernel[m][a]|²` and returns its peak (bin, power).
-    fn fill_spectrum(&mut self, y: &[(f32, f32)]) -> (usize, f32) {
+    /// `|Σ_a y_a·kernel[m][a]|²`: the azimuth spectrum of the samples `y` at bin `m`.
+    fn power_at(&self, y: &[(f32, f32)], m: usize) -> f32 {
         let n = y.len();
-        let mut best = (0usize, -1f32);
-        for (m, out) in self.spectrum.iter_mut().enumerate() {
-            let w = &self.kernel[m * n..(m + 1) * n];
-            let (mut re, mut im) = (0f32, 0f32);
-            for (&(yr, yi), &(c, s)) in y.iter().zip(w) {
-                re += yr * c - yi * s;
-                im += yr * s + yi * c;
-            }
-            let p = re * re + im * im;
-            *out = p;
-            if p > best.1 {
-                best = (m, p);
-            }
+        let w = &self.kernel[m * n..(m + 1) * n];
+        let (mut re, mut im) = (0f32, 0f32);
+        for (&(yr, yi), &(c, s)) in y.iter().zip(w) {
+            re += yr * c - yi * s;
+            im += yr * s + yi * c;
         }
-        best
+        re * re + im * im
+    }
+
+    /// The peak (bin, power) of the azimuth spectrum of `y`.
+    fn peak(&self, y: &[(f32, f32)]) -> (usize, f32) {
+        (0..self.azimuth_bins)
+            .map(|m| (m, self.power_at(y, m)))
+            .fold((0, -1.0), |b, c| if c.1 > b.1 { c } else { b })
     }
 }

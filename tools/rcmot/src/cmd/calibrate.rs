@@ -159,10 +159,7 @@ fn run_rec(args: &Args, base: CalibConfig, dir: &Path) -> anyhow::Result<()> {
         d.push('\n');
         d
     });
-    let detector = match &args.detector_config {
-        Some(p) => rcmot_radar_detect::DetectorConfig::from_file(p)?,
-        None => rcmot_radar_detect::DetectorConfig::default(),
-    };
+    let detector = crate::cmd::detect::load_config(args.detector_config.as_ref())?;
     let report = evaluate(dir, &ReportOptions { base, detector }, |f| {
         if let Some(d) = dump.as_mut() {
             rcmot_offline::write_csv_rows(f.index, f.t_ns, f.detections, d);

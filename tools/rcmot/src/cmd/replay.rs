@@ -137,10 +137,7 @@ pub fn run(args: Args) -> Result<()> {
         None => CalibConfig::default(),
     };
     let fft = rcmot_radar_fft::FftOptions::load_or_default(args.fft_config.as_deref())?;
-    let detector = match &args.detector_config {
-        Some(p) => rcmot_radar_detect::DetectorConfig::from_file(p)?,
-        None => rcmot_radar_detect::DetectorConfig::default(),
-    };
+    let detector = crate::cmd::detect::load_config(args.detector_config.as_ref())?;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
