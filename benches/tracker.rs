@@ -88,6 +88,8 @@ fn bench(c: &mut Criterion) {
         b.iter_batched_ref(
             || frame(&mut scene),
             |(t, r, cam)| {
+                // As the node does: the tracks anchor the radar clustering.
+                tracker.anchors(*t, &cfg, fuser2.track_anchors());
                 fuser2.fuse(
                     &view(r, cam.as_slice()),
                     Some(&calib),
@@ -103,27 +105,36 @@ fn bench(c: &mut Criterion) {
     tracker.write(&mut out, &cfg);
     assert!(out.count >= 45, "after the bench: {} tracks", out.count);
 
-    // Whole node step: radar, camera and fusion trackers on a moving 50-object scene.
-    let mut node = TrackNode::new(cfg).unwrap_or_else(|e| panic!("{e}"));
-    node.on_calibration(&calib);
-    let mut scene = SyntheticScene::new(50, 2);
-    let mut outs = Box::new([Tracks::EMPTY; 3]);
-    let mut step = |node: &mut TrackNode| {
-        scene.step(&mut radar, &mut camera);
-        let t = scene.t_ns();
-        node.on_camera(&camera, t);
-        node.on_radar(&radar, t);
-        while node.poll(t, &mut outs) {}
-    };
-    for _ in 0..30 {
-        step(&mut node);
+    // Whole node step: radar, camera and fusion trackers on a moving 50-object scene; and the
+    // same without track-anchored clustering (`cluster.track_split_mps` = 0: one clustering
+    // pass shared by the fusion and radar trackers), the cost of that feature as a ratio.
+    let mut no_anchors = cfg;
+    no_anchors.cluster.track_split_mps = 0.0;
+    for (name, cfg) in [
+        ("track_node_step_50_objects", cfg),
+        ("track_node_step_50_objects_no_track_anchors", no_anchors),
+    ] {
+        let mut node = TrackNode::new(cfg).unwrap_or_else(|e| panic!("{e}"));
+        node.on_calibration(&calib);
+        let mut scene = SyntheticScene::new(50, 2);
+        let mut outs = Box::new([Tracks::EMPTY; 3]);
+        let mut step = |node: &mut TrackNode| {
+            scene.step(&mut radar, &mut camera);
+            let t = scene.t_ns();
+            node.on_camera(&camera, t);
+            node.on_radar(&radar, t);
+            while node.poll(t, &mut outs) {}
+        };
+        for _ in 0..30 {
+            step(&mut node);
+        }
+        c.bench_function(name, |b| b.iter(|| step(&mut node)));
+        let n = outs.iter().map(|o| o.count).collect::<Vec<_>>();
+        assert!(
+            n[2] >= 45,
+            "{name}: after the bench: radar/camera/fusion {n:?} tracks"
+        );
     }
-    c.bench_function("track_node_step_50_objects", |b| b.iter(|| step(&mut node)));
-    let n = outs.iter().map(|o| o.count).collect::<Vec<_>>();
-    assert!(
-        n[2] >= 45,
-        "after the bench: radar/camera/fusion {n:?} tracks"
-    );
 }
 
 criterion_group!(benches, bench);

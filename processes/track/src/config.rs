@@ -443,6 +443,19 @@ pub struct ClusterConfig {
     /// to a car crossing in front of it joins the car's body and loses its track
     /// (camera-failure, `tests/track_scenarios.rs`), so it is off by default.
     pub cross_mps: f32,
+    /// See `cluster.distance_m`: two groups of detections near two different confirmed
+    /// fusion tracks whose velocities differ by more than this are never one object, m/s
+    /// (0 = clustering ignores the tracks). Single linkage chains: a walker 3 m in front of a
+    /// car whose near face shows the walker's Doppler would otherwise join the car's body
+    /// and lose its own track. Each detection belongs to the nearest track predicted within
+    /// `cluster.track_radius_m`.
+    pub track_split_mps: f32,
+    /// See `cluster.track_split_mps`, m.
+    pub track_radius_m: f32,
+    /// See `cluster.track_split_mps`: a group of detections held by a walker's track (class
+    /// person) reaches at most this far from the track's predicted position, m (0 = no
+    /// limit).
+    pub person_reach_m: f32,
 }
 
 impl Default for ClusterConfig {
@@ -452,6 +465,9 @@ impl Default for ClusterConfig {
             distance_m: 3.5,
             dv_mps: 0.6,
             cross_mps: 0.0,
+            track_split_mps: 1.0,
+            track_radius_m: 0.5,
+            person_reach_m: 1.5,
         }
     }
 }
@@ -726,6 +742,9 @@ impl Validate for ClusterConfig {
             ("distance_m", self.distance_m),
             ("dv_mps", self.dv_mps),
             ("cross_mps", self.cross_mps),
+            ("track_split_mps", self.track_split_mps),
+            ("track_radius_m", self.track_radius_m),
+            ("person_reach_m", self.person_reach_m),
         ])
     }
 }

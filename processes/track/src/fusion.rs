@@ -138,6 +138,9 @@ pub fn camera_measurement(
     })
 }
 
+/// Candidate pairs a [`RadarClusterer`] sorts: every pair of a full detection list.
+const PAIR_CAPACITY: usize = MAX_RADAR_DETECTIONS * (MAX_RADAR_DETECTIONS - 1) / 2;
+
 /// Union-find root of `i` (with path halving).
 fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {
@@ -145,6 +148,23 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
         i = parent[i];
     }
     i
+}
+
+/// A confirmed track predicted to the radar frame: the clusterer keeps detections of two
+/// tracks that move differently apart (`cluster.track_split_mps`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackAnchor {
+    /// Predicted position, m.
+    pub x: f64,
+    /// Predicted position, m.
+    pub y: f64,
+    /// Velocity, m/s.
+    pub vx: f64,
+    /// Velocity, m/s.
+    pub vy: f64,
+    /// How far from the anchor its group of detections may reach, m (infinite: no limit;
+    /// `cluster.person_reach_m` for a walker).
+    pub reach_m: f64,
 }
 
 /// Groups radar detections into objects: single linkage on the ground-plane distance
@@ -160,10 +180,20 @@ pub struct RadarClusterer {
     /// finite position).
     pub cluster_of: Vec<usize>,
     sums: Vec<[f64; 9]>,
+    /// Confirmed tracks predicted to the next frame ([`Fuser::track_anchors`]).
+    pub anchors: Vec<TrackAnchor>,
+    /// Anchor of each detection, then of each union-find root's group (`UNASSIGNED`: none).
+    anchor_of: Vec<usize>,
+    /// Bounding box (min x, max x, min y, max y) of each union-find root's group.
+    bbox: Vec<[f64; 4]>,
+    /// Candidate pairs `(distance, i, j)` of the last call, joined nearest first.
+    pairs: Vec<(f32, u32, u32)>,
     /// One measurement per cluster, in order of their first detection.
     pub clusters: Vec<Measurement>,
     clutter: ClutterMap,
     is_clutter: Vec<bool>,
+    /// Per detection of the last call: not clutter, finite, inside `cluster.max_azimuth_deg`.
+    usable: Vec<bool>,
     /// Detections of the last call dropped as static clutter.
     pub clutter_dropped: usize,
 }
@@ -177,51 +207,133 @@ impl RadarClusterer {
             root_cluster: vec![UNASSIGNED; n],
             cluster_of: vec![UNASSIGNED; n],
             sums: vec![[0.0; 9]; n],
+            anchors: Vec::with_capacity(shm_types::MAX_TRACKS),
+            anchor_of: vec![UNASSIGNED; n],
+            bbox: vec![[0.0; 4]; n],
+            pairs: Vec::with_capacity(PAIR_CAPACITY),
             clusters: Vec::with_capacity(n),
             clutter: ClutterMap::new(cfg.clutter),
             is_clutter: vec![false; n],
+            usable: vec![false; n],
             clutter_dropped: 0,
         }
+    }
+
+    /// Joins the groups of detections `i` and `j` unless the track anchors forbid it
+    /// (`cluster.track_split_mps`, `cluster.person_reach_m`).
+    fn join(&mut self, i: usize, j: usize, split: f64) {
+        let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
+        if ri == rj {
+            return;
+        }
+        // Two groups held by tracks that move differently are two bodies.
+        let (ai, aj) = (self.anchor_of[ri], self.anchor_of[rj]);
+        if ai != UNASSIGNED && aj != UNASSIGNED && ai != aj {
+            let (p, q) = (&self.anchors[ai], &self.anchors[aj]);
+            if (p.vx - q.vx).hypot(p.vy - q.vy) > split {
+                return;
+            }
+        }
+        // A walker's group stays a walker's size (a car's near face with the walker's
+        // Doppler is not part of it).
+        let (a, b) = (self.bbox[ri], self.bbox[rj]);
+        let joined = [
+            a[0].min(b[0]),
+            a[1].max(b[1]),
+            a[2].min(b[2]),
+            a[3].max(b[3]),
+        ];
+        let anchor = if ai != UNASSIGNED { ai } else { aj };
+        if anchor != UNASSIGNED {
+            let p = &self.anchors[anchor];
+            let dx = (p.x - joined[0]).abs().max((p.x - joined[1]).abs());
+            let dy = (p.y - joined[2]).abs().max((p.y - joined[3]).abs());
+            if dx.hypot(dy) > p.reach_m {
+                return;
+            }
+        }
+        let (root, child) = (ri.min(rj), ri.max(rj));
+        self.parent[child] = root;
+        self.anchor_of[root] = anchor;
+        self.bbox[root] = joined;
     }
 
     /// Drops static clutter from `dets` (at most [`MAX_RADAR_DETECTIONS`]; radar frame at
     /// `t_ns`, frames in time order) and clusters the rest into [`RadarClusterer::clusters`].
     pub fn cluster(&mut self, dets: &[RadarDetection], t_ns: u64, cfg: &TrackConfig) {
         let dets = &dets[..dets.len().min(MAX_RADAR_DETECTIONS)];
-        let n = dets.len();
         self.clutter_dropped = 0;
         for (i, d) in dets.iter().enumerate() {
             self.is_clutter[i] = self.clutter.observe(t_ns, d.x_m, d.y_m, d.velocity_mps);
             self.clutter_dropped += usize::from(self.is_clutter[i]);
         }
+        self.group(dets, cfg);
+    }
+
+    /// [`cluster`](Self::cluster) of the same `dets` that `other` just clustered, with
+    /// `other`'s clutter verdicts (this clusterer's own map is neither read nor taught) and
+    /// this clusterer's [`anchors`](Self::anchors): the radar tracker's second pass.
+    pub fn cluster_like(&mut self, dets: &[RadarDetection], other: &Self, cfg: &TrackConfig) {
+        let dets = &dets[..dets.len().min(MAX_RADAR_DETECTIONS)];
+        let n = dets.len();
+        self.is_clutter[..n].copy_from_slice(&other.is_clutter[..n]);
+        self.clutter_dropped = other.clutter_dropped;
+        self.group(dets, cfg);
+    }
+
+    /// The grouping of [`cluster`](Self::cluster), clutter already marked in `is_clutter`.
+    fn group(&mut self, dets: &[RadarDetection], cfg: &TrackConfig) {
+        let n = dets.len();
         self.clusters.clear();
+        self.pairs.clear();
         let eps = cfg.cluster.distance_m as f64;
         let dv = cfg.cluster.dv_mps as f64;
         let vs = cfg.static_tracks.moving_min_radial_mps as f64;
-        for i in 0..n {
+        let split = cfg.cluster.track_split_mps as f64;
+        let radius = cfg.cluster.track_radius_m as f64;
+        for (i, d) in dets.iter().enumerate() {
             self.parent[i] = i;
             self.root_cluster[i] = UNASSIGNED;
             self.cluster_of[i] = UNASSIGNED;
+            self.anchor_of[i] = UNASSIGNED;
+            let (x, y) = (d.x_m as f64, d.y_m as f64);
+            self.bbox[i] = [x, x, y, y];
+            if split > 0.0 {
+                // By position alone: a walker turning round shows the opposite Doppler of
+                // its track's for a few frames, and must stay its own body just then.
+                // (Squared distances: this runs for every detection × track.)
+                let mut best = radius * radius;
+                for (k, a) in self.anchors.iter().enumerate() {
+                    let (ex, ey) = (a.x - d.x_m as f64, a.y - d.y_m as f64);
+                    let e = ex * ex + ey * ey;
+                    if e <= best {
+                        best = e;
+                        self.anchor_of[i] = k;
+                    }
+                }
+            }
         }
-        let clutter = std::mem::take(&mut self.is_clutter);
         let max_az = (cfg.cluster.max_azimuth_deg as f64).to_radians();
-        let usable = |i: usize, d: &RadarDetection| {
-            !clutter[i]
+        // Once per detection: the pair loop below asks n² times.
+        for (i, d) in dets.iter().enumerate() {
+            self.usable[i] = !self.is_clutter[i]
                 && d.x_m.is_finite()
                 && d.y_m.is_finite()
-                && (d.x_m as f64).atan2(d.y_m as f64).abs() <= max_az
-        };
+                && (d.x_m as f64).atan2(d.y_m as f64).abs() <= max_az;
+        }
+        let usable = std::mem::take(&mut self.usable);
         if eps > 0.0 {
             for i in 0..n {
-                if !usable(i, &dets[i]) {
+                if !usable[i] {
                     continue;
                 }
                 for j in (i + 1)..n {
                     let (a, b) = (&dets[i], &dets[j]);
-                    if !usable(j, b) {
+                    let (dx, dy) = ((a.x_m - b.x_m) as f64, (a.y_m - b.y_m) as f64);
+                    if !usable[j] || dx * dx + dy * dy > eps * eps {
                         continue;
                     }
-                    let d = ((a.x_m - b.x_m) as f64).hypot((a.y_m - b.y_m) as f64);
+                    let d = dx.hypot(dy);
                     // One rigid body: similar Doppler, and never a moving scatterer with a
                     // static one (a person passing a pole is not one object).
                     // A body moving across the line of sight shows a Doppler that changes
@@ -247,16 +359,22 @@ impl RadarClusterer {
                     let class_ok =
                         ObjectClass::from_u8(a.class).compatible(ObjectClass::from_u8(b.class));
                     if d <= eps && vel_ok && class_ok {
-                        let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
-                        if ri != rj {
-                            self.parent[ri.max(rj)] = ri.min(rj);
-                        }
+                        // Room for every pair of a full list: never allocates.
+                        self.pairs.push((d as f32, i as u32, j as u32));
                     }
                 }
             }
         }
+        // Nearest pairs first (Kruskal's order: without anchors the groups are the same in
+        // any order; with them a detection between two bodies joins the nearer one).
+        let mut pairs = std::mem::take(&mut self.pairs);
+        pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+        for &(_, i, j) in &pairs {
+            self.join(i as usize, j as usize, split);
+        }
+        self.pairs = pairs;
         for (i, d) in dets.iter().enumerate() {
-            if !usable(i, d) {
+            if !usable[i] {
                 continue;
             }
             let root = find(&mut self.parent, i);
@@ -297,7 +415,7 @@ impl RadarClusterer {
             s[7] = s[7].min(d.y_m as f64);
             s[8] = s[8].max(d.y_m as f64);
         }
-        self.is_clutter = clutter;
+        self.usable = usable;
         for (k, m) in self.clusters.iter_mut().enumerate() {
             let s = self.sums[k];
             if s[4] < 2.0 {
@@ -354,6 +472,19 @@ impl Fuser {
             clusterer: RadarClusterer::new(cfg),
             last_stage_pairs: [0; 2],
         }
+    }
+
+    /// The confirmed tracks predicted to the next [`fuse`](Self::fuse) call's radar frame
+    /// (`cluster.track_split_mps`; the caller fills it, at most `shm_types::MAX_TRACKS`
+    /// without allocating, e.g. with [`crate::Tracker::anchors`]).
+    pub fn track_anchors(&mut self) -> &mut Vec<TrackAnchor> {
+        &mut self.clusterer.anchors
+    }
+
+    /// The clusterer behind [`radar_objects`](Self::radar_objects) (for
+    /// [`RadarClusterer::cluster_like`]).
+    pub fn clusterer(&self) -> &RadarClusterer {
+        &self.clusterer
     }
 
     /// The radar objects (clusters of detections, clutter removed) of the last
@@ -813,6 +944,71 @@ mod tests {
         // Outside the field of view (±60°): dropped.
         c.cluster(&[det(10.0, 2.0, 1.0)], 3, &cfg);
         assert!(c.clusters.is_empty());
+    }
+
+    /// The camera-failure scene at the walker's turn (session 15): a walker at (0.4, 14.3)
+    /// walking away at 1 m/s, 3.2 m from a car's near face whose scatterers show the same
+    /// Doppler. Without tracks single linkage makes one body of them; the walker's track and
+    /// the car's track (moving differently) keep them two, and a walker's group never grows
+    /// past `cluster.person_reach_m` even when the car is not tracked.
+    #[test]
+    fn tracks_that_move_differently_keep_their_detections_apart() {
+        let cfg = TrackConfig::default();
+        let det = |x: f32, y: f32, v: f32| RadarDetection {
+            velocity_mps: v,
+            ..rdet(x, y)
+        };
+        let dets = [
+            det(0.4, 14.3, -1.0),
+            det(-2.3, 16.1, -1.06),
+            det(-3.3, 14.9, -1.3),
+            det(-4.8, 15.2, -1.6),
+        ];
+        let anchor = |x: f64, y: f64, vx: f64, vy: f64, reach_m: f64| TrackAnchor {
+            x,
+            y,
+            vx,
+            vy,
+            reach_m,
+        };
+        let walker = anchor(0.4, 14.35, 0.0, -1.0, f64::INFINITY);
+        let car = anchor(-3.3, 15.0, 3.5, 0.0, f64::INFINITY);
+        let mut c = RadarClusterer::new(&cfg);
+        c.cluster(&dets, 1, &cfg);
+        assert_eq!(c.clusters.len(), 1, "no tracks: one chained body");
+
+        c.anchors.extend([walker, car]);
+        c.cluster(&dets, 2, &cfg);
+        assert_eq!(c.clusters.len(), 2);
+        assert_eq!(&c.cluster_of[..4], &[0, 1, 1, 1]);
+        assert!((c.clusters[0].x - 0.4).abs() < 1e-6 && (c.clusters[0].y - 14.3).abs() < 1e-5);
+
+        // Two tracks moving alike (one car's two tracks) do not split its body.
+        c.anchors.clear();
+        c.anchors
+            .extend([anchor(-2.3, 16.0, 3.5, 0.0, f64::INFINITY), car]);
+        c.cluster(&dets, 3, &cfg);
+        assert_eq!(
+            c.clusters.len(),
+            1,
+            "the car is one body (the untracked walker chains in)"
+        );
+
+        // The walker's track alone (a person, reach 1.5 m): the car cannot absorb it.
+        c.anchors.clear();
+        c.anchors.push(TrackAnchor {
+            reach_m: cfg.cluster.person_reach_m as f64,
+            ..walker
+        });
+        c.cluster(&dets, 4, &cfg);
+        assert_eq!(c.clusters.len(), 2);
+        assert_eq!(c.cluster_of[0], 0);
+
+        // Off (`cluster.track_split_mps` = 0): anchors are ignored.
+        let mut off = cfg;
+        off.cluster.track_split_mps = 0.0;
+        c.cluster(&dets, 5, &off);
+        assert_eq!(c.clusters.len(), 1);
     }
 
     #[test]

@@ -43,7 +43,7 @@
 //! ```
 
 use crate::config::{TrackConfig, TrackConfigError};
-use crate::fusion::{Fuser, camera_measurement};
+use crate::fusion::{Fuser, RadarClusterer, camera_measurement};
 #[cfg(test)]
 use crate::tracker::IDS_PER_GENERATION;
 use crate::tracker::{MAX_MEASUREMENTS, Measurement, Tracker, id_base};
@@ -88,6 +88,9 @@ pub struct TrackNode {
     cfg: TrackConfig,
     trackers: [Tracker; 3],
     fuser: Fuser,
+    /// The radar tracker's own clustering: anchored on its own tracks, so the radar-only
+    /// baseline never sees what the camera taught the fusion tracker (a walker's class).
+    radar_clusterer: RadarClusterer,
     /// Visibility under the current calibration and image size, and what it was made for.
     view: Option<CameraView>,
     view_key: (u64, u32, u32),
@@ -159,6 +162,7 @@ impl TrackNode {
             cfg,
             trackers,
             fuser: Fuser::new(&cfg),
+            radar_clusterer: RadarClusterer::new(&cfg),
             view: None,
             view_key: (0, 0, 0),
             cfd: Box::new(BuiltinCfd::default()),
@@ -395,6 +399,13 @@ impl TrackNode {
             image_width: camera.map_or(0, |(c, _)| c.image_width),
             image_height: camera.map_or(0, |(c, _)| c.image_height),
         };
+        if cfg.cluster.track_split_mps > 0.0 {
+            self.trackers[TrackerKind::Fusion as usize].anchors(
+                t_r,
+                &cfg,
+                self.fuser.track_anchors(),
+            );
+        }
         self.fuser.fuse(
             &view,
             calib.as_ref(),
@@ -403,8 +414,18 @@ impl TrackNode {
             &mut self.meas,
         );
         self.trackers[TrackerKind::Fusion as usize].update(t_r, &self.meas, &cfg);
-        // Radar tracker, on the radar objects (clusters of detections) the fuser just made.
-        self.trackers[TrackerKind::Radar as usize].update(t_r, self.fuser.radar_objects(), &cfg);
+        // Radar tracker, on radar objects clustered around its own tracks (without anchors the
+        // fuser's clusters are the same).
+        let radar_tracker = &mut self.trackers[TrackerKind::Radar as usize];
+        let objects = if cfg.cluster.track_split_mps > 0.0 {
+            radar_tracker.anchors(t_r, &cfg, &mut self.radar_clusterer.anchors);
+            self.radar_clusterer
+                .cluster_like(radar, self.fuser.clusterer(), &cfg);
+            &self.radar_clusterer.clusters
+        } else {
+            self.fuser.radar_objects()
+        };
+        radar_tracker.update(t_r, objects, &cfg);
 
         let mut flags = 0;
         if camera.is_none() {

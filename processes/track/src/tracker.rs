@@ -431,6 +431,47 @@ impl Tracker {
         self.t_ns
     }
 
+    /// Appends the confirmed tracks last updated by the radar, predicted at constant velocity
+    /// to `t_ns`, to `out` (cleared first; at most its capacity, so a buffer of
+    /// `shm_types::MAX_TRACKS` never allocates): the clusterer's anchors
+    /// (`cluster.track_split_mps`).
+    pub fn anchors(&self, t_ns: u64, cfg: &TrackConfig, out: &mut Vec<crate::fusion::TrackAnchor>) {
+        out.clear();
+        let dt = self
+            .t_ns
+            .map_or(0.0, |p| t_ns.saturating_sub(p) as f64 * 1e-9);
+        // A velocity estimated from camera positions alone is not Doppler-grade (see
+        // `gate::doppler_mismatch`): only tracks the radar saw last are anchors.
+        let anchors = self
+            .slots
+            .iter()
+            .filter(|s| s.confirmed && s.last_sources & Track::SRC_RADAR != 0);
+        for s in anchors {
+            if out.len() == out.capacity() {
+                break;
+            }
+            // Where the radar sees it: the face turned to the sensor, `priors.radar_depth_m`
+            // in front of the centre the track estimates (see `gate::centre_of`).
+            let v = s.kf.velocity();
+            let depth = cfg.priors.radar_depth_m.of(prior_class(s, cfg)) as f64;
+            let c = s.kf.position() + v * dt;
+            let p = c * ((c.norm() - depth).max(0.0) / c.norm().max(1e-6));
+            if p.x.is_finite() && p.y.is_finite() && v.x.is_finite() && v.y.is_finite() {
+                out.push(crate::fusion::TrackAnchor {
+                    x: p.x,
+                    y: p.y,
+                    vx: v.x,
+                    vy: v.y,
+                    reach_m: if s.class == ObjectClass::Person && cfg.cluster.person_reach_m > 0.0 {
+                        cfg.cluster.person_reach_m as f64
+                    } else {
+                        f64::INFINITY
+                    },
+                });
+            }
+        }
+    }
+
     /// Number of tracks held (tentative included).
     pub fn len(&self) -> usize {
         self.slots.len()
