@@ -251,6 +251,14 @@ pub fn detect_args() -> Vec<String> {
     vec!["--config".to_string(), p]
 }
 
+/// The rigs' tracker config: built-in defaults, or `FLEET_TRACK_CFG=<TrackConfig TOML>` (to
+/// measure a tracker change against).
+pub fn track_args() -> Vec<String> {
+    std::env::var("FLEET_TRACK_CFG")
+        .map(|p| vec!["--config".to_string(), p])
+        .unwrap_or_default()
+}
+
 /// The processes of one rig's pipeline on a recording (configs/recording.toml's set), started
 /// directly with a shared scenario epoch so that every rig's frame k is at the same instant.
 pub fn rig_pipeline(dir: &Path, rig: &str, ns: &str, rec: &Path, epoch_ns: u64) -> Vec<Logged> {
@@ -260,8 +268,12 @@ pub fn rig_pipeline(dir: &Path, rig: &str, ns: &str, rec: &Path, epoch_ns: u64) 
     let csv = rec.join("camera.csv").display().to_string();
     let state = dir.join(format!("calib-{rig}.json")).display().to_string();
     let det_args = detect_args();
+    let track_args = track_args();
     let spec: Vec<(&str, Vec<&str>)> = vec![
-        ("rcmot-track", vec![]),
+        (
+            "rcmot-track",
+            track_args.iter().map(String::as_str).collect(),
+        ),
         ("rcmot-calibrate", vec!["--state-file", &state]),
         // The site's cars drive faster than the default profile's v_max: the detector's TDM
         // refinement (docs/detection.md) de-aliases them and puts them at their azimuth.

@@ -452,6 +452,9 @@ pub struct ClusterConfig {
     pub track_split_mps: f32,
     /// See `cluster.track_split_mps`, m.
     pub track_radius_m: f32,
+    /// See `cluster.track_split_mps`: a detection belongs to a track only with a Doppler
+    /// within this of the radial velocity the track predicts there, m/s (0 = position only).
+    pub track_doppler_mps: f32,
     /// See `cluster.track_split_mps`: a group of detections held by a walker's track (class
     /// person) reaches at most this far from the track's predicted position, m (0 = no
     /// limit).
@@ -467,6 +470,7 @@ impl Default for ClusterConfig {
             cross_mps: 0.0,
             track_split_mps: 1.0,
             track_radius_m: 0.5,
+            track_doppler_mps: 3.0,
             person_reach_m: 1.5,
         }
     }
@@ -744,6 +748,7 @@ impl Validate for ClusterConfig {
             ("cross_mps", self.cross_mps),
             ("track_split_mps", self.track_split_mps),
             ("track_radius_m", self.track_radius_m),
+            ("track_doppler_mps", self.track_doppler_mps),
             ("person_reach_m", self.person_reach_m),
         ])
     }

@@ -299,14 +299,25 @@ impl RadarClusterer {
             let (x, y) = (d.x_m as f64, d.y_m as f64);
             self.bbox[i] = [x, x, y, y];
             if split > 0.0 {
-                // By position alone: a walker turning round shows the opposite Doppler of
-                // its track's for a few frames, and must stay its own body just then.
+                // Near it, with a Doppler its motion allows: within
+                // `cluster.track_doppler_mps` of the radial velocity it predicts there, loose
+                // enough for a walker turning round (the opposite Doppler for a few frames),
+                // tight enough that a car passing a walker keeps its own scatterers.
                 // (Squared distances: this runs for every detection × track.)
                 let mut best = radius * radius;
+                let (x, y, vr) = (d.x_m as f64, d.y_m as f64, d.velocity_mps as f64);
+                let range = x.hypot(y);
+                let dop = cfg.cluster.track_doppler_mps as f64;
                 for (k, a) in self.anchors.iter().enumerate() {
-                    let (ex, ey) = (a.x - d.x_m as f64, a.y - d.y_m as f64);
+                    let (ex, ey) = (a.x - x, a.y - y);
                     let e = ex * ex + ey * ey;
-                    if e <= best {
+                    if e > best {
+                        continue;
+                    }
+                    let fits = dop <= 0.0
+                        || !(vr.is_finite() && range > 1e-6)
+                        || (vr - (a.vx * x + a.vy * y) / range).abs() <= dop;
+                    if fits {
                         best = e;
                         self.anchor_of[i] = k;
                     }
@@ -1004,10 +1015,21 @@ mod tests {
         assert_eq!(c.clusters.len(), 2);
         assert_eq!(c.cluster_of[0], 0);
 
+        // A car passing the walker at 8.5 m/s: its scatterer 0.3 m from the walker's track
+        // is not the walker's (`cluster.track_doppler_mps`), and the car stays one body.
+        let passing = [
+            det(0.1, 14.3, -8.5),
+            det(-1.5, 14.4, -8.4),
+            det(-3.0, 14.5, -8.3),
+            det(0.4, 14.4, -1.0),
+        ];
+        c.cluster(&passing, 5, &cfg);
+        assert_eq!(&c.cluster_of[..4], &[0, 0, 0, 1]);
+
         // Off (`cluster.track_split_mps` = 0): anchors are ignored.
         let mut off = cfg;
         off.cluster.track_split_mps = 0.0;
-        c.cluster(&dets, 5, &off);
+        c.cluster(&dets, 6, &off);
         assert_eq!(c.clusters.len(), 1);
     }
 
