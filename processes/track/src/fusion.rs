@@ -305,7 +305,7 @@ impl RadarClusterer {
                 // tight enough that a car passing a walker keeps its own scatterers.
                 // (Squared distances: this runs for every detection × track.)
                 let mut best = radius * radius;
-                let (x, y, vr) = (d.x_m as f64, d.y_m as f64, d.velocity_mps as f64);
+                let vr = d.velocity_mps as f64;
                 let range = x.hypot(y);
                 let dop = cfg.cluster.track_doppler_mps as f64;
                 for (k, a) in self.anchors.iter().enumerate() {
