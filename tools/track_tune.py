@@ -20,8 +20,8 @@ import shutil
 import subprocess
 import sys
 
-PRESETS = ["controlled-1", "controlled-2", "campus-street", "urban-intersection",
-           "camera-failure", "radar-failure"]
+PRESETS = ["controlled-1", "controlled-2", "controlled-3", "campus-street",
+           "urban-intersection", "camera-failure", "radar-failure"]
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
        10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120, 17: 2.110,
        18: 2.101, 19: 2.093}
@@ -83,7 +83,8 @@ def main():
             rows.append(j)
     if a.json:
         json.dump(rows, open(a.json, "w"))
-    hdr = "| preset | n | fusion MOTA | radar MOTA | camera MOTA | fusion FPR | fusion MOTP | radar MOTP | fusion ≥ both |"
+    hdr = ("| preset | n | fusion MOTA | radar MOTA | camera MOTA | fusion FPR | fusion MOTP | "
+           "radar MOTP | fusion id switches | fusion ≥ both |")
     print(hdr)
     print("|" + "---|" * (hdr.count("|") - 1))
     allw, alln = 0, 0
@@ -108,7 +109,8 @@ def main():
         allw, alln = allw + wins, alln + len(ss)
         print(f"| {p} | {len(ss)} | {col('fusion', 'mota')} | {col('radar', 'mota')} | "
               f"{col('camera', 'mota')} | {col('fusion', 'fpr')} | {col('fusion', 'motp_m', False)} | "
-              f"{col('radar', 'motp_m', False)} | {wins}/{len(ss)} |")
+              f"{col('radar', 'motp_m', False)} | {sum(by[s]['fusion']['idsw'] for s in ss)} | "
+              f"{wins}/{len(ss)} |")
     print(f"fusion ≥ both on {allw}/{alln} recordings", file=sys.stderr)
 
 
