@@ -4,7 +4,8 @@
 
 mod calib_support;
 
-use calib_support::{SETUPS, median, run_scored, score, simulate};
+use calib_support::{SETUPS, median, run_scored, run_scored_with, score, simulate};
+use rcmot_calibrate::CalibConfig;
 use shm_types::Calibration;
 
 /// Debug aid: with `RCMOT_CALIB_KEEP=<dir>` the recording is kept as `<dir>/<name>` for
@@ -85,10 +86,24 @@ fn controlled_1_converges_without_truth() {
 
 #[test]
 fn decalibration_is_detected_and_reconverges() {
+    decalibration_check(&CalibConfig::default());
+}
+
+/// With `decal_min_window_pairs` (no knock declared against an immature estimate) the knock at
+/// 15 s, against a mature estimate, is still detected and re-converged from.
+#[test]
+fn decalibration_is_detected_after_the_estimate_matures() {
+    decalibration_check(&CalibConfig {
+        decal_min_window_pairs: 200,
+        ..Default::default()
+    });
+}
+
+fn decalibration_check(base: &CalibConfig) {
     let dir = tempfile::tempdir().unwrap();
     simulate("decalibration", dir.path(), None);
     keep(dir.path(), "decalibration");
-    let run = run_scored(dir.path());
+    let run = run_scored_with(dir.path(), base);
     let events = run.truth.decal_times_s();
     assert!(!events.is_empty(), "the preset has decalibration events");
     let t_e = events[0];

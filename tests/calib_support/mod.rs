@@ -48,12 +48,17 @@ pub struct Run {
 
 /// Runs the four setups over the recording in `dir` and scores them.
 pub fn run_scored(dir: &Path) -> Run {
+    run_scored_with(dir, &CalibConfig::default())
+}
+
+/// [`run_scored`] with `base`'s settings for every setup (its mode and Up/Down replaced).
+pub fn run_scored_with(dir: &Path, base: &CalibConfig) -> Run {
     let cfgs: Vec<CalibConfig> = SETUPS
         .iter()
         .map(|(plane, updown, _)| {
             let mut c = CalibConfig {
                 mode: *plane,
-                ..Default::default()
+                ..base.clone()
             };
             c.sampling.updown = *updown;
             c

@@ -77,6 +77,12 @@ pub struct CalibConfig {
     /// Decalibration: the error must stay above the threshold this long (s) to trigger a
     /// re-estimate from fresh pairs only.
     pub decal_hold_s: f64,
+    /// Decalibration: no check against an estimate fitted from fewer window pairs than this
+    /// (0 = always check). An immature first fit (a few seconds of pairs in one part of the
+    /// image) extrapolates hundreds of pixels off; declaring a knocked camera then throws the
+    /// early pairs away and keeps a worse fit from fresh ones (docs/calibration.md). Later
+    /// estimates re-fit the growing window anyway.
+    pub decal_min_window_pairs: u32,
     /// Image width override (px); 0 = from the camera detections.
     pub image_width_px: u32,
     /// Image height override (px); 0 = from the camera detections.
@@ -103,6 +109,7 @@ impl Default for CalibConfig {
             decal_error_factor: 3.0,
             decal_pairs: 30,
             decal_hold_s: 3.0,
+            decal_min_window_pairs: 0,
             image_width_px: 0,
             image_height_px: 0,
         }
@@ -659,6 +666,10 @@ impl OnlineCalibrator {
         else {
             return;
         };
+        // An immature estimate is not checked (`decal_min_window_pairs`).
+        if cur.window_pairs < self.cfg.decal_min_window_pairs {
+            return;
+        }
         let inv = if cur.split != 0 && part_of(p.v, cur.split_v_px) == Part::Lower {
             inv_l
         } else {
