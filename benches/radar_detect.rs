@@ -13,7 +13,7 @@
 //! and a simulated `urban-intersection` ADC frame through the real FFT (FFT cost with and
 //! without the fused map, and FFT + detection per frame, old vs new).
 //!
-//! The same frame with `[tdm] refine` on (the default) and off (the refiner's per-detection cost).
+//! The same frame with `[tdm] refine` off (the default) and on (the refiner's per-detection cost).
 //!
 //! `taskset -c 1 cargo bench --bench radar_detect`
 
@@ -242,9 +242,7 @@ fn bench(c: &mut Criterion) {
     // same frame: its cost is per detection, so this frame's count is printed with it.
     let mut tcfg = DetectorConfig::default();
     tcfg.tdm.refine = true;
-    let mut tdet = RadarDetector::new(tcfg.clone(), &fh).unwrap();
-    tcfg.tdm.refine = false;
-    let mut odet = RadarDetector::new(tcfg, &fh).unwrap();
+    let mut tdet = RadarDetector::new(tcfg, &fh).unwrap();
     let mut tout = Box::new(RadarDetections::EMPTY);
     tdet.detect_with_power(&fh, &sim_cube, &sim_power, &mut tout)
         .unwrap();
@@ -262,7 +260,7 @@ fn bench(c: &mut Criterion) {
             if refine {
                 tdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut tout)
             } else {
-                odet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut sout)
+                sdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut sout)
             }
             .unwrap()
         },

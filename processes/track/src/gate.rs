@@ -182,11 +182,12 @@ pub(crate) fn doppler_outlier(dv: f64, sigma: f64, cfg: &TrackConfig) -> bool {
     cfg.gate.doppler_sigma > 0.0 && dv.abs() > cfg.gate.doppler_sigma as f64 * sigma
 }
 
-/// `z` moved `by_m` further from the sensor origin along its ray.
+/// `z` moved `by_m` further from the sensor origin along its ray (negative: towards it, at
+/// most to the origin).
 pub(crate) fn push_back(z: Vector2<f64>, by_m: f64) -> Vector2<f64> {
     let r = z.norm();
-    if by_m <= 0.0 || r < 1e-6 {
+    if by_m == 0.0 || r < 1e-6 {
         return z;
     }
-    z * ((r + by_m) / r)
+    z * ((r + by_m).max(0.0) / r)
 }

@@ -454,8 +454,7 @@ impl Tracker {
             // in front of the centre the track estimates (see `gate::centre_of`).
             let v = s.kf.velocity();
             let depth = cfg.priors.radar_depth_m.of(prior_class(s, cfg)) as f64;
-            let c = s.kf.position() + v * dt;
-            let p = c * ((c.norm() - depth).max(0.0) / c.norm().max(1e-6));
+            let p = gate::push_back(s.kf.position() + v * dt, -depth);
             if p.x.is_finite() && p.y.is_finite() && v.x.is_finite() && v.y.is_finite() {
                 out.push(crate::fusion::TrackAnchor {
                     x: p.x,
