@@ -75,11 +75,16 @@ impl<S: Stage> StageRunner<S> {
     /// Starts the process (see [`ProcessContext::start`]), builds the stage and opens its inbox.
     pub fn start(cfg: S::Config, common: &CommonArgs, args: &StageArgs) -> Result<Self, RunError> {
         let mut ctx = ProcessContext::start(S::ID.name(), common)?;
+        // The inbox (an iceoryx2 Listener) is opened before the stage, which may publish at
+        // once (the calibrator republishes its persisted calibration): once anything of this
+        // process is visible, every port it owns exists, so a kill after that leaves nothing
+        // a successor's dead-node clean-up cannot find (a SIGKILL while the listener was being
+        // created left its `.event_mgmt` segment unowned: calib_restart, 1 of 60 runs).
+        let inbox = Inbox::open(&ctx.node, S::WAKE)?;
         let stage = S::new(cfg, &mut Setup::new(&mut ctx)).map_err(|source| RunError::Setup {
             process: S::ID.name(),
             source,
         })?;
-        let inbox = Inbox::open(&ctx.node, S::WAKE)?;
         let lockstep = if super::lockstep_requested(ctx.lockstep) {
             Some(Lockstep::stage(&ctx.node, S::ID)?)
         } else {
