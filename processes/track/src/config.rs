@@ -459,6 +459,12 @@ pub struct ClusterConfig {
     /// person) reaches at most this far from the track's predicted position, m (0 = no
     /// limit).
     pub person_reach_m: f32,
+    /// See `cluster.track_split_mps`: a detection near a car's track (class car) links to
+    /// others up to this far (instead of `cluster.distance_m`), and the car's group reaches at
+    /// most this far from the track's predicted radar face, m (0 = off). A car is longer
+    /// than the linkage distance: turning a corner, its rear and front scatterers are 3.5–4.8 m
+    /// apart, the track kept the rear and lost the car (camera-failure 3 with `[tdm] refine`).
+    pub car_link_m: f32,
 }
 
 impl Default for ClusterConfig {
@@ -472,6 +478,7 @@ impl Default for ClusterConfig {
             track_radius_m: 0.5,
             track_doppler_mps: 3.0,
             person_reach_m: 1.5,
+            car_link_m: 5.0,
         }
     }
 }
@@ -750,6 +757,7 @@ impl Validate for ClusterConfig {
             ("track_radius_m", self.track_radius_m),
             ("track_doppler_mps", self.track_doppler_mps),
             ("person_reach_m", self.person_reach_m),
+            ("car_link_m", self.car_link_m),
         ])
     }
 }

@@ -165,6 +165,9 @@ pub struct TrackAnchor {
     /// How far from the anchor its group of detections may reach, m (infinite: no limit;
     /// `cluster.person_reach_m` for a walker).
     pub reach_m: f64,
+    /// How far a detection of its group links to others, m (at most `cluster.distance_m`
+    /// counts: `cluster.car_link_m` for a car, 0 otherwise).
+    pub link_m: f64,
 }
 
 /// Groups radar detections into objects: single linkage on the ground-plane distance
@@ -304,14 +307,17 @@ impl RadarClusterer {
                 // enough for a walker turning round (the opposite Doppler for a few frames),
                 // tight enough that a car passing a walker keeps its own scatterers.
                 // (Squared distances: this runs for every detection × track.)
-                let mut best = radius * radius;
+                let mut best = f64::INFINITY;
                 let vr = d.velocity_mps as f64;
                 let range = x.hypot(y);
                 let dop = cfg.cluster.track_doppler_mps as f64;
                 for (k, a) in self.anchors.iter().enumerate() {
                     let (ex, ey) = (a.x - x, a.y - y);
                     let e = ex * ex + ey * ey;
-                    if e > best {
+                    // A car holds detections over half its link distance (its body), others
+                    // within `cluster.track_radius_m`.
+                    let r = radius.max(0.5 * a.link_m);
+                    if e > best || e > r * r {
                         continue;
                     }
                     let fits = dop <= 0.0
@@ -333,15 +339,26 @@ impl RadarClusterer {
                 && (d.x_m as f64).atan2(d.y_m as f64).abs() <= max_az;
         }
         let usable = std::mem::take(&mut self.usable);
+        // A car's detection links farther (`cluster.car_link_m`): its body is longer than
+        // `cluster.distance_m`.
+        let link_of = |anchors: &[TrackAnchor], k: usize| {
+            if k == UNASSIGNED {
+                eps
+            } else {
+                anchors[k].link_m.max(eps)
+            }
+        };
         if eps > 0.0 {
             for i in 0..n {
                 if !usable[i] {
                     continue;
                 }
+                let link_i = link_of(&self.anchors, self.anchor_of[i]);
                 for j in (i + 1)..n {
                     let (a, b) = (&dets[i], &dets[j]);
                     let (dx, dy) = ((a.x_m - b.x_m) as f64, (a.y_m - b.y_m) as f64);
-                    if !usable[j] || dx * dx + dy * dy > eps * eps {
+                    let link = link_i.max(link_of(&self.anchors, self.anchor_of[j]));
+                    if !usable[j] || dx * dx + dy * dy > link * link {
                         continue;
                     }
                     let d = dx.hypot(dy);
@@ -369,7 +386,7 @@ impl RadarClusterer {
                     // different objects; CFAR's are all unknown and merge on distance alone.
                     let class_ok =
                         ObjectClass::from_u8(a.class).compatible(ObjectClass::from_u8(b.class));
-                    if d <= eps && vel_ok && class_ok {
+                    if d <= link && vel_ok && class_ok {
                         // Room for every pair of a full list: never allocates.
                         self.pairs.push((d as f32, i as u32, j as u32));
                     }
@@ -981,6 +998,7 @@ mod tests {
             vx,
             vy,
             reach_m,
+            link_m: 0.0,
         };
         let walker = anchor(0.4, 14.35, 0.0, -1.0, f64::INFINITY);
         let car = anchor(-3.3, 15.0, 3.5, 0.0, f64::INFINITY);
@@ -1031,6 +1049,68 @@ mod tests {
         off.cluster.track_split_mps = 0.0;
         c.cluster(&dets, 6, &off);
         assert_eq!(c.clusters.len(), 1);
+    }
+
+    /// Camera-failure 3 with `[tdm] refine` (session 16): a car turning a corner shows its
+    /// rear and its front 3.8 m apart, farther than `cluster.distance_m`. Without its track
+    /// they are two bodies (the track followed the rear and lost the car); a car's track
+    /// holds detections within half of `cluster.car_link_m` and links them that far.
+    #[test]
+    fn a_cars_track_keeps_its_turning_body_whole() {
+        let cfg = TrackConfig::default();
+        let det = |x: f32, y: f32, v: f32| RadarDetection {
+            velocity_mps: v,
+            ..rdet(x, y)
+        };
+        let dets = [
+            det(-5.2, 15.1, -3.0),
+            det(-4.8, 15.8, -3.0),
+            det(-8.4, 17.3, -3.2),
+        ];
+        let car = TrackAnchor {
+            x: -7.45,
+            y: 15.4,
+            vx: 0.5,
+            vy: -3.6,
+            reach_m: cfg.cluster.car_link_m as f64,
+            link_m: cfg.cluster.car_link_m as f64,
+        };
+        let mut c = RadarClusterer::new(&cfg);
+        c.cluster(&dets, 1, &cfg);
+        assert_eq!(c.clusters.len(), 2, "no track: rear and front apart");
+        c.anchors.push(car);
+        c.cluster(&dets, 2, &cfg);
+        assert_eq!(c.clusters.len(), 1, "the car's track: one body");
+        let m = &c.clusters[0];
+        assert!((m.x - (-6.1)).abs() < 0.05 && (m.y - 16.07).abs() < 0.05);
+
+        // Not for a walker, and not past the car's reach.
+        c.anchors[0] = TrackAnchor {
+            reach_m: cfg.cluster.person_reach_m as f64,
+            link_m: 0.0,
+            ..car
+        };
+        c.cluster(&dets, 3, &cfg);
+        assert_eq!(c.clusters.len(), 2);
+        c.anchors[0] = car;
+        // A second body chained to the front (3.2 m): the car's group would reach 5.8 m.
+        let chain = [
+            det(-8.4, 17.3, -3.2),
+            det(-4.5, 16.0, -3.0),
+            det(-2.0, 14.0, -3.0),
+        ];
+        c.cluster(&chain, 4, &cfg);
+        assert_eq!(&c.cluster_of[..3], &[0, 1, 1]);
+        // Off (`cluster.car_link_m` = 0).
+        let mut off = cfg;
+        off.cluster.car_link_m = 0.0;
+        c.anchors[0] = TrackAnchor {
+            link_m: 0.0,
+            reach_m: f64::INFINITY,
+            ..car
+        };
+        c.cluster(&dets, 5, &off);
+        assert_eq!(c.clusters.len(), 2);
     }
 
     #[test]

@@ -463,8 +463,15 @@ impl Tracker {
                     vy: v.y,
                     reach_m: if s.class == ObjectClass::Person && cfg.cluster.person_reach_m > 0.0 {
                         cfg.cluster.person_reach_m as f64
+                    } else if s.class == ObjectClass::Car && cfg.cluster.car_link_m > 0.0 {
+                        cfg.cluster.car_link_m as f64
                     } else {
                         f64::INFINITY
+                    },
+                    link_m: if s.class == ObjectClass::Car {
+                        cfg.cluster.car_link_m as f64
+                    } else {
+                        0.0
                     },
                 });
             }
