@@ -459,11 +459,14 @@ pub struct ClusterConfig {
     /// person) reaches at most this far from the track's predicted position, m (0 = no
     /// limit).
     pub person_reach_m: f32,
-    /// See `cluster.track_split_mps`: a detection near a car's track (class car) links to
-    /// others up to this far (instead of `cluster.distance_m`), and the car's group reaches at
-    /// most this far from the track's predicted radar face, m (0 = off). A car is longer
-    /// than the linkage distance: turning a corner, its rear and front scatterers are 3.5–4.8 m
-    /// apart, the track kept the rear and lost the car (camera-failure 3 with `[tdm] refine`).
+    /// See `cluster.track_split_mps`: a detection within half of this distance of a car's
+    /// track (class car; a camera's class, so the radar-only tracker never has one) belongs to
+    /// it, links to others up to this far (instead of `cluster.distance_m`), and the car's
+    /// group reaches at most this far from the track's predicted radar face, m (0 = off). A car
+    /// is longer than the linkage distance: turning a corner, its rear and front scatterers are
+    /// 3.5–4.8 m apart, the track kept the rear and lost the car (camera-failure 3 with
+    /// `[tdm] refine`). Also for trucks and buses was neutral, also for fast tracks of unknown
+    /// class lost on urban-intersection (−0.5 ± 0.4 fusion MOTA, tuning seeds 1–10).
     pub car_link_m: f32,
 }
 

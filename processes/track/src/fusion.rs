@@ -165,8 +165,8 @@ pub struct TrackAnchor {
     /// How far from the anchor its group of detections may reach, m (infinite: no limit;
     /// `cluster.person_reach_m` for a walker).
     pub reach_m: f64,
-    /// How far a detection of its group links to others, m (at most `cluster.distance_m`
-    /// counts: `cluster.car_link_m` for a car, 0 otherwise).
+    /// How far a detection of its group links to others, m (`cluster.car_link_m` for a car, 0
+    /// otherwise; below `cluster.distance_m` it is `cluster.distance_m`).
     pub link_m: f64,
 }
 
