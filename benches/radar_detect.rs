@@ -238,11 +238,14 @@ fn bench(c: &mut Criterion) {
         },
     );
 
-    // `[tdm] refine` (per-detection TDM azimuth compensation and velocity de-aliasing) on the
-    // same frame: its cost is per detection, so this frame's count is printed with it.
-    let mut tcfg = DetectorConfig::default();
-    tcfg.tdm.refine = true;
-    let mut tdet = RadarDetector::new(tcfg, &fh).unwrap();
+    // `[tdm] refine` (per-detection TDM azimuth compensation and velocity de-aliasing, the
+    // default since session 16) against `refine = false` on the same frame: its cost is per
+    // detection, so this frame's count is printed with it.
+    let mut ncfg = DetectorConfig::default();
+    ncfg.tdm.refine = false;
+    let mut ndet = RadarDetector::new(ncfg, &fh).unwrap();
+    let mut nout = Box::new(RadarDetections::EMPTY);
+    let mut tdet = RadarDetector::new(DetectorConfig::default(), &fh).unwrap();
     let mut tout = Box::new(RadarDetections::EMPTY);
     tdet.detect_with_power(&fh, &sim_cube, &sim_power, &mut tout)
         .unwrap();
@@ -260,7 +263,7 @@ fn bench(c: &mut Criterion) {
             if refine {
                 tdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut tout)
             } else {
-                sdet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut sout)
+                ndet.detect_with_power(&fh, black_box(&sim_cube), &sim_power, &mut nout)
             }
             .unwrap()
         },

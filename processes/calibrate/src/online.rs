@@ -78,7 +78,7 @@ pub struct CalibConfig {
     /// re-estimate from fresh pairs only.
     pub decal_hold_s: f64,
     /// Decalibration: no check against an estimate fitted from fewer window pairs than this
-    /// (0 = always check). An immature first fit (a few seconds of pairs in one part of the
+    /// (0 = always check; 200 by default since session 16). An immature first fit (a few seconds of pairs in one part of the
     /// image) extrapolates hundreds of pixels off; declaring a knocked camera then throws the
     /// early pairs away and keeps a worse fit from fresh ones (docs/calibration.md). Later
     /// estimates re-fit the growing window anyway.
@@ -109,7 +109,7 @@ impl Default for CalibConfig {
             decal_error_factor: 3.0,
             decal_pairs: 30,
             decal_hold_s: 3.0,
-            decal_min_window_pairs: 0,
+            decal_min_window_pairs: 200,
             image_width_px: 0,
             image_height_px: 0,
         }

@@ -1309,7 +1309,7 @@ mod tests {
         }
         let c = DetectorConfig::parse("[tdm]\nrefine = false\n", "t.toml").unwrap();
         assert!(!c.tdm.refine && c.tdm.max_alias == 1);
-        assert!(!DetectorConfig::default().tdm.refine, "off by default");
+        assert!(DetectorConfig::default().tdm.refine, "on by default");
     }
 
     /// A cube without a TDM layout (older producers) or `refine = false` builds no refiner;

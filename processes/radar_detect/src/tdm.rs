@@ -31,8 +31,9 @@ use std::f64::consts::PI;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TdmConfig {
-    /// Refine each detection's azimuth and velocity (off, the default: the heatmap peak and the
-    /// Doppler bin, as DESIGN.md defines them; why it is not on yet: docs/tracking.md).
+    /// Refine each detection's azimuth and velocity (on, the default since session 16; off: the
+    /// heatmap peak and the Doppler bin, as DESIGN.md defines them; measured in
+    /// docs/tracking.md).
     pub refine: bool,
     /// Aliases tried on each side (1: velocities up to 3·v_max; 0: azimuth compensation only).
     pub max_alias: u32,
@@ -52,7 +53,7 @@ pub struct TdmConfig {
 impl Default for TdmConfig {
     fn default() -> Self {
         Self {
-            refine: false,
+            refine: true,
             max_alias: 1,
             margin: 1.0,
             min_alias_speed_mps: 1.0,

@@ -382,9 +382,11 @@ mod tests {
                         .unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
                     let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
                     let want = match dir {
-                        // The one radar detector config next to the pipelines that use it.
+                        // The radar detector configs next to the pipelines that use them.
                         "configs"
-                            if name == "radar_yolo.toml" || name == "radar_detect_tdm.toml" =>
+                            if name == "radar_yolo.toml"
+                                || name == "radar_detect_tdm.toml"
+                                || name == "radar_detect_no_tdm.toml" =>
                         {
                             Kind::Detector
                         }
