@@ -1,18 +1,29 @@
 //! Detection recall and precision against ground truth on simulated recordings (`controlled-1`,
-//! `urban-intersection`): a ground-truth object is found when a detection of the same frame lies
-//! within 1.5 m (greedy nearest matching). Precision counts every detection, including real
-//! static reflectors of the scenario (poles, parked cars, ground clutter) that have no
-//! ground-truth entry, so it is a floor.
+//! `urban-intersection`, 5 s = 150 frames each): a ground-truth object is found when a detection
+//! of the same frame lies within 1.5 m (greedy nearest matching). Precision counts every
+//! detection, including real static reflectors of the scenario (poles, parked cars, ground
+//! clutter) that have no ground-truth entry, so it is a floor. The default detector (`[tdm]
+//! refine` on since session 16) and `configs/radar_detect_no_tdm.toml` are both held to the
+//! floors; docs/bench/detection.md has the measured values of both.
 
 use rcmot_offline::detect_recording;
 use rcmot_radar_detect::DetectorConfig;
 use rcmot_radar_fft::FftOptions;
 use rcmot_sim::{RecordOptions, Scenario, write_recording};
 use std::collections::HashMap;
+use std::path::Path;
 
 const GATE_M: f32 = 1.5;
+const SECONDS: f64 = 5.0;
 
-fn evaluate(preset: &str, seconds: f64) -> (f64, f64, usize, usize) {
+fn no_tdm() -> DetectorConfig {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/radar_detect_no_tdm.toml");
+    let c = DetectorConfig::from_file(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(!c.tdm.refine);
+    c
+}
+
+fn evaluate(preset: &str, seconds: f64, cfg: &DetectorConfig) -> (f64, f64, usize, usize) {
     let dir = tempfile::tempdir().unwrap();
     let s = Scenario::load(preset).unwrap();
     write_recording(
@@ -30,61 +41,70 @@ fn evaluate(preset: &str, seconds: f64) -> (f64, f64, usize, usize) {
         gt.entry(r.frame).or_default().push((r.x, r.y));
     }
     let (mut n_gt, mut hit_gt, mut n_det, mut hit_det) = (0usize, 0usize, 0usize, 0usize);
-    detect_recording(
-        dir.path(),
-        &DetectorConfig::default(),
-        FftOptions::default(),
-        None,
-        |f| {
-            let dets: Vec<(f32, f32)> = f
-                .detections
-                .as_slice()
+    detect_recording(dir.path(), cfg, FftOptions::default(), None, |f| {
+        let dets: Vec<(f32, f32)> = f
+            .detections
+            .as_slice()
+            .iter()
+            .map(|d| (d.x_m, d.y_m))
+            .collect();
+        let truth = gt.get(&f.index).cloned().unwrap_or_default();
+        let mut used = vec![false; dets.len()];
+        for &(gx, gy) in &truth {
+            let best = dets
                 .iter()
-                .map(|d| (d.x_m, d.y_m))
-                .collect();
-            let truth = gt.get(&f.index).cloned().unwrap_or_default();
-            let mut used = vec![false; dets.len()];
-            for &(gx, gy) in &truth {
-                let best = dets
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, _)| !used[*i])
-                    .map(|(i, &(x, y))| (i, ((x - gx).powi(2) + (y - gy).powi(2)).sqrt()))
-                    .min_by(|a, b| a.1.total_cmp(&b.1));
-                if let Some((i, d)) = best
-                    && d <= GATE_M
-                {
-                    used[i] = true;
-                    hit_gt += 1;
-                }
+                .enumerate()
+                .filter(|(i, _)| !used[*i])
+                .map(|(i, &(x, y))| (i, ((x - gx).powi(2) + (y - gy).powi(2)).sqrt()))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, d)) = best
+                && d <= GATE_M
+            {
+                used[i] = true;
+                hit_gt += 1;
             }
-            n_gt += truth.len();
-            n_det += dets.len();
-            hit_det += used.iter().filter(|u| **u).count();
-            true
-        },
-    )
+        }
+        n_gt += truth.len();
+        n_det += dets.len();
+        hit_det += used.iter().filter(|u| **u).count();
+        true
+    })
     .unwrap();
     let recall = hit_gt as f64 / n_gt.max(1) as f64;
     let precision = hit_det as f64 / n_det.max(1) as f64;
     eprintln!(
-        "{preset}: recall {recall:.3} ({hit_gt}/{n_gt}), precision {precision:.3} ({hit_det}/{n_det} detections)"
+        "{preset} (refine {}): recall {recall:.3} ({hit_gt}/{n_gt}), precision {precision:.3} ({hit_det}/{n_det} detections)",
+        cfg.tdm.refine
     );
     (recall, precision, n_gt, n_det)
 }
 
+fn check(preset: &str, cfg: &DetectorConfig, min_recall: f64) {
+    let (recall, precision, n_gt, _) = evaluate(preset, SECONDS, cfg);
+    assert!(n_gt > 0);
+    assert!(
+        recall >= min_recall,
+        "{preset} (refine {}): recall {recall:.3} < {min_recall}",
+        cfg.tdm.refine
+    );
+    assert!(precision >= 0.1, "{preset}: precision {precision:.3}");
+}
+
+// Floors under the values measured on 2026-12-25 (docs/bench/detection.md): controlled-1 0.787
+// (refine) / 0.807 (not), urban-intersection 0.707 / 0.751.
 #[test]
 fn recall_and_precision_on_controlled_1() {
-    let (recall, precision, n_gt, _) = evaluate("controlled-1", 1.0);
-    assert!(n_gt > 0);
-    assert!(recall >= 0.7, "recall {recall}");
-    assert!(precision >= 0.1, "precision {precision}");
+    check("controlled-1", &DetectorConfig::default(), 0.72);
 }
 
 #[test]
 fn recall_and_precision_on_urban_intersection() {
-    let (recall, precision, n_gt, _) = evaluate("urban-intersection", 1.0);
-    assert!(n_gt > 0);
-    assert!(recall >= 0.6, "recall {recall}");
-    assert!(precision >= 0.1, "precision {precision}");
+    check("urban-intersection", &DetectorConfig::default(), 0.62);
+}
+
+#[test]
+fn recall_and_precision_without_tdm_refinement() {
+    let cfg = no_tdm();
+    check("controlled-1", &cfg, 0.72);
+    check("urban-intersection", &cfg, 0.62);
 }
