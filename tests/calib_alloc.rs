@@ -1,39 +1,11 @@
 //! The calibrator's per-frame path (alignment, built-in CFD, window, decalibration check, and a
-//! fit attempt that finds too few pairs) allocates nothing: counting global allocator.
+//! fit attempt that finds too few pairs) allocates nothing: counting allocator
+//! (`tests/alloc_counter`), this thread.
+
+mod alloc_counter;
 
 use rcmot_calibrate::{CalibConfig, OnlineCalibrator};
 use shm_types::{CameraDetection, CameraDetections, ObjectClass, RadarDetection, RadarDetections};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-
-struct Counting;
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
 
 /// Three objects walking in front of a toy pinhole camera at the radar origin.
 fn frame(k: u64, r: &mut RadarDetections, c: &mut CameraDetections) {
@@ -87,15 +59,17 @@ fn per_frame_path_allocates_nothing() {
         let _ = cal.on_camera(&c);
         let _ = cal.on_radar(&r);
     }
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    for k in 120..420 {
-        frame(k, &mut r, &mut c);
-        let _ = cal.on_camera(&c);
-        let _ = cal.on_radar(&r);
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let n = ALLOCS.load(Ordering::SeqCst);
+    // This thread only (the calibrator runs inline): with a global count, a slow machine once
+    // saw 4 allocations of another thread, most likely the harness's (CI run of 2026-12-25;
+    // the same code passed twice before).
+    let n = alloc_counter::count_this_thread(|| {
+        for k in 120..420 {
+            frame(k, &mut r, &mut c);
+            let _ = cal.on_camera(&c);
+            let _ = cal.on_radar(&r);
+        }
+    })
+    .allocs;
     let st = cal.stats();
     assert_eq!(st.aligned_frames, 420);
     assert!(

@@ -1,6 +1,6 @@
 //! The counting global allocator of the zero-allocation tests (`tests/hot_path_alloc.rs`,
-//! `tests/runner_alloc.rs`, `tests/detect_alloc.rs`): `mod alloc_counter;` installs it for the
-//! test binary; [`count`] counts every thread, [`count_this_thread`] the calling one.
+//! `tests/runner_alloc.rs`, `tests/detect_alloc.rs`, `tests/calib_alloc.rs`, ...):
+//! `mod alloc_counter;` installs it for the test binary; [`count`] counts every thread, [`count_this_thread`] the calling one.
 //!
 //! Known upstream exception, counted apart so that anything else fails a test: iceoryx2 0.10
 //! allocates one 48-byte `Rc` per *loaned sample* (`ChunkMutSharedState::new` in
