@@ -1,52 +1,24 @@
 //! The per-frame pixel detection path allocates nothing of rcmot's own: a counting global
-//! allocator around [`PixelDetector::set_input`] (header check + letterbox straight from the
+//! allocator (`tests/alloc_counter`, the calling thread) around
+//! [`PixelDetector::set_input`] (header check + letterbox straight from the
 //! frame bytes, every pixel format), [`PixelDetector::fill`] (class mapping, features, the
 //! message) and the decode of [`YoloModel::infer`] (f32 and f16 outputs, v8 and end-to-end),
 //! after one warm-up frame. ONNX Runtime's own `Session::run` allocates inside the library (its
 //! output tensors, the input/output name lists of ort's Rust wrapper): measured with
 //! [`YoloModel::run_only`] and printed, and `infer` must not allocate more than that.
 
+mod alloc_counter;
+
 use rcmot_camera_detect::pixels::{PixelDetector, PixelDetectorConfig};
 use shm_types::{CameraDetections, CameraFrameHeader, FrameHeader, PixelFormat};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ARMED: AtomicBool = AtomicBool::new(false);
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn counted<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    COUNT.store(0, Ordering::Relaxed);
-    ARMED.store(true, Ordering::Relaxed);
-    let r = f();
-    ARMED.store(false, Ordering::Relaxed);
-    (r, COUNT.load(Ordering::Relaxed))
+/// `f`'s result and the allocations this thread made in it (the code under test runs inline;
+/// another thread's allocation, the harness's say, must not count).
+fn counted<T>(f: impl FnOnce() -> T) -> (T, u64) {
+    let mut r = None;
+    let n = alloc_counter::count_this_thread(|| r = Some(f())).allocs;
+    (r.expect("ran"), n)
 }
 
 fn frame(format: PixelFormat, w: u32, h: u32) -> (CameraFrameHeader, Vec<u8>) {
