@@ -734,6 +734,14 @@ mod tests {
         }
     }
 
+    /// [`rdet`] with a radial velocity.
+    fn det(x: f32, y: f32, v: f32) -> RadarDetection {
+        RadarDetection {
+            velocity_mps: v,
+            ..rdet(x, y)
+        }
+    }
+
     /// Camera detection whose ground point maps (identity calibration) to (x, y).
     fn cdet(class: ObjectClass, x: f32, y: f32) -> CameraDetection {
         CameraDetection::from_box(class, 0.9, [x - 0.5, y - 2.0, x + 0.5, y])
@@ -942,10 +950,6 @@ mod tests {
     fn scatterers_of_one_body_are_one_measurement() {
         let cfg = TrackConfig::default();
         let mut c = RadarClusterer::new(&cfg);
-        let det = |x: f32, y: f32, v: f32| RadarDetection {
-            velocity_mps: v,
-            ..rdet(x, y)
-        };
         // A car's three scatterers (same Doppler, chained within 2 m), a person next to it with
         // another Doppler, a pole (static) next to the person, and a NaN detection.
         let dets = [
@@ -982,10 +986,6 @@ mod tests {
     #[test]
     fn tracks_that_move_differently_keep_their_detections_apart() {
         let cfg = TrackConfig::default();
-        let det = |x: f32, y: f32, v: f32| RadarDetection {
-            velocity_mps: v,
-            ..rdet(x, y)
-        };
         let dets = [
             det(0.4, 14.3, -1.0),
             det(-2.3, 16.1, -1.06),
@@ -1058,10 +1058,6 @@ mod tests {
     #[test]
     fn a_cars_track_keeps_its_turning_body_whole() {
         let cfg = TrackConfig::default();
-        let det = |x: f32, y: f32, v: f32| RadarDetection {
-            velocity_mps: v,
-            ..rdet(x, y)
-        };
         let dets = [
             det(-5.2, 15.1, -3.0),
             det(-4.8, 15.8, -3.0),
