@@ -207,17 +207,26 @@ fn demo_tracks_the_simulated_objects_and_shuts_down_cleanly_on_sigint() {
     assert_eq!(count(&detect, "rejected"), 0, "frames refused: {detect:#}");
     // How many frames a machine detects in time is a speed (benches/, docs/benchmarks.md): on
     // a 2-core machine ~3x slower than the one the budgets were measured on (2026-12-25, no
-    // AVX-512) core 1 ran at ~92 % and camera_detect dropped a third of the frames, counted.
-    // What a test can demand is that the pixel path ran and that every frame is accounted
-    // for: detected, or counted as dropped (a few may be in flight at the SIGINT).
+    // AVX-512) core 1 ran at ~92 % and camera_detect dropped a third to a half of the frames,
+    // counted. What a test can demand is that the pixel path ran and that every frame is
+    // accounted for: detected, or counted as dropped by camera_detect. Its sequence-gap count
+    // includes the frames the source itself skipped or dropped late (counted there too, not
+    // produced), so those come off; a few frames may be produced before the first receive or
+    // after the last (start-up, SIGINT). The bound that matters is the lower one: frames that
+    // vanish uncounted; the upper one only keeps the counts honest (2026-12-25 CI: 349 counted
+    // of 346 produced).
+    let slack = 5 + produced / 50;
     let dropped = count(&detect, "dropped_overflow") + count(&detect, "dropped_late");
+    let upstream = count(&ingest, "dropped_overflow") + count(&ingest, "dropped_late");
+    let own = dropped.saturating_sub(upstream);
     assert!(
         detected > 50,
         "camera_detect detected {detected} of {produced} frames: {detect:#}"
     );
     assert!(
-        detected + dropped + 3 >= produced && detected + dropped <= produced,
-        "camera_detect: {produced} produced, {detected} detected + {dropped} dropped: {detect:#}"
+        detected + own + slack >= produced && detected + own <= produced + slack,
+        "camera_detect: {produced} produced, {detected} detected + {own} dropped \
+         ({dropped} sequence gaps, {upstream} of them the source's own): {ingest:#} {detect:#}"
     );
 }
 
