@@ -13,7 +13,7 @@
 //! and a simulated `urban-intersection` ADC frame through the real FFT (FFT cost with and
 //! without the fused map, and FFT + detection per frame, old vs new).
 //!
-//! The same frame with `[tdm] refine` off (the default) and on (the refiner's per-detection cost).
+//! The same frame with `[tdm] refine` on (the default) and off (the refiner's per-detection cost).
 //!
 //! `taskset -c 1 cargo bench --bench radar_detect`
 

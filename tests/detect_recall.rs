@@ -23,25 +23,30 @@ fn no_tdm() -> DetectorConfig {
     c
 }
 
-fn evaluate(preset: &str, seconds: f64, cfg: &DetectorConfig) -> (f64, f64, usize, usize) {
+/// `SECONDS` of `preset` (default seed), simulated once for every detector config checked on it.
+fn record(preset: &str) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let s = Scenario::load(preset).unwrap();
     write_recording(
         &s,
         dir.path(),
         &RecordOptions {
-            seconds: Some(seconds),
+            seconds: Some(SECONDS),
             seed: None,
         },
         &mut |_, _| {},
     )
     .unwrap();
+    dir
+}
+
+fn evaluate(dir: &Path, preset: &str, cfg: &DetectorConfig) -> (f64, f64, usize, usize) {
     let mut gt: HashMap<u64, Vec<(f32, f32)>> = HashMap::new();
-    for r in rcmot_recording::read_gt_csv(&dir.path().join("gt.csv")).unwrap() {
+    for r in rcmot_recording::read_gt_csv(&dir.join("gt.csv")).unwrap() {
         gt.entry(r.frame).or_default().push((r.x, r.y));
     }
     let (mut n_gt, mut hit_gt, mut n_det, mut hit_det) = (0usize, 0usize, 0usize, 0usize);
-    detect_recording(dir.path(), cfg, FftOptions::default(), None, |f| {
+    detect_recording(dir, cfg, FftOptions::default(), None, |f| {
         let dets: Vec<(f32, f32)> = f
             .detections
             .as_slice()
@@ -79,32 +84,29 @@ fn evaluate(preset: &str, seconds: f64, cfg: &DetectorConfig) -> (f64, f64, usiz
     (recall, precision, n_gt, n_det)
 }
 
-fn check(preset: &str, cfg: &DetectorConfig, min_recall: f64) {
-    let (recall, precision, n_gt, _) = evaluate(preset, SECONDS, cfg);
-    assert!(n_gt > 0);
-    assert!(
-        recall >= min_recall,
-        "{preset} (refine {}): recall {recall:.3} < {min_recall}",
-        cfg.tdm.refine
-    );
-    assert!(precision >= 0.1, "{preset}: precision {precision:.3}");
+/// Both shipped detector configs on one recording of `preset`.
+fn check(preset: &str, min_recall: f64) {
+    let dir = record(preset);
+    for cfg in [DetectorConfig::default(), no_tdm()] {
+        let (recall, precision, n_gt, _) = evaluate(dir.path(), preset, &cfg);
+        assert!(n_gt > 0);
+        assert!(
+            recall >= min_recall,
+            "{preset} (refine {}): recall {recall:.3} < {min_recall}",
+            cfg.tdm.refine
+        );
+        assert!(precision >= 0.1, "{preset}: precision {precision:.3}");
+    }
 }
 
 // Floors under the values measured on 2026-12-25 (docs/bench/detection.md): controlled-1 0.787
 // (refine) / 0.807 (not), urban-intersection 0.707 / 0.751.
 #[test]
 fn recall_and_precision_on_controlled_1() {
-    check("controlled-1", &DetectorConfig::default(), 0.72);
+    check("controlled-1", 0.72);
 }
 
 #[test]
 fn recall_and_precision_on_urban_intersection() {
-    check("urban-intersection", &DetectorConfig::default(), 0.62);
-}
-
-#[test]
-fn recall_and_precision_without_tdm_refinement() {
-    let cfg = no_tdm();
-    check("controlled-1", &cfg, 0.72);
-    check("urban-intersection", &cfg, 0.62);
+    check("urban-intersection", 0.62);
 }

@@ -78,10 +78,10 @@ pub struct CalibConfig {
     /// re-estimate from fresh pairs only.
     pub decal_hold_s: f64,
     /// Decalibration: no check against an estimate fitted from fewer window pairs than this
-    /// (0 = always check; 200 by default since session 16). An immature first fit (a few seconds of pairs in one part of the
-    /// image) extrapolates hundreds of pixels off; declaring a knocked camera then throws the
-    /// early pairs away and keeps a worse fit from fresh ones (docs/calibration.md). Later
-    /// estimates re-fit the growing window anyway.
+    /// (0 = always check; 200 by default since session 16). An immature first fit (a few
+    /// seconds of pairs in one part of the image) extrapolates hundreds of pixels off;
+    /// declaring a knocked camera then throws the early pairs away and keeps a worse fit from
+    /// fresh ones (docs/calibration.md). Later estimates re-fit the growing window anyway.
     pub decal_min_window_pairs: u32,
     /// Image width override (px); 0 = from the camera detections.
     pub image_width_px: u32,

@@ -465,8 +465,9 @@ pub struct ClusterConfig {
     /// group reaches at most this far from the track's predicted radar face, m (0 = off). A car
     /// is longer than the linkage distance: turning a corner, its rear and front scatterers are
     /// 3.5–4.8 m apart, the track kept the rear and lost the car (camera-failure 3 with
-    /// `[tdm] refine`). Also for trucks and buses was neutral, also for fast tracks of unknown
-    /// class lost on urban-intersection (−0.5 ± 0.4 fusion MOTA, tuning seeds 1–10).
+    /// `[tdm] refine`). Measured and not adopted: the same for trucks and buses (neutral) and
+    /// for fast tracks of unknown class (urban-intersection −0.5 ± 0.4 fusion MOTA, tuning
+    /// seeds 1–10).
     pub car_link_m: f32,
 }
 
