@@ -83,6 +83,20 @@ pub struct CalibConfig {
     /// declaring a knocked camera then throws the early pairs away and keeps a worse fit from
     /// fresh ones (docs/calibration.md). Later estimates re-fit the growing window anyway.
     pub decal_min_window_pairs: u32,
+    /// A calibration given at start ([`OnlineCalibrator::set_initial`]: the persisted one),
+    /// fitted from at least `decal_min_window_pairs` pairs, stays current until the window holds
+    /// as many pairs as it was fitted from (`window_pairs`), or until a decalibration is detected
+    /// against it (then fresh pairs only, as always), or for `window_s` of sensor time at most
+    /// (where fewer objects pass than before the restart). Off (or for an immature one), the
+    /// first fit of a few seconds of pairs replaces a calibration fitted from minutes of them.
+    pub hold_initial: bool,
+    /// Vehicle pairs give way to point-like ones (px; 0 = off): a pair of a car, bus or truck
+    /// box is left out of the fit when a pair of a person, bicycle or motorcycle lies in the
+    /// same `vehicle_cell_px`-square cell of the image. A vehicle's radar point is whichever face
+    /// or corner the CFAR picks (metres from its box's ground point, which is not a point of the
+    /// car); a walker's is its ground point. Vehicles still fill the parts of the image no
+    /// walker visits (the middle of the road).
+    pub vehicle_cell_px: f32,
     /// Image width override (px); 0 = from the camera detections.
     pub image_width_px: u32,
     /// Image height override (px); 0 = from the camera detections.
@@ -110,6 +124,8 @@ impl Default for CalibConfig {
             decal_pairs: 30,
             decal_hold_s: 3.0,
             decal_min_window_pairs: 200,
+            hold_initial: true,
+            vehicle_cell_px: 0.0,
             image_width_px: 0,
             image_height_px: 0,
         }
@@ -194,6 +210,12 @@ impl rcmot_config::Validate for CalibConfig {
             return Err(Invalid::new("sampling.split_ratio", "must be in (0, 1)"));
         }
         check::positive("ransac.threshold", self.ransac.threshold)?;
+        if !(self.vehicle_cell_px.is_finite() && self.vehicle_cell_px >= 0.0) {
+            return Err(Invalid::new(
+                "vehicle_cell_px",
+                "must be a finite number ≥ 0 (0 = off)",
+            ));
+        }
         if !(self.ransac.confidence > 0.0 && self.ransac.confidence < 1.0) {
             return Err(Invalid::new("ransac.confidence", "must be in (0, 1)"));
         }
@@ -220,6 +242,8 @@ pub struct PairSample {
     pub azimuth_rad: f32,
     /// CFD score.
     pub score: f32,
+    /// Class of the camera box (`shm_types::ObjectClass` as u8; 0 = unknown, e.g. a pairs file).
+    pub class: u8,
 }
 
 impl PairSample {
@@ -317,6 +341,10 @@ pub struct OnlineCalibrator {
     /// Pairs before this time are not used (set by a decalibration).
     window_start_ns: u64,
     reestimated: bool,
+    /// `hold_initial`: no estimate while the window holds fewer pairs than this (0 = none).
+    hold_until_pairs: u32,
+    /// Sensor time of the first fit attempt under the hold.
+    hold_since_ns: Option<u64>,
     new_pairs: usize,
     last_estimate_t_ns: Option<u64>,
     last_attempt_t_ns: Option<u64>,
@@ -336,6 +364,8 @@ pub struct OnlineCalibrator {
     ransac: Ransac,
     sampler: BlockSampler,
     sel: Vec<PairSample>,
+    /// Image cells holding a point-like pair (`vehicle_cell_px`).
+    cells: Vec<u64>,
     idx: Vec<usize>,
     src: Vec<[f64; 2]>,
     dst: Vec<[f64; 2]>,
@@ -447,6 +477,8 @@ impl OnlineCalibrator {
             window: PairRing::new(n_window),
             window_start_ns: 0,
             reestimated: false,
+            hold_until_pairs: 0,
+            hold_since_ns: None,
             new_pairs: 0,
             last_estimate_t_ns: None,
             last_attempt_t_ns: None,
@@ -461,6 +493,7 @@ impl OnlineCalibrator {
             latest_t_ns: 0,
             last_camera_frame: shm_types::FrameHeader::default(),
             sel: Vec::with_capacity(n_window),
+            cells: Vec::with_capacity(n_window),
             idx: Vec::with_capacity(n_window),
             src: Vec::with_capacity(n_window),
             dst: Vec::with_capacity(n_window),
@@ -508,6 +541,14 @@ impl OnlineCalibrator {
     /// [`Self::current`] at once, later epochs continue from its epoch, and decalibration is
     /// checked against it.
     pub fn set_initial(&mut self, c: Calibration) {
+        // An immature one (fewer pairs than a decalibration check needs) is replaced as before.
+        self.hold_until_pairs =
+            if self.cfg.hold_initial && c.window_pairs >= self.cfg.decal_min_window_pairs {
+                c.window_pairs
+            } else {
+                0
+            };
+        self.hold_since_ns = None;
         self.set_current(c);
     }
 
@@ -641,6 +682,7 @@ impl OnlineCalibrator {
                     range_m,
                     azimuth_rad,
                     score: m.score,
+                    class: c.class,
                 };
                 n_new += 1;
             }
@@ -812,6 +854,19 @@ impl OnlineCalibrator {
         self.sel.clear();
         let sel = &mut self.sel;
         sel.extend(self.window.iter().filter(|p| p.t_ns >= t_min).copied());
+        // The hold ends at the latest when the window has spanned its whole length.
+        let held_s = (t.saturating_sub(*self.hold_since_ns.get_or_insert(t)) as f64) * 1e-9;
+        if !self.reestimated
+            && (self.sel.len() as u64) < u64::from(self.hold_until_pairs)
+            && held_s < self.cfg.window_s
+        {
+            trace!(
+                pairs = self.sel.len(),
+                hold_until = self.hold_until_pairs,
+                "keeping the initial calibration"
+            );
+            return None;
+        }
         match self.fit_selected(size) {
             Ok(rep) => {
                 let mut c = rep.calibration;
@@ -860,13 +915,16 @@ impl OnlineCalibrator {
         if w == 0 || h == 0 {
             return Err(FitError::NoImageSize);
         }
+        let window_pairs = self.sel.len() as u32;
         self.sampler.resize(w, h);
-        self.sampler.sample(
-            self.sel.iter().enumerate().map(|(i, p)| (i, p.u, p.v)),
-            &mut self.idx,
-        );
-        let n = self.idx.len();
         let need = self.cfg.min_pairs;
+        if !self.sample_vehicles_giving_way(self.cfg.sampling.split_ratio * h as f32, need) {
+            self.sampler.sample(
+                self.sel.iter().enumerate().map(|(i, p)| (i, p.u, p.v)),
+                &mut self.idx,
+            );
+        }
+        let n = self.idx.len();
         if n < need {
             return Err(FitError::TooFewPairs { have: n, need });
         }
@@ -922,7 +980,7 @@ impl OnlineCalibrator {
             lower: lower.0,
             inliers_upper: upper.1 as u32,
             inliers_lower: if split { lower.1 as u32 } else { 0 },
-            window_pairs: self.sel.len() as u32,
+            window_pairs,
             epoch: 1,
             ..Default::default()
         };
@@ -935,6 +993,74 @@ impl OnlineCalibrator {
             calibration: c,
             sampled,
         })
+    }
+
+    /// The block sample (`idx`) of the window without the vehicle pairs that lie in an image
+    /// cell holding a point-like pair (`vehicle_cell_px`); false (and `idx` to be sampled again
+    /// from every pair) when that is off, or when it leaves fewer than `need` pairs in a part of
+    /// the fit: an early estimate from a few walkers is worse than one with the cars.
+    /// Allocates nothing: the cell keys reuse `cells`.
+    fn sample_vehicles_giving_way(&mut self, split_v: f32, need: usize) -> bool {
+        let cell = self.cfg.vehicle_cell_px;
+        if cell <= 0.0 {
+            return false;
+        }
+        let key = |p: &PairSample| -> Option<u64> {
+            let (cu, cv) = ((p.u / cell).floor(), (p.v / cell).floor());
+            // Points outside the image are the sampler's to skip; they get no cell.
+            let ok = |c: f32| c.is_finite() && (0.0..1e6).contains(&c);
+            (ok(cu) && ok(cv)).then_some(((cv as u64) << 32) | cu as u64)
+        };
+        self.cells.clear();
+        for p in &self.sel {
+            if is_point_like(p.class)
+                && let Some(k) = key(p)
+                && self.cells.len() < self.cells.capacity()
+            {
+                self.cells.push(k);
+            }
+        }
+        if self.cells.is_empty() {
+            return false;
+        }
+        self.cells.sort_unstable();
+        self.cells.dedup();
+        let cells = &self.cells;
+        let gives_way = |p: &PairSample| {
+            is_vehicle(p.class) && key(p).is_some_and(|k| cells.binary_search(&k).is_ok())
+        };
+        // Parts that lost pairs to the rule.
+        let (mut cut_up, mut cut_lo) = (false, false);
+        for p in self.sel.iter().filter(|p| gives_way(p)) {
+            match part_of(p.v, split_v) {
+                Part::Upper => cut_up = true,
+                Part::Lower => cut_lo = true,
+            }
+        }
+        if !(cut_up || cut_lo) {
+            return false;
+        }
+        self.sampler.sample(
+            self.sel
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| !gives_way(p))
+                .map(|(i, p)| (i, p.u, p.v)),
+            &mut self.idx,
+        );
+        let (mut up, mut lo) = (0usize, 0usize);
+        for p in self.idx.iter().filter_map(|&i| self.sel.get(i)) {
+            match part_of(p.v, split_v) {
+                Part::Upper => up += 1,
+                Part::Lower => lo += 1,
+            }
+        }
+        if self.cfg.sampling.updown {
+            // A part the rule took nothing from has what it would have had anyway.
+            (up >= need || !cut_up) && (lo >= need || !cut_lo)
+        } else {
+            up + lo >= need
+        }
     }
 
     fn count_part(&self, part: Part, split_v: f32) -> usize {
@@ -1012,6 +1138,18 @@ impl OnlineCalibrator {
     }
 }
 
+/// Car, bus or truck: an extended object whose radar point is one of its faces or corners.
+fn is_vehicle(class: u8) -> bool {
+    use shm_types::ObjectClass as C;
+    matches!(C::from_u8(class), C::Car | C::Bus | C::Truck)
+}
+
+/// Person, bicycle or motorcycle: the radar point is (nearly) the box's ground point.
+fn is_point_like(class: u8) -> bool {
+    use shm_types::ObjectClass as C;
+    matches!(C::from_u8(class), C::Person | C::Bicycle | C::Motorcycle)
+}
+
 #[cfg(test)]
 mod config_tests {
     use super::*;
@@ -1035,5 +1173,233 @@ mod config_tests {
         );
         let e = CalibConfig::from_toml("[sampling]\nsplit_ratio = 1.5\n").unwrap_err();
         assert!(e.to_string().contains("sampling.split_ratio"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod behaviour_tests {
+    use super::*;
+    use shm_types::{
+        CameraDetection, CameraDetections, ObjectClass, RadarDetection, RadarDetections,
+    };
+
+    /// The toy camera of these tests (at the radar origin, looking along +y): ground (x, y) ↔
+    /// image (u, v) = (320 + 500 x / y, 240 + 750 / y), a 640 × 480 image.
+    fn ground_of(u: f32, v: f32) -> (f32, f32) {
+        let y = 750.0 / (v - 240.0);
+        ((u - 320.0) * y / 500.0, y)
+    }
+
+    fn pair(u: f32, v: f32, (x, y): (f32, f32), class: ObjectClass) -> PairSample {
+        PairSample {
+            u,
+            v,
+            x_m: x,
+            y_m: y,
+            range_m: x.hypot(y),
+            azimuth_rad: x.atan2(y),
+            score: 1.0,
+            class: class as u8,
+            ..Default::default()
+        }
+    }
+
+    /// Median ground error (m) of `c` at the true ground points of an image grid.
+    fn median_error_m(c: &Calibration) -> f32 {
+        let mut e = Vec::new();
+        for v in (280..470).step_by(15) {
+            for u in (40..600).step_by(40) {
+                let (u, v) = (u as f32, v as f32);
+                let (x, y) = ground_of(u, v);
+                e.push(
+                    c.radar_from_image(u, v)
+                        .map_or(f32::INFINITY, |(xe, ye)| (xe - x).hypot(ye - y)),
+                );
+            }
+        }
+        e.sort_by(f32::total_cmp);
+        e[e.len() / 2]
+    }
+
+    /// Walkers on a sparse image grid (their radar point is their ground point) and cars on a
+    /// dense one over the same image, whose radar point is 1 m beyond their box's ground point
+    /// (the face the radar sees): the cars take most sample blocks.
+    fn walkers_and_cars(walker_step: usize) -> Vec<PairSample> {
+        let mut pairs = Vec::new();
+        for v in (250..478).step_by(walker_step) {
+            for u in (5..635).step_by(walker_step) {
+                let (u, v) = (u as f32, v as f32);
+                pairs.push(pair(u, v, ground_of(u, v), ObjectClass::Person));
+            }
+        }
+        for v in (250..478).step_by(3) {
+            for u in (5..635).step_by(3) {
+                let (u, v) = (u as f32, v as f32);
+                let (x, y) = ground_of(u, v);
+                pairs.push(pair(u, v, (x, y + 1.0), ObjectClass::Car));
+            }
+        }
+        pairs
+    }
+
+    #[test]
+    fn vehicle_pairs_give_way_to_walkers_where_both_are() {
+        let pairs = walkers_and_cars(25);
+        let fit = |cell: f32| {
+            let cfg = CalibConfig {
+                vehicle_cell_px: cell,
+                ..Default::default()
+            };
+            let mut cal = OnlineCalibrator::new(cfg).unwrap();
+            let mut c = cal.fit_pairs(&pairs, 640, 480).unwrap().calibration;
+            c.epoch = 1; // fit_pairs leaves it 0 (no estimate yet); valid for radar_from_image
+            c
+        };
+        let (all, walkers) = (median_error_m(&fit(0.0)), median_error_m(&fit(40.0)));
+        assert!(
+            all > 0.5,
+            "the cars' bias must show without the rule: {all} m"
+        );
+        assert!(
+            walkers < 0.05,
+            "walkers alone define the fit: {walkers} m (with the cars {all} m)"
+        );
+    }
+
+    #[test]
+    fn vehicle_pairs_stay_where_too_few_walkers_are() {
+        // One cell over the whole image: any walker would take every car out, and 5 walkers
+        // are too few for a fit, so the cars stay in.
+        let mut pairs: Vec<_> = walkers_and_cars(25)
+            .into_iter()
+            .filter(|p| p.class == ObjectClass::Car as u8)
+            .collect();
+        for k in 0..5 {
+            let (u, v) = (100.0 + 100.0 * k as f32, 300.0 + 30.0 * k as f32);
+            pairs.push(pair(u, v, ground_of(u, v), ObjectClass::Person));
+        }
+        let fit = |cell: f32| {
+            let cfg = CalibConfig {
+                vehicle_cell_px: cell,
+                ..Default::default()
+            };
+            let mut cal = OnlineCalibrator::new(cfg).unwrap();
+            cal.fit_pairs(&pairs, 640, 480).unwrap()
+        };
+        let (off, on) = (fit(0.0), fit(1e4));
+        assert_eq!(on.sampled, off.sampled);
+        assert_eq!(on.calibration.upper, off.calibration.upper);
+        assert_eq!(on.calibration.window_pairs, pairs.len() as u32);
+    }
+
+    #[test]
+    fn vehicle_cell_must_be_finite_and_not_negative() {
+        for bad in ["vehicle_cell_px = -1.0\n", "vehicle_cell_px = nan\n"] {
+            let e = CalibConfig::from_toml(bad).unwrap_err();
+            assert!(e.to_string().contains("vehicle_cell_px"), "{bad}: {e}");
+        }
+    }
+
+    /// One radar and one camera frame of three walkers (the toy camera), `k`-th frame.
+    fn frame(k: u64, r: &mut RadarDetections, c: &mut CameraDetections) {
+        let t = k * 33_333_333;
+        let ts = t as f32 * 1e-9;
+        r.clear();
+        c.clear();
+        r.frame.t_capture_ns = t;
+        c.frame.t_capture_ns = t;
+        c.image_width = 640;
+        c.image_height = 480;
+        for (x0, y0, vx, vy) in [
+            (-3.0f32, 6.0f32, 0.8f32, 0.3f32),
+            (1.0, 12.0, -0.5, 0.9),
+            (4.0, 18.0, 0.2, -1.2),
+        ] {
+            let (x, y) = (x0 + vx * (ts % 4.0), y0 + vy * (ts % 4.0));
+            let range = x.hypot(y);
+            r.push(RadarDetection {
+                range_m: range,
+                azimuth_rad: x.atan2(y),
+                x_m: x,
+                y_m: y,
+                velocity_mps: (x * vx + y * vy) / range,
+                snr_db: 20.0,
+                ..RadarDetection::ZERO
+            });
+            let (u, v, h) = (320.0 + 500.0 * x / y, 240.0 + 750.0 / y, 850.0 / y);
+            c.push(CameraDetection::from_box(
+                ObjectClass::Person,
+                0.9,
+                [u - 0.2 * h, v - h, u + 0.2 * h, v],
+            ));
+        }
+    }
+
+    /// Frames `0..n`: (frame index, pairs in the window) of every estimate published.
+    fn estimates(cal: &mut OnlineCalibrator, n: u64) -> Vec<(u64, u32)> {
+        let (mut r, mut c) = (
+            Box::new(RadarDetections::EMPTY),
+            Box::new(CameraDetections::EMPTY),
+        );
+        let mut out = Vec::new();
+        for k in 0..n {
+            frame(k, &mut r, &mut c);
+            for e in [cal.on_camera(&c), cal.on_radar(&r)].into_iter().flatten() {
+                out.push((k, e.window_pairs));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_persisted_calibration_is_held_until_the_window_is_as_mature() {
+        let mature = {
+            let mut cal = OnlineCalibrator::new(CalibConfig::default()).unwrap();
+            estimates(&mut cal, 600);
+            *cal.current().expect("an estimate from 20 s of walkers")
+        };
+        assert!(mature.window_pairs > 600, "{}", mature.window_pairs);
+        let first = |hold: bool, initial: Calibration| {
+            let mut cal = OnlineCalibrator::new(CalibConfig {
+                hold_initial: hold,
+                ..Default::default()
+            })
+            .unwrap();
+            cal.set_initial(initial);
+            let e = estimates(&mut cal, 900);
+            (e.first().copied(), cal.current().map(|c| c.epoch))
+        };
+        let (Some((_, early)), _) = first(false, mature) else {
+            panic!("no estimate without hold_initial")
+        };
+        assert!(early < mature.window_pairs / 2, "{early}");
+        // An immature persisted calibration (fewer than decal_min_window_pairs) is not held.
+        let immature = Calibration {
+            window_pairs: CalibConfig::default().decal_min_window_pairs - 1,
+            ..mature
+        };
+        assert_eq!(first(true, immature).0.map(|e| e.1), Some(early));
+        let (Some((_, held)), epoch) = first(true, mature) else {
+            panic!("no estimate in 30 s with hold_initial")
+        };
+        assert!(
+            held >= mature.window_pairs,
+            "{held} < {}",
+            mature.window_pairs
+        );
+        // Later epochs continue from the persisted one.
+        assert!(epoch.unwrap() > mature.epoch);
+        // Where fewer objects pass than before, the hold ends after window_s of sensor time.
+        let mut cal = OnlineCalibrator::new(CalibConfig {
+            window_s: 10.0,
+            ..Default::default()
+        })
+        .unwrap();
+        cal.set_initial(Calibration {
+            window_pairs: 1_000_000,
+            ..mature
+        });
+        let (k, _) = estimates(&mut cal, 900)[0];
+        assert!((300..400).contains(&k), "first estimate at frame {k}");
     }
 }

@@ -249,6 +249,7 @@ pub fn parse_pairs_sized(
             range_m: r as f32,
             azimuth_rad: az as f32,
             score: 1.0,
+            class: 0,
         });
     }
     if out.is_empty() {

@@ -54,7 +54,9 @@ pub struct TrackerSetup {
     /// Fusion stage 1 with the built-in CFD (false: distance-only association).
     pub use_cfd: bool,
     /// Calibration the tracker starts with (a persisted `calibration.json`); the calibrators
-    /// still start cold and their first estimate replaces it.
+    /// start from it too, as the live calibrate process does from its state file (with
+    /// `hold_initial`, the default, their own estimates replace it once their window holds as
+    /// many pairs as it was fitted from, or at once after a decalibration).
     pub initial: Option<Calibration>,
     /// Fusion stage 1 with the learned CFD head at this path (with `use_cfd`) instead of the
     /// built-in CFD.
@@ -204,6 +206,12 @@ pub fn run_recording<F: FnMut(Event<'_>)>(
         .collect::<Result<Vec<_>, _>>()?;
     if cfg.log_pairs {
         cals.iter_mut().for_each(OnlineCalibrator::log_pairs);
+    }
+    // A warm start, as the live calibrate process makes one from its persisted calibration:
+    // the calibrators start from it too (`hold_initial` keeps it until their window is as
+    // mature).
+    if let Some(c) = cfg.tracker.as_ref().and_then(|t| t.initial) {
+        cals.iter_mut().for_each(|k| k.set_initial(c));
     }
     let node = match &cfg.tracker {
         Some(t) => {
