@@ -9,16 +9,21 @@
 //!
 //! ```text
 //! cargo run --release --example track_tune -- cache <recording> <cache_dir>
-//! cargo run --release --example track_tune -- run [--config t.toml] [--warm] [--tracks out_dir] <cache_dir>...
+//! cargo run --release --example track_tune -- run [--config t.toml] [--warm] [--tracks out_dir]
+//!     [--recalibrate | --calib-config c.toml] [--pairs pairs.csv] <cache_dir>...
 //! ```
 //! `cache` writes `<cache_dir>/events.bin` and copies `gt.csv`; `run` prints one JSON line per
 //! cache and tracker (`rec`, `tracker`, `mota`, `fpr`, `fnr`, `idswr`, `motp_m`, counts).
-//! `--warm` starts the tracker with the calibrator's final estimate (as `rcmot replay
-//! --initial-calibration <first pass>/calibration.json`). `tools/track_tune.py` loops over
+//! `--warm` starts the tracker and the calibrator (run again, as below) with the calibrator's
+//! final estimate (as `rcmot replay --initial-calibration <first pass>/calibration.json`). `--recalibrate` (default calibration
+//! config) or `--calib-config` runs the online calibrator again on the cached detections instead
+//! of replaying the cached estimates, fed exactly as the offline pipeline feeds it, so a
+//! calibration change is measured without re-caching (with the default config it reproduces the
+//! cached estimates); `--pairs` writes the pairs it accepted (`t_ns,u,v,x_m,y_m,class,score`). `tools/track_tune.py` loops over
 //! presets and seeds and tabulates the means.
 
 use anyhow::{Context, Result, bail};
-use rcmot_calibrate::CalibConfig;
+use rcmot_calibrate::{CalibConfig, OnlineCalibrator, PairSample};
 use rcmot_eval::{EvalConfig, Object, evaluate};
 use rcmot_offline::pipeline::{Event, PipelineConfig, run_recording};
 use rcmot_recording::{Recording, TrackRow, read_gt_csv, write_tracks_csv};
@@ -202,15 +207,82 @@ impl Collector {
     }
 }
 
-/// Runs the tracker over a cache as the offline pipeline does; rows per tracker.
-fn track(c: &Cache, cfg: TrackConfig, warm: bool) -> Result<[Vec<TrackRow>; 3]> {
+/// Where the tracker's calibrations come from.
+#[derive(Clone)]
+enum Calib {
+    /// The estimates cached with the detections.
+    Cached,
+    /// A calibrator with this configuration, run on the cached detections in the order the
+    /// offline pipeline feeds it (after the tracker's own call and poll), its estimates handed
+    /// to the tracker as they come: what the cache would hold had it been made with it.
+    Rerun(CalibConfig),
+}
+
+/// With `RCMOT_TUNE_SHOW_ESTIMATES` set, one line per estimate of a rerun calibrator on stderr.
+fn show_estimate(k: &Calibration) {
+    if std::env::var_os("RCMOT_TUNE_SHOW_ESTIMATES").is_some() {
+        eprintln!(
+            "estimate t {:.1} s epoch {} pairs {} inliers {}/{} err {:.1} px {:.2} m flags {}",
+            k.frame.t_capture_ns as f64 * 1e-9,
+            k.epoch,
+            k.window_pairs,
+            k.inliers_upper,
+            k.inliers_lower,
+            k.reproj_error_px,
+            k.reproj_error_m,
+            k.flags
+        );
+    }
+}
+
+/// The final estimate of `calib` over the cache (the warm start's calibration).
+fn final_calibration(c: &Cache, calib: &Calib) -> Result<Option<Calibration>> {
+    let Calib::Rerun(cfg) = calib else {
+        return Ok(c.last);
+    };
+    let mut cal = OnlineCalibrator::new(cfg.clone())?;
+    for ev in &c.events {
+        match ev {
+            Ev::Camera(d) => {
+                cal.on_camera(d);
+            }
+            Ev::Radar(d, _) => {
+                cal.on_radar(d);
+            }
+            Ev::Estimate(_) => {}
+        }
+    }
+    cal.flush();
+    Ok(cal.current().copied())
+}
+
+/// Runs the tracker over a cache as the offline pipeline does; rows per tracker, and the pairs
+/// a rerun calibrator accepted.
+fn track(
+    c: &Cache,
+    cfg: TrackConfig,
+    warm: bool,
+    calib: &Calib,
+) -> Result<([Vec<TrackRow>; 3], Vec<PairSample>)> {
     let mut node = TrackNode::new(cfg)?;
     if warm {
-        match &c.last {
-            Some(k) => node.on_calibration(k),
+        match final_calibration(c, calib)? {
+            Some(k) => node.on_calibration(&k),
             None => bail!("no final calibration in the cache for --warm"),
         }
     }
+    let mut cal = match calib {
+        Calib::Cached => None,
+        Calib::Rerun(k) => {
+            let mut cal = OnlineCalibrator::new(k.clone())?;
+            cal.log_pairs();
+            if warm && let Some(k) = final_calibration(c, calib)? {
+                // As the offline pipeline's warm start (and the live process's persisted one).
+                cal.set_initial(k);
+            }
+            Some(cal)
+        }
+    };
     let mut out = Box::new([Tracks::EMPTY; 3]);
     let mut cols: [Collector; 3] = Default::default();
     let frame_of = |t: u64| (t.saturating_sub(c.t0) + c.period / 2) / c.period;
@@ -228,22 +300,43 @@ fn track(c: &Cache, cfg: TrackConfig, warm: bool) -> Result<[Vec<TrackRow>; 3]> 
                 let t = d.frame.t_capture_ns;
                 node.on_camera(d, t);
                 poll(&mut node, t, &mut cols);
+                if let Some(k) = cal.as_mut().and_then(|cal| cal.on_camera(d)) {
+                    show_estimate(&k);
+                    node.on_calibration(&k);
+                }
             }
             Ev::Radar(d, t) => {
                 node.on_radar(d, *t);
                 poll(&mut node, *t, &mut cols);
+                if let Some(k) = cal.as_mut().and_then(|cal| cal.on_radar(d)) {
+                    show_estimate(&k);
+                    node.on_calibration(&k);
+                }
             }
-            Ev::Estimate(k) => node.on_calibration(k),
+            Ev::Estimate(k) => {
+                if cal.is_none() {
+                    node.on_calibration(k);
+                }
+            }
         }
     }
+    if let Some(k) = cal.as_mut().and_then(OnlineCalibrator::flush) {
+        node.on_calibration(&k);
+    }
     poll(&mut node, u64::MAX, &mut cols);
-    Ok(cols.map(|c| c.rows))
+    let pairs = cal
+        .as_mut()
+        .map(OnlineCalibrator::take_pair_log)
+        .unwrap_or_default();
+    Ok((cols.map(|c| c.rows), pairs))
 }
 
 fn run(args: &[String]) -> Result<()> {
     let mut cfg = TrackConfig::default();
     let mut warm = false;
     let mut tracks_out: Option<PathBuf> = None;
+    let mut calib = Calib::Cached;
+    let mut pairs_out: Option<PathBuf> = None;
     let mut dirs = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -254,14 +347,35 @@ fn run(args: &[String]) -> Result<()> {
                 cfg = TrackConfig::parse(&text).with_context(|| p.clone())?;
             }
             "--warm" => warm = true,
+            "--recalibrate" => calib = Calib::Rerun(CalibConfig::default()),
+            "--calib-config" => {
+                let p = it.next().context("--calib-config needs a path")?;
+                calib = Calib::Rerun(CalibConfig::load(Path::new(p)).with_context(|| p.clone())?);
+            }
+            "--pairs" => pairs_out = Some(PathBuf::from(it.next().context("--pairs file")?)),
             "--tracks" => tracks_out = Some(PathBuf::from(it.next().context("--tracks dir")?)),
             d => dirs.push(PathBuf::from(d)),
         }
     }
+    if warm && matches!(calib, Calib::Cached) {
+        // The cached estimates are a cold calibrator's; a warm start starts the calibrator from
+        // the final estimate too (as the offline pipeline and the live process do).
+        calib = Calib::Rerun(CalibConfig::default());
+    }
     let names = ["radar", "camera", "fusion"];
     for d in dirs {
         let c = load(&d)?;
-        let rows = track(&c, cfg, warm)?;
+        let (rows, pairs) = track(&c, cfg, warm, &calib)?;
+        if let Some(p) = &pairs_out {
+            let mut text = String::from("t_ns,u,v,x_m,y_m,class,score\n");
+            for q in &pairs {
+                text += &format!(
+                    "{},{},{},{},{},{},{}\n",
+                    q.t_ns, q.u, q.v, q.x_m, q.y_m, q.class, q.score
+                );
+            }
+            std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+        }
         let gt = Object::from_rows(&read_gt_csv(&d.join("gt.csv"))?);
         for (k, name) in names.iter().enumerate() {
             if let Some(o) = &tracks_out {
@@ -294,7 +408,7 @@ fn main() -> Result<()> {
         Some("cache") if args.len() == 3 => cache(Path::new(&args[1]), Path::new(&args[2])),
         Some("run") => run(&args[1..]),
         _ => bail!(
-            "usage: track_tune cache <recording> <cache_dir> | run [--config t.toml] [--warm] [--tracks dir] <cache_dir>..."
+            "usage: track_tune cache <recording> <cache_dir> | run [--config t.toml] [--warm] [--tracks dir] [--recalibrate | --calib-config c.toml] [--pairs pairs.csv] <cache_dir>..."
         ),
     }
 }

@@ -3,12 +3,14 @@
 
 usage: tools/track_tune.py [--bin target/release/examples/track_tune] [--cache /tmp/fusion/cache]
                            [--seeds 1-10] [--presets a,b] [--config t.toml] [--warm] [--ci]
+                           [--calib-config c.toml]
                            [--cache-missing --rcmot target/release/rcmot --seconds 40]
 
 Expects <cache>/<preset>/<seed>/ made by `track_tune cache` (see examples/track_tune.rs; with
 --cache-missing this script simulates and caches what is missing, then drops the ADC capture).
 Runs the tracker of the given binary on every cache (cold start; --warm: with the final
-calibration, as results.py's warm pass) and prints, per preset, the mean fusion / radar / camera
+calibration, as results.py's warm pass; --calib-config: the calibrator runs again on the
+cached detections with that config, so a calibration change needs no new caches) and prints, per preset, the mean fusion / radar / camera
 MOTA, fusion FPR, fusion and radar MOTP, and on how many recordings fusion ≥ both sensors alone.
 --ci adds the 95 % Student-t half width. Seeds: 1–10 tune, 101–120 evaluate (never tune on them).
 """
@@ -51,6 +53,8 @@ def main():
     ap.add_argument("--presets", default=",".join(PRESETS))
     ap.add_argument("--config")
     ap.add_argument("--warm", action="store_true")
+    ap.add_argument("--calib-config", help="run the calibrator again on the cached detections "
+                    "with this calibration config instead of replaying the cached estimates")
     ap.add_argument("--ci", action="store_true")
     ap.add_argument("--json", help="write every run's numbers here")
     ap.add_argument("--cache-missing", action="store_true")
@@ -74,7 +78,8 @@ def main():
         if not dirs:
             continue
         cmd = [a.bin, "run"] + (["--config", a.config] if a.config else []) + \
-              (["--warm"] if a.warm else []) + dirs
+              (["--warm"] if a.warm else []) + \
+              (["--calib-config", a.calib_config] if a.calib_config else []) + dirs
         out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
         for line in out.splitlines():
             j = json.loads(line)
