@@ -876,6 +876,7 @@ impl OnlineCalibrator {
                     c.flags |= Calibration::FLAG_REESTIMATED;
                 }
                 self.stats.estimates += 1;
+                self.hold_until_pairs = 0;
                 self.new_pairs = 0;
                 self.last_estimate_t_ns = Some(t);
                 debug!(
