@@ -3,10 +3,12 @@
 //! No truth enters the calibrators; the scoring uses truth evaluator-side.
 
 mod calib_support;
+mod calib_toy;
 
 use calib_support::{SETUPS, median, run_scored, run_scored_with, score, simulate};
-use rcmot_calibrate::CalibConfig;
-use shm_types::Calibration;
+use calib_toy::walkers_frame;
+use rcmot_calibrate::{CalibConfig, OnlineCalibrator};
+use shm_types::{Calibration, CameraDetections, RadarDetections};
 
 /// Debug aid: with `RCMOT_CALIB_KEEP=<dir>` the recording is kept as `<dir>/<name>` for
 /// `rcmot calibrate --recording`.
@@ -157,4 +159,73 @@ fn decalibration_check(base: &CalibConfig) {
         end_err <= (1.5 * before).max(before + 0.3),
         "not re-converged before the next event: {end_err} m vs {before} m"
     );
+}
+
+/// Frames `0..n`: (frame index, pairs in the window) of every estimate published.
+fn estimates(cal: &mut OnlineCalibrator, n: u64) -> Vec<(u64, u32)> {
+    let (mut r, mut c) = (
+        Box::new(RadarDetections::EMPTY),
+        Box::new(CameraDetections::EMPTY),
+    );
+    let mut out = Vec::new();
+    for k in 0..n {
+        walkers_frame(k, &mut r, &mut c);
+        for e in [cal.on_camera(&c), cal.on_radar(&r)].into_iter().flatten() {
+            out.push((k, e.window_pairs));
+        }
+    }
+    out
+}
+
+/// `hold_initial` (docs/calibration.md, "Persistence and restart").
+#[test]
+fn a_persisted_calibration_is_held_until_the_window_is_as_mature() {
+    let mature = {
+        let mut cal = OnlineCalibrator::new(CalibConfig::default()).unwrap();
+        estimates(&mut cal, 600);
+        *cal.current().expect("an estimate from 20 s of walkers")
+    };
+    assert!(mature.window_pairs > 600, "{}", mature.window_pairs);
+    let first = |hold: bool, initial: Calibration| {
+        let mut cal = OnlineCalibrator::new(CalibConfig {
+            hold_initial: hold,
+            ..Default::default()
+        })
+        .unwrap();
+        cal.set_initial(initial);
+        let e = estimates(&mut cal, 900);
+        (e.first().copied(), cal.current().map(|c| c.epoch))
+    };
+    let (Some((_, early)), _) = first(false, mature) else {
+        panic!("no estimate without hold_initial")
+    };
+    assert!(early < mature.window_pairs / 2, "{early}");
+    // An immature persisted calibration (fewer than decal_min_window_pairs) is not held.
+    let immature = Calibration {
+        window_pairs: CalibConfig::default().decal_min_window_pairs - 1,
+        ..mature
+    };
+    assert_eq!(first(true, immature).0.map(|e| e.1), Some(early));
+    let (Some((_, held)), epoch) = first(true, mature) else {
+        panic!("no estimate in 30 s with hold_initial")
+    };
+    assert!(
+        held >= mature.window_pairs,
+        "{held} < {}",
+        mature.window_pairs
+    );
+    // Later epochs continue from the persisted one.
+    assert!(epoch.unwrap() > mature.epoch);
+    // Where fewer objects pass than before, the hold ends after window_s of sensor time.
+    let mut cal = OnlineCalibrator::new(CalibConfig {
+        window_s: 10.0,
+        ..Default::default()
+    })
+    .unwrap();
+    cal.set_initial(Calibration {
+        window_pairs: 1_000_000,
+        ..mature
+    });
+    let (k, _) = estimates(&mut cal, 900)[0];
+    assert!((300..400).contains(&k), "first estimate at frame {k}");
 }

@@ -1180,9 +1180,7 @@ mod config_tests {
 #[cfg(test)]
 mod behaviour_tests {
     use super::*;
-    use shm_types::{
-        CameraDetection, CameraDetections, ObjectClass, RadarDetection, RadarDetections,
-    };
+    use shm_types::ObjectClass;
 
     /// The toy camera of these tests (at the radar origin, looking along +y): ground (x, y) ↔
     /// image (u, v) = (320 + 500 x / y, 240 + 750 / y), a 640 × 480 image.
@@ -1299,108 +1297,5 @@ mod behaviour_tests {
             let e = CalibConfig::from_toml(bad).unwrap_err();
             assert!(e.to_string().contains("vehicle_cell_px"), "{bad}: {e}");
         }
-    }
-
-    /// One radar and one camera frame of three walkers (the toy camera), `k`-th frame.
-    fn frame(k: u64, r: &mut RadarDetections, c: &mut CameraDetections) {
-        let t = k * 33_333_333;
-        let ts = t as f32 * 1e-9;
-        r.clear();
-        c.clear();
-        r.frame.t_capture_ns = t;
-        c.frame.t_capture_ns = t;
-        c.image_width = 640;
-        c.image_height = 480;
-        for (x0, y0, vx, vy) in [
-            (-3.0f32, 6.0f32, 0.8f32, 0.3f32),
-            (1.0, 12.0, -0.5, 0.9),
-            (4.0, 18.0, 0.2, -1.2),
-        ] {
-            let (x, y) = (x0 + vx * (ts % 4.0), y0 + vy * (ts % 4.0));
-            let range = x.hypot(y);
-            r.push(RadarDetection {
-                range_m: range,
-                azimuth_rad: x.atan2(y),
-                x_m: x,
-                y_m: y,
-                velocity_mps: (x * vx + y * vy) / range,
-                snr_db: 20.0,
-                ..RadarDetection::ZERO
-            });
-            let (u, v, h) = (320.0 + 500.0 * x / y, 240.0 + 750.0 / y, 850.0 / y);
-            c.push(CameraDetection::from_box(
-                ObjectClass::Person,
-                0.9,
-                [u - 0.2 * h, v - h, u + 0.2 * h, v],
-            ));
-        }
-    }
-
-    /// Frames `0..n`: (frame index, pairs in the window) of every estimate published.
-    fn estimates(cal: &mut OnlineCalibrator, n: u64) -> Vec<(u64, u32)> {
-        let (mut r, mut c) = (
-            Box::new(RadarDetections::EMPTY),
-            Box::new(CameraDetections::EMPTY),
-        );
-        let mut out = Vec::new();
-        for k in 0..n {
-            frame(k, &mut r, &mut c);
-            for e in [cal.on_camera(&c), cal.on_radar(&r)].into_iter().flatten() {
-                out.push((k, e.window_pairs));
-            }
-        }
-        out
-    }
-
-    #[test]
-    fn a_persisted_calibration_is_held_until_the_window_is_as_mature() {
-        let mature = {
-            let mut cal = OnlineCalibrator::new(CalibConfig::default()).unwrap();
-            estimates(&mut cal, 600);
-            *cal.current().expect("an estimate from 20 s of walkers")
-        };
-        assert!(mature.window_pairs > 600, "{}", mature.window_pairs);
-        let first = |hold: bool, initial: Calibration| {
-            let mut cal = OnlineCalibrator::new(CalibConfig {
-                hold_initial: hold,
-                ..Default::default()
-            })
-            .unwrap();
-            cal.set_initial(initial);
-            let e = estimates(&mut cal, 900);
-            (e.first().copied(), cal.current().map(|c| c.epoch))
-        };
-        let (Some((_, early)), _) = first(false, mature) else {
-            panic!("no estimate without hold_initial")
-        };
-        assert!(early < mature.window_pairs / 2, "{early}");
-        // An immature persisted calibration (fewer than decal_min_window_pairs) is not held.
-        let immature = Calibration {
-            window_pairs: CalibConfig::default().decal_min_window_pairs - 1,
-            ..mature
-        };
-        assert_eq!(first(true, immature).0.map(|e| e.1), Some(early));
-        let (Some((_, held)), epoch) = first(true, mature) else {
-            panic!("no estimate in 30 s with hold_initial")
-        };
-        assert!(
-            held >= mature.window_pairs,
-            "{held} < {}",
-            mature.window_pairs
-        );
-        // Later epochs continue from the persisted one.
-        assert!(epoch.unwrap() > mature.epoch);
-        // Where fewer objects pass than before, the hold ends after window_s of sensor time.
-        let mut cal = OnlineCalibrator::new(CalibConfig {
-            window_s: 10.0,
-            ..Default::default()
-        })
-        .unwrap();
-        cal.set_initial(Calibration {
-            window_pairs: 1_000_000,
-            ..mature
-        });
-        let (k, _) = estimates(&mut cal, 900)[0];
-        assert!((300..400).contains(&k), "first estimate at frame {k}");
     }
 }
