@@ -215,7 +215,7 @@ enum Calib {
     /// A calibrator with this configuration, run on the cached detections in the order the
     /// offline pipeline feeds it (after the tracker's own call and poll), its estimates handed
     /// to the tracker as they come: what the cache would hold had it been made with it.
-    Rerun(CalibConfig),
+    Rerun(Box<CalibConfig>),
 }
 
 /// With `RCMOT_TUNE_SHOW_ESTIMATES` set, one line per estimate of a rerun calibrator on stderr.
@@ -240,7 +240,7 @@ fn final_calibration(c: &Cache, calib: &Calib) -> Result<Option<Calibration>> {
     let Calib::Rerun(cfg) = calib else {
         return Ok(c.last);
     };
-    let mut cal = OnlineCalibrator::new(cfg.clone())?;
+    let mut cal = OnlineCalibrator::new((**cfg).clone())?;
     for ev in &c.events {
         match ev {
             Ev::Camera(d) => {
@@ -274,7 +274,7 @@ fn track(
     let mut cal = match calib {
         Calib::Cached => None,
         Calib::Rerun(k) => {
-            let mut cal = OnlineCalibrator::new(k.clone())?;
+            let mut cal = OnlineCalibrator::new((**k).clone())?;
             cal.log_pairs();
             if warm && let Some(k) = final_calibration(c, calib)? {
                 // As the offline pipeline's warm start (and the live process's persisted one).
@@ -347,10 +347,12 @@ fn run(args: &[String]) -> Result<()> {
                 cfg = TrackConfig::parse(&text).with_context(|| p.clone())?;
             }
             "--warm" => warm = true,
-            "--recalibrate" => calib = Calib::Rerun(CalibConfig::default()),
+            "--recalibrate" => calib = Calib::Rerun(Box::default()),
             "--calib-config" => {
                 let p = it.next().context("--calib-config needs a path")?;
-                calib = Calib::Rerun(CalibConfig::load(Path::new(p)).with_context(|| p.clone())?);
+                calib = Calib::Rerun(Box::new(
+                    CalibConfig::load(Path::new(p)).with_context(|| p.clone())?,
+                ));
             }
             "--pairs" => pairs_out = Some(PathBuf::from(it.next().context("--pairs file")?)),
             "--tracks" => tracks_out = Some(PathBuf::from(it.next().context("--tracks dir")?)),
@@ -360,7 +362,7 @@ fn run(args: &[String]) -> Result<()> {
     if warm && matches!(calib, Calib::Cached) {
         // The cached estimates are a cold calibrator's; a warm start starts the calibrator from
         // the final estimate too (as the offline pipeline and the live process do).
-        calib = Calib::Rerun(CalibConfig::default());
+        calib = Calib::Rerun(Box::default());
     }
     let names = ["radar", "camera", "fusion"];
     for d in dirs {
