@@ -52,9 +52,10 @@ pub struct Args {
     /// default: built-in CFAR settings). A `[yolo]` or `[cfd]` table is used as given.
     #[arg(long)]
     pub detector_config: Option<PathBuf>,
-    /// Start the tracker with this calibration (a `calibration.json` persisted by an earlier
-    /// session, as the `calibrate` process reloads at start); the online calibrator still starts
-    /// cold and its first estimate replaces it.
+    /// Start the tracker and the online calibrator with this calibration (a `calibration.json`
+    /// persisted by an earlier session, as the `calibrate` process reloads at start); the
+    /// calibrator's own estimates replace it once its window holds as many pairs as it was
+    /// fitted from (`hold_initial`), at once when it is immature or a decalibration is found.
     #[arg(long)]
     pub initial_calibration: Option<PathBuf>,
     /// Fusion without the CFD stage (distance-only association of radar and camera).
