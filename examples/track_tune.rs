@@ -235,12 +235,9 @@ fn show_estimate(k: &Calibration) {
     }
 }
 
-/// The final estimate of `calib` over the cache (the warm start's calibration).
-fn final_calibration(c: &Cache, calib: &Calib) -> Result<Option<Calibration>> {
-    let Calib::Rerun(cfg) = calib else {
-        return Ok(c.last);
-    };
-    let mut cal = OnlineCalibrator::new((**cfg).clone())?;
+/// The final estimate of a calibrator with `cfg` over the cache (a warm start's calibration).
+fn final_calibration(c: &Cache, cfg: &CalibConfig) -> Result<Option<Calibration>> {
+    let mut cal = OnlineCalibrator::new(cfg.clone())?;
     for ev in &c.events {
         match ev {
             Ev::Camera(d) => {
@@ -257,32 +254,40 @@ fn final_calibration(c: &Cache, calib: &Calib) -> Result<Option<Calibration>> {
 }
 
 /// Runs the tracker over a cache as the offline pipeline does; rows per tracker, and the pairs
-/// a rerun calibrator accepted.
+/// a rerun calibrator accepted. A warm start runs the calibrator again (the default one for
+/// `Calib::Cached`, whose cached estimates are a cold calibrator's), started from the final
+/// estimate as the offline pipeline and the live process start it.
 fn track(
     c: &Cache,
     cfg: TrackConfig,
     warm: bool,
     calib: &Calib,
 ) -> Result<([Vec<TrackRow>; 3], Vec<PairSample>)> {
+    let cal_cfg = match calib {
+        Calib::Rerun(k) => Some((**k).clone()),
+        Calib::Cached if warm => Some(CalibConfig::default()),
+        Calib::Cached => None,
+    };
+    let initial = match (warm, calib) {
+        (false, _) => None,
+        // The cache's own final estimate is the default calibrator's.
+        (true, Calib::Cached) => c.last,
+        (true, Calib::Rerun(k)) => final_calibration(c, k)?,
+    };
+    if warm && initial.is_none() {
+        bail!("no final calibration in the cache for --warm");
+    }
     let mut node = TrackNode::new(cfg)?;
-    if warm {
-        match final_calibration(c, calib)? {
-            Some(k) => node.on_calibration(&k),
-            None => bail!("no final calibration in the cache for --warm"),
+    let mut cal = cal_cfg.map(OnlineCalibrator::new).transpose()?;
+    if let Some(cal) = cal.as_mut() {
+        cal.log_pairs();
+    }
+    if let Some(k) = initial {
+        node.on_calibration(&k);
+        if let Some(cal) = cal.as_mut() {
+            cal.set_initial(k);
         }
     }
-    let mut cal = match calib {
-        Calib::Cached => None,
-        Calib::Rerun(k) => {
-            let mut cal = OnlineCalibrator::new((**k).clone())?;
-            cal.log_pairs();
-            if warm && let Some(k) = final_calibration(c, calib)? {
-                // As the offline pipeline's warm start (and the live process's persisted one).
-                cal.set_initial(k);
-            }
-            Some(cal)
-        }
-    };
     let mut out = Box::new([Tracks::EMPTY; 3]);
     let mut cols: [Collector; 3] = Default::default();
     let frame_of = |t: u64| (t.saturating_sub(c.t0) + c.period / 2) / c.period;
@@ -358,11 +363,6 @@ fn run(args: &[String]) -> Result<()> {
             "--tracks" => tracks_out = Some(PathBuf::from(it.next().context("--tracks dir")?)),
             d => dirs.push(PathBuf::from(d)),
         }
-    }
-    if warm && matches!(calib, Calib::Cached) {
-        // The cached estimates are a cold calibrator's; a warm start starts the calibrator from
-        // the final estimate too (as the offline pipeline and the live process do).
-        calib = Calib::Rerun(Box::default());
     }
     let names = ["radar", "camera", "fusion"];
     for d in dirs {

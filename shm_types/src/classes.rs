@@ -45,6 +45,12 @@ impl ObjectClass {
         }
     }
 
+    /// Car, bus or truck: an extended object, whose radar detections come from whichever of its
+    /// faces and corners the CFAR picks, metres from its centre.
+    pub fn is_vehicle(self) -> bool {
+        matches!(self, Self::Car | Self::Bus | Self::Truck)
+    }
+
     /// The RADDet/COCO name (`"unknown"` for `Unknown`).
     pub fn name(self) -> &'static str {
         match self {

@@ -8,7 +8,7 @@ use crate::cfd::{
 use crate::homography::{HomographyError, Ransac, RansacConfig, median_in_place};
 use crate::sampling::{BlockSampler, Part, SamplingConfig, part_of};
 use rcmot_assoc::pairing::FrameRing;
-use shm_types::{CalibMode, Calibration, CameraDetections, RadarDetections};
+use shm_types::{CalibMode, Calibration, CameraDetections, ObjectClass, RadarDetections};
 use tracing::{debug, info, trace};
 
 /// Target plane of the fit (config form of [`CalibMode`]).
@@ -854,18 +854,20 @@ impl OnlineCalibrator {
         self.sel.clear();
         let sel = &mut self.sel;
         sel.extend(self.window.iter().filter(|p| p.t_ns >= t_min).copied());
-        // The hold ends at the latest when the window has spanned its whole length.
-        let held_s = (t.saturating_sub(*self.hold_since_ns.get_or_insert(t)) as f64) * 1e-9;
-        if !self.reestimated
-            && (self.sel.len() as u64) < u64::from(self.hold_until_pairs)
-            && held_s < self.cfg.window_s
-        {
-            trace!(
-                pairs = self.sel.len(),
-                hold_until = self.hold_until_pairs,
-                "keeping the initial calibration"
-            );
-            return None;
+        if self.hold_until_pairs > 0 && !self.reestimated {
+            // The hold ends at the latest when the window has spanned its whole length.
+            let since = *self.hold_since_ns.get_or_insert(t);
+            let held_s = t.saturating_sub(since) as f64 * 1e-9;
+            if (self.sel.len() as u64) < u64::from(self.hold_until_pairs)
+                && held_s < self.cfg.window_s
+            {
+                trace!(
+                    pairs = self.sel.len(),
+                    hold_until = self.hold_until_pairs,
+                    "keeping the initial calibration"
+                );
+                return None;
+            }
         }
         match self.fit_selected(size) {
             Ok(rep) => {
@@ -916,7 +918,6 @@ impl OnlineCalibrator {
         if w == 0 || h == 0 {
             return Err(FitError::NoImageSize);
         }
-        let window_pairs = self.sel.len() as u32;
         self.sampler.resize(w, h);
         let need = self.cfg.min_pairs;
         if !self.sample_vehicles_giving_way(self.cfg.sampling.split_ratio * h as f32, need) {
@@ -981,7 +982,7 @@ impl OnlineCalibrator {
             lower: lower.0,
             inliers_upper: upper.1 as u32,
             inliers_lower: if split { lower.1 as u32 } else { 0 },
-            window_pairs,
+            window_pairs: self.sel.len() as u32,
             epoch: 1,
             ..Default::default()
         };
@@ -1000,7 +1001,7 @@ impl OnlineCalibrator {
     /// cell holding a point-like pair (`vehicle_cell_px`); false (and `idx` to be sampled again
     /// from every pair) when that is off, or when it leaves fewer than `need` pairs in a part of
     /// the fit: an early estimate from a few walkers is worse than one with the cars.
-    /// Allocates nothing: the cell keys reuse `cells`.
+    /// Allocates nothing for a window within `max_window_pairs`: the cell keys reuse `cells`.
     fn sample_vehicles_giving_way(&mut self, split_v: f32, need: usize) -> bool {
         let cell = self.cfg.vehicle_cell_px;
         if cell <= 0.0 {
@@ -1013,39 +1014,35 @@ impl OnlineCalibrator {
             (ok(cu) && ok(cv)).then_some(((cv as u64) << 32) | cu as u64)
         };
         self.cells.clear();
-        for p in &self.sel {
-            if is_point_like(p.class)
-                && let Some(k) = key(p)
-                && self.cells.len() < self.cells.capacity()
-            {
-                self.cells.push(k);
-            }
-        }
+        self.cells.extend(
+            self.sel
+                .iter()
+                .filter(|p| is_point_like(p.class))
+                .filter_map(key),
+        );
         if self.cells.is_empty() {
             return false;
         }
         self.cells.sort_unstable();
         self.cells.dedup();
         let cells = &self.cells;
-        let gives_way = |p: &PairSample| {
-            is_vehicle(p.class) && key(p).is_some_and(|k| cells.binary_search(&k).is_ok())
-        };
-        // Parts that lost pairs to the rule.
+        // Parts that lost pairs to the rule, noted while the sample is drawn.
         let (mut cut_up, mut cut_lo) = (false, false);
-        for p in self.sel.iter().filter(|p| gives_way(p)) {
-            match part_of(p.v, split_v) {
-                Part::Upper => cut_up = true,
-                Part::Lower => cut_lo = true,
-            }
-        }
-        if !(cut_up || cut_lo) {
-            return false;
-        }
         self.sampler.sample(
             self.sel
                 .iter()
                 .enumerate()
-                .filter(|(_, p)| !gives_way(p))
+                .filter(|(_, p)| {
+                    let gives_way = ObjectClass::from_u8(p.class).is_vehicle()
+                        && key(p).is_some_and(|k| cells.binary_search(&k).is_ok());
+                    if gives_way {
+                        match part_of(p.v, split_v) {
+                            Part::Upper => cut_up = true,
+                            Part::Lower => cut_lo = true,
+                        }
+                    }
+                    !gives_way
+                })
                 .map(|(i, p)| (i, p.u, p.v)),
             &mut self.idx,
         );
@@ -1060,7 +1057,7 @@ impl OnlineCalibrator {
             // A part the rule took nothing from has what it would have had anyway.
             (up >= need || !cut_up) && (lo >= need || !cut_lo)
         } else {
-            up + lo >= need
+            !(cut_up || cut_lo) || up + lo >= need
         }
     }
 
@@ -1139,16 +1136,10 @@ impl OnlineCalibrator {
     }
 }
 
-/// Car, bus or truck: an extended object whose radar point is one of its faces or corners.
-fn is_vehicle(class: u8) -> bool {
-    use shm_types::ObjectClass as C;
-    matches!(C::from_u8(class), C::Car | C::Bus | C::Truck)
-}
-
 /// Person, bicycle or motorcycle: the radar point is (nearly) the box's ground point.
 fn is_point_like(class: u8) -> bool {
-    use shm_types::ObjectClass as C;
-    matches!(C::from_u8(class), C::Person | C::Bicycle | C::Motorcycle)
+    let c = ObjectClass::from_u8(class);
+    c != ObjectClass::Unknown && !c.is_vehicle()
 }
 
 #[cfg(test)]
@@ -1180,7 +1171,6 @@ mod config_tests {
 #[cfg(test)]
 mod behaviour_tests {
     use super::*;
-    use shm_types::ObjectClass;
 
     /// The toy camera of these tests (at the radar origin, looking along +y): ground (x, y) ↔
     /// image (u, v) = (320 + 500 x / y, 240 + 750 / y), a 640 × 480 image.

@@ -279,14 +279,14 @@ impl Slot {
             .max(cfg.birth.min_separation_m as f64)
             .powi(2);
         let p = s.kf.position();
-        let mut lim = if is_vehicle(s.class) {
+        let mut lim = if s.class.is_vehicle() {
             sep2_vehicle
         } else {
             sep2
         };
         lim = lim.max((cfg.birth.min_separation_m as f64 + 0.5 * s.extent_m).powi(2));
         let d2 = (p.x - m.x).powi(2) + (p.y - m.y).powi(2);
-        let body_m = if is_vehicle(s.class)
+        let body_m = if s.class.is_vehicle()
             || (cfg.motion.vehicle_speed_mps > 0.0
                 && s.kf.velocity().norm() > cfg.motion.vehicle_speed_mps as f64)
         {
@@ -534,7 +534,7 @@ impl Tracker {
         self.t_ns = Some(self.t_ns.map_or(t_ns, |p| p.max(t_ns)));
         self.t_first_ns.get_or_insert(t_ns);
         for s in &mut self.slots {
-            let accel = if is_vehicle(prior_class(s, cfg)) {
+            let accel = if prior_class(s, cfg).is_vehicle() {
                 cfg.motion.vehicle_accel_std_mps2
             } else {
                 cfg.motion.accel_std_mps2
@@ -619,7 +619,7 @@ impl Tracker {
                 // Faster than a pedestrian: a vehicle, whatever the class says.
                 let fast = cfg.motion.vehicle_speed_mps > 0.0
                     && v.norm().max(o.kf.velocity().norm()) > cfg.motion.vehicle_speed_mps as f64;
-                let lim = if fast || is_vehicle(o.class) || is_vehicle(s.class) {
+                let lim = if fast || o.class.is_vehicle() || s.class.is_vehicle() {
                     cfg.merge.distance_vehicle_m
                 } else {
                     cfg.merge.distance_m
@@ -781,10 +781,6 @@ fn prior_class(s: &Slot, cfg: &TrackConfig) -> ObjectClass {
     } else {
         s.class
     }
-}
-
-fn is_vehicle(c: ObjectClass) -> bool {
-    matches!(c, ObjectClass::Car | ObjectClass::Bus | ObjectClass::Truck)
 }
 
 #[cfg(test)]
